@@ -1,0 +1,742 @@
+//! The optimal collineation path (Sections 3–5 of the paper), in the one formulation of
+//! MATH.md that covers all three cases:
+//!
+//! G(0) = G0/λ = M + Φ0,  G(t) = M^(1−q(t)) + (1 − q(t)) Φ0,
+//! Ġ(t) = −q̇(t) (log(M) M^(1−q(t)) + Φ0).
+//!
+//! M = K R0 K⁻¹ is the part similar to a rotation and Φ0 = K (b0/d*) n*ᵀ K⁻¹ = e0 m*ᵀ the
+//! rank-one part. For an input that is only nearly of its class, Φ0 also carries the fit
+//! residual G(0) − M − e0 m*ᵀ, so that G(0) is reproduced and G(1) = I exactly.
+
+use super::decomposition::{decompose, Decomposition, Evidence};
+use super::error::{GeometryError, Result};
+use super::rotation::{exp_so3, log_so3, nearest_rotation, SimilarRotation};
+use super::{all_finite, timing_q, timing_q_dot, Mat3, Vec3};
+
+/// Smallest accepted σ_min/σ_max of G0.
+pub const MIN_RELATIVE_CONDITION: f64 = 1e-12;
+
+/// Camera intrinsics K: upper triangular, last row (0, 0, 1), fx > 0, fy > 0, finite.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intrinsics {
+    k: Mat3,
+    k_inv: Mat3,
+}
+
+impl Intrinsics {
+    /// Validate `k` (the field is named `field` in errors).
+    pub fn new(k: Mat3, field: &str) -> Result<Self> {
+        if !all_finite(&k) {
+            return Err(GeometryError::invalid(
+                field,
+                "every entry must be a finite number",
+            ));
+        }
+        if k[(1, 0)] != 0.0 || k[(2, 0)] != 0.0 || k[(2, 1)] != 0.0 {
+            return Err(GeometryError::invalid(
+                field,
+                "must be upper triangular (zeros below the diagonal)",
+            ));
+        }
+        if k[(2, 2)] != 1.0 {
+            return Err(GeometryError::invalid(
+                field,
+                "the last row must be [0, 0, 1]",
+            ));
+        }
+        if !(k[(0, 0)] > 0.0 && k[(1, 1)] > 0.0) {
+            return Err(GeometryError::invalid(
+                field,
+                "the focal lengths fx = k[0][0] and fy = k[1][1] must be > 0",
+            ));
+        }
+        let k_inv = k
+            .try_inverse()
+            .filter(all_finite)
+            .ok_or_else(|| GeometryError::invalid(field, "is not invertible in floating point"))?;
+        Ok(Self { k, k_inv })
+    }
+
+    pub fn matrix(&self) -> &Mat3 {
+        &self.k
+    }
+
+    pub fn inverse(&self) -> &Mat3 {
+        &self.k_inv
+    }
+
+    /// (u0, v0).
+    pub fn principal_point(&self) -> (f64, f64) {
+        (self.k[(0, 2)], self.k[(1, 2)])
+    }
+
+    /// K̂ with fx, fy scaled and the principal point moved (used by sensitivity checks).
+    pub fn perturbed(&self, fx_scale: f64, fy_scale: f64, du: f64, dv: f64) -> Result<Self> {
+        let mut k = self.k;
+        k[(0, 0)] *= fx_scale;
+        k[(0, 1)] *= fx_scale;
+        k[(1, 1)] *= fy_scale;
+        k[(0, 2)] += du;
+        k[(1, 2)] += dv;
+        Self::new(k, "references")
+    }
+}
+
+/// A finite, invertible initial collineation G0 (any scale and sign).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InitialCollineation(Mat3);
+
+impl InitialCollineation {
+    pub fn new(g0: Mat3) -> Result<Self> {
+        if !all_finite(&g0) {
+            return Err(GeometryError::invalid(
+                "g0",
+                "every entry must be a finite number",
+            ));
+        }
+        let s = g0.singular_values();
+        let (max, min) = (s.max(), s.min());
+        // Entries are finite, so are the singular values; a zero matrix has max = 0.
+        let relative = if max > 0.0 { min / max } else { 0.0 };
+        if relative <= MIN_RELATIVE_CONDITION {
+            return Err(GeometryError::degenerate(
+                "g0",
+                format!(
+                    "is singular or nearly so (σ_min/σ_max = {:.3e}, below {MIN_RELATIVE_CONDITION:e}); \
+                     a collineation between two views of a plane is invertible",
+                    relative
+                ),
+            ));
+        }
+        Ok(Self(g0))
+    }
+
+    pub fn matrix(&self) -> &Mat3 {
+        &self.0
+    }
+}
+
+/// The motion class asked for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MotionRequest {
+    #[default]
+    Auto,
+    Rotation,
+    Translation,
+    General,
+}
+
+/// The motion class resolved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Motion {
+    /// G0 ∝ I: the camera is already there.
+    None,
+    Rotation,
+    Translation,
+    General,
+}
+
+impl Motion {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Rotation => "rotation",
+            Self::Translation => "translation",
+            Self::General => "general",
+        }
+    }
+}
+
+/// Validated sample times, each in [0, 1].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Times(Vec<f64>);
+
+impl Times {
+    /// N ≥ 2 evenly spaced times on [0, 1], both ends included.
+    pub fn evenly(samples: usize) -> Result<Self> {
+        if samples < 2 {
+            return Err(GeometryError::invalid(
+                "samples",
+                "must be at least 2 (both ends of [0, 1] are included)",
+            ));
+        }
+        let last = (samples - 1) as f64;
+        Ok(Self((0..samples).map(|i| i as f64 / last).collect()))
+    }
+
+    /// Explicit times, each finite and in [0, 1].
+    pub fn from_list(times: Vec<f64>) -> Result<Self> {
+        if times.is_empty() {
+            return Err(GeometryError::invalid(
+                "times",
+                "must hold at least one time",
+            ));
+        }
+        if let Some((i, t)) = times
+            .iter()
+            .enumerate()
+            .find(|(_, t)| !(0.0..=1.0).contains(*t))
+        {
+            return Err(GeometryError::invalid(
+                format!("times[{i}]"),
+                format!("{t} is outside [0, 1]"),
+            ));
+        }
+        Ok(Self(times))
+    }
+
+    pub fn as_slice(&self) -> &[f64] {
+        &self.0
+    }
+
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+/// Outside information for choosing among decomposition candidates.
+#[derive(Debug, Clone, Default)]
+pub struct SelectionHints<'a> {
+    /// The caller's rough n* in F*.
+    pub normal: Option<Vec3>,
+    /// The epipole in the initial image (homogeneous pixels, any scale).
+    pub epipole: Option<Vec3>,
+    /// Reference points in the desired image (homogeneous pixels) for the visibility test.
+    pub desired_points: &'a [Vec3],
+}
+
+/// G(t) and Ġ(t) at one time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathSample {
+    pub t: f64,
+    pub q: f64,
+    pub g: Mat3,
+    pub g_dot: Mat3,
+}
+
+/// The planned camera pose at t, in F* and units of d*.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraPose {
+    /// Rotation vector of R(t) = R0^(1−q).
+    pub rotation: Vec3,
+    /// b(t)/d* = (1 − q) b0/d*.
+    pub translation: Vec3,
+    /// Camera centre −R(t)ᵀ b(t)/d*.
+    pub centre: Vec3,
+}
+
+/// The physical parameters of the initial displacement, known when K is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InitialPose {
+    /// Rotation vector of R0.
+    pub rotation: Vec3,
+    /// b0/d*.
+    pub translation: Vec3,
+    /// n* (unit), when the motion has a translation.
+    pub normal: Option<Vec3>,
+}
+
+/// The optimal path of the collineation for one G0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CollineationPath {
+    motion: Motion,
+    scale: f64,
+    g_initial: Mat3,
+    rotation: SimilarRotation,
+    log_m: Mat3,
+    phi0: Mat3,
+    epipole: Option<Vec3>,
+    decomposition: Option<Decomposition>,
+    pose: Option<InitialPose>,
+    fit_residual: f64,
+    warnings: Vec<String>,
+}
+
+/// Decide the motion class of G0 without K (MATH.md, `motion = auto`): `Some(class)`,
+/// or `None` when G0 is neither ∝ I, nor a pure translation, nor a pure rotation within
+/// `tol` (then only K can make it a general motion).
+pub fn classify(g0: &InitialCollineation, tol: f64) -> Option<Motion> {
+    let g = balanced(g0.matrix());
+    let gn = g / g.determinant().cbrt();
+    if (gn - Mat3::identity()).norm() / 3f64.sqrt() <= tol {
+        return Some(Motion::None);
+    }
+    let (alpha, rank_one_residual) = translation_scale(&gn);
+    // A half-turn is also "identity plus rank one", with det G(0) < 0: not a translation.
+    if rank_one_residual <= tol && (gn / alpha).determinant() > 0.0 {
+        return Some(Motion::Translation);
+    }
+    // Similar to a rotation: every eigenvalue of G0/∛det G0 on the unit circle (first
+    // order in a translation), and M rebuilt from its Rodrigues form.
+    let on_circle = gn
+        .complex_eigenvalues()
+        .iter()
+        .all(|l| (l.norm() - 1.0).abs() <= tol);
+    if !on_circle {
+        return None;
+    }
+    match SimilarRotation::from_collineation(&gn) {
+        Ok(r) if (gn - r.power(1.0)).norm() / gn.norm() <= tol => Some(Motion::Rotation),
+        // An exact half-turn is still a rotation; splitting it will ask for K.
+        Err(_) if half_turn_like(&gn, tol) => Some(Motion::Rotation),
+        _ => None,
+    }
+}
+
+/// D G D⁻¹ with D = diag(1, 1, c) chosen so that the translation column and the
+/// projective row have equal size. A pixel collineation K H K⁻¹ has entries from ~1/f to
+/// ~f; relative tolerances are meaningful only after this balancing, and every motion
+/// class is invariant under it.
+pub fn balanced(g: &Mat3) -> Mat3 {
+    let a = g[(0, 2)].hypot(g[(1, 2)]);
+    let b = g[(2, 0)].hypot(g[(2, 1)]);
+    let c = if a > 0.0 && b > 0.0 {
+        (a / b).sqrt().clamp(1e-8, 1e8)
+    } else {
+        1.0
+    };
+    let mut out = *g;
+    for i in 0..2 {
+        out[(i, 2)] /= c;
+        out[(2, i)] *= c;
+    }
+    out
+}
+
+/// M² = I with tr M = −1: the collineation of a rotation by π.
+fn half_turn_like(m: &Mat3, tol: f64) -> bool {
+    (m * m - Mat3::identity()).norm() / 3f64.sqrt() <= tol && (m.trace() + 1.0).abs() <= tol * 3.0
+}
+
+/// Real roots (and real parts of a complex pair) of a x³ + b x² + c x + d, polished by
+/// Newton's method.
+fn cubic_roots(a: f64, b: f64, c: f64, d: f64) -> Vec<f64> {
+    let shift = b / (3.0 * a);
+    let p = (3.0 * a * c - b * b) / (3.0 * a * a);
+    let q = (2.0 * b * b * b - 9.0 * a * b * c + 27.0 * a * a * d) / (27.0 * a * a * a);
+    let disc = q * q / 4.0 + p * p * p / 27.0;
+    let ys: Vec<f64> = if disc <= 0.0 && p < 0.0 {
+        let m = 2.0 * (-p / 3.0).sqrt();
+        let theta = ((3.0 * q / (p * m)).clamp(-1.0, 1.0)).acos() / 3.0;
+        (0..3)
+            .map(|k| m * (theta - 2.0 * std::f64::consts::PI * k as f64 / 3.0).cos())
+            .collect()
+    } else {
+        let s = disc.max(0.0).sqrt();
+        let y = (-q / 2.0 + s).cbrt() + (-q / 2.0 - s).cbrt();
+        vec![y, -y / 2.0]
+    };
+    ys.into_iter()
+        .map(|y| {
+            let mut x = y - shift;
+            for _ in 0..3 {
+                let f = ((a * x + b) * x + c) * x + d;
+                let df = (3.0 * a * x + 2.0 * b) * x + c;
+                if df != 0.0 && (f / df).is_finite() {
+                    x -= f / df;
+                }
+            }
+            x
+        })
+        .collect()
+}
+
+/// The real roots of eq. (19), 2α³ − T0α² + D0 = 0 (real parts where noise made a pair complex).
+pub fn eq19_roots(g0: &Mat3) -> Vec<f64> {
+    cubic_roots(2.0, -g0.trace(), 0.0, g0.determinant())
+}
+
+/// α0 for a pure translation (Proposition 2, eq. (19) 2α³ − T0α² + D0 = 0): of the
+/// roots, the one for which G0 − αI is closest to rank one (MATH.md item 3). Returns
+/// (α0, σ₂(G0 − α0 I)/σ₁(G0)).
+///
+/// The root is then refined by a linear identity: for G0 = α(I + e mᵀ) every off-diagonal
+/// entry satisfies α g_ij = T0 g_ij − (G0²)_ij, which stays well conditioned where the
+/// cubic has a double root (b0 parallel to the plane, G0/α0 − I nilpotent).
+pub fn translation_scale(g0: &Mat3) -> (f64, f64) {
+    let g = balanced(g0);
+    let norm = g.norm();
+    let residual = |a: f64| {
+        let s = (g - Mat3::identity() * a).singular_values();
+        let mut v = [s[0], s[1], s[2]];
+        v.sort_by(|x, y| y.total_cmp(x));
+        v[1] / norm
+    };
+    let Some(best) = eq19_roots(&g)
+        .into_iter()
+        .filter(|a| a.is_finite() && *a != 0.0)
+        .map(|a| (a, residual(a)))
+        .min_by(|x, y| x.1.total_cmp(&y.1))
+    else {
+        return (f64::NAN, f64::INFINITY);
+    };
+    let (t0, g2) = (g.trace(), g * g);
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..3 {
+        for j in 0..3 {
+            if i != j {
+                num += g[(i, j)] * (t0 * g[(i, j)] - g2[(i, j)]);
+                den += g[(i, j)] * g[(i, j)];
+            }
+        }
+    }
+    let refined = num / den;
+    if den > (1e-6 * norm).powi(2) && refined.is_finite() && refined != 0.0 {
+        let r = residual(refined);
+        if r <= best.1 {
+            return (refined, r);
+        }
+    }
+    best
+}
+
+/// Validate the tolerance of `auto`.
+pub fn check_tolerance(tol: f64) -> Result<f64> {
+    if tol.is_finite() && tol > 0.0 && tol < 1.0 {
+        Ok(tol)
+    } else {
+        Err(GeometryError::invalid(
+            "tolerance",
+            "must be a number in (0, 1)",
+        ))
+    }
+}
+
+impl CollineationPath {
+    /// Scale and split G0 (MATH.md "One formula for all three cases") and prepare the
+    /// path. `k` is needed for `general` and for camera poses; `tol` is the relative
+    /// tolerance of `auto`.
+    pub fn plan(
+        g0: &InitialCollineation,
+        request: MotionRequest,
+        k: Option<&Intrinsics>,
+        hints: &SelectionHints<'_>,
+        tol: f64,
+    ) -> Result<Self> {
+        let tol = check_tolerance(tol)?;
+        let motion = match request {
+            MotionRequest::Rotation => Motion::Rotation,
+            MotionRequest::Translation => Motion::Translation,
+            MotionRequest::General => Motion::General,
+            MotionRequest::Auto => match (classify(g0, tol), k) {
+                (Some(m), _) => m,
+                (None, Some(_)) => Motion::General,
+                (None, None) => {
+                    return Err(GeometryError::Undecidable(format!(
+                        "G0 is neither a pure rotation nor a pure translation within tolerance {tol:e}; \
+                         a general motion needs the intrinsics `k` (or set `motion`, or a larger `tolerance`)"
+                    )))
+                }
+            },
+        };
+        match motion {
+            Motion::None => Ok(Self::identity_like(g0)),
+            Motion::Rotation => Self::rotation(g0, k),
+            Motion::Translation => Self::translation(g0, k, hints),
+            Motion::General => {
+                let k = k.ok_or_else(|| {
+                    GeometryError::NeedsIntrinsics(
+                        "`motion: general` needs the intrinsics `k` to decompose the homography"
+                            .into(),
+                    )
+                })?;
+                Self::general(g0, k, hints)
+            }
+        }
+    }
+
+    fn assemble(
+        motion: Motion,
+        scale: f64,
+        g_initial: Mat3,
+        rotation: SimilarRotation,
+        model_phi0: Mat3,
+    ) -> Self {
+        let m = rotation.power(1.0);
+        let phi0 = g_initial - m;
+        let fit_residual = (phi0 - model_phi0).norm() / g_initial.norm();
+        let mut warnings = Vec::new();
+        if rotation.half_turn {
+            warnings.push(
+                "the rotation angle is π (within 1e-7): two geodesics are equally short; \
+                 the one with the rotation vector reported is planned"
+                    .to_string(),
+            );
+        }
+        Self {
+            motion,
+            scale,
+            g_initial,
+            log_m: rotation.log(),
+            rotation,
+            phi0,
+            epipole: None,
+            decomposition: None,
+            pose: None,
+            fit_residual,
+            warnings,
+        }
+    }
+
+    fn identity_like(g0: &InitialCollineation) -> Self {
+        let scale = g0.matrix().determinant().cbrt();
+        let mut p = Self::assemble(
+            Motion::None,
+            scale,
+            g0.matrix() / scale,
+            SimilarRotation::identity(),
+            Mat3::zeros(),
+        );
+        p.pose = None;
+        p
+    }
+
+    fn rotation(g0: &InitialCollineation, k: Option<&Intrinsics>) -> Result<Self> {
+        let scale = g0.matrix().determinant().cbrt();
+        let g_initial = g0.matrix() / scale;
+        let rotation = match (SimilarRotation::from_collineation(&g_initial), k) {
+            (Ok(r), _) => r,
+            (Err(_), Some(k)) => {
+                let r0 =
+                    nearest_rotation(&(k.inverse() * g_initial * k.matrix())).ok_or_else(|| {
+                        GeometryError::degenerate("g0", "K⁻¹ G0 K has no rotation part")
+                    })?;
+                SimilarRotation::from_rotation_vector(&log_so3(&r0).0, k.matrix(), k.inverse())
+            }
+            (Err(e), None) => return Err(e),
+        };
+        let mut path = Self::assemble(Motion::Rotation, scale, g_initial, rotation, Mat3::zeros());
+        if let Some(k) = k {
+            let m = path.rotation.power(1.0);
+            let rotation = nearest_rotation(&(k.inverse() * m * k.matrix())).map(|r| log_so3(&r).0);
+            path.pose = rotation.map(|rotation| InitialPose {
+                rotation,
+                translation: Vec3::zeros(),
+                normal: None,
+            });
+        }
+        Ok(path)
+    }
+
+    fn translation(
+        g0: &InitialCollineation,
+        k: Option<&Intrinsics>,
+        hints: &SelectionHints<'_>,
+    ) -> Result<Self> {
+        let cbrt = g0.matrix().determinant().cbrt();
+        let (alpha, _) = translation_scale(&(g0.matrix() / cbrt));
+        let scale = cbrt * alpha;
+        if !scale.is_finite() || scale == 0.0 {
+            return Err(GeometryError::degenerate(
+                "g0",
+                "no real root of eq. (19) fits a pure translation",
+            ));
+        }
+        let g_initial = g0.matrix() / scale;
+        let det = g_initial.determinant();
+        if det.is_nan() || det <= 1e-9 {
+            return Err(GeometryError::degenerate(
+                "g0",
+                format!(
+                    "as a pure translation, det G(0) = 1 + n*ᵀb0/d* = {det:.3e} ≤ 0: \
+                     the camera would cross the plane; no physical path exists"
+                ),
+            ));
+        }
+        let phi0 = g_initial - Mat3::identity();
+        // Rank-one factor Φ0 ≈ σ u vᵀ.
+        let svd = phi0.svd(true, true);
+        let (u, v_t) = match (svd.u, svd.v_t) {
+            (Some(u), Some(v)) => (u, v),
+            _ => {
+                return Err(GeometryError::degenerate(
+                    "g0",
+                    "the SVD of G0/α0 − I failed",
+                ))
+            }
+        };
+        let (i, sigma) = svd.singular_values.argmax();
+        let model = u.column(i) * v_t.row(i) * sigma;
+        let mut path = Self::assemble(
+            Motion::Translation,
+            scale,
+            g_initial,
+            SimilarRotation::identity(),
+            model,
+        );
+        match k {
+            Some(k) => {
+                // K⁻¹ Φ0 K = (b0/d*) n*ᵀ: n* is the unit row direction, signed to face the points.
+                let bn = k.inverse() * model * k.matrix();
+                let svd = bn.svd(true, true);
+                if let (Some(u), Some(v_t)) = (svd.u, svd.v_t) {
+                    let (j, s) = svd.singular_values.argmax();
+                    let mut n: Vec3 = v_t.row(j).transpose();
+                    let mut b: Vec3 = u.column(j) * s;
+                    let facing = facing_score(&n, k, hints.desired_points);
+                    if facing < 0.0 {
+                        n = -n;
+                        b = -b;
+                    }
+                    path.epipole = Some(k.matrix() * b);
+                    path.pose = Some(InitialPose {
+                        rotation: Vec3::zeros(),
+                        translation: b,
+                        normal: Some(n),
+                    });
+                }
+            }
+            None => {
+                let mut e: Vec3 = u.column(i) * sigma;
+                if e.z < 0.0 {
+                    e = -e;
+                }
+                path.epipole = Some(e);
+            }
+        }
+        Ok(path)
+    }
+
+    fn general(
+        g0: &InitialCollineation,
+        k: &Intrinsics,
+        hints: &SelectionHints<'_>,
+    ) -> Result<Self> {
+        let h = k.inverse() * g0.matrix() * k.matrix();
+        let mut s = h.singular_values();
+        s.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
+        let scale = g0.matrix().determinant().signum() * s[1];
+        let hn = h / scale;
+        let rays: Vec<Vec3> = hints
+            .desired_points
+            .iter()
+            .map(|x| k.inverse() * x)
+            .collect();
+        let evidence = Evidence {
+            rays: &rays,
+            normal_hint: hints.normal,
+            epipole_direction: hints.epipole.map(|e| k.inverse() * e),
+        };
+        let decomposition = decompose(&hn, &evidence)?;
+        let c = decomposition.chosen().clone();
+        let rotation =
+            SimilarRotation::from_rotation_vector(&c.rotation_vector, k.matrix(), k.inverse());
+        let model = k.matrix() * c.translation * (c.normal.transpose() * k.inverse());
+        let mut path = Self::assemble(Motion::General, scale, g0.matrix() / scale, rotation, model);
+        path.epipole = Some(k.matrix() * c.translation);
+        path.pose = Some(InitialPose {
+            rotation: c.rotation_vector,
+            translation: c.translation,
+            normal: Some(c.normal),
+        });
+        if decomposition.ambiguous {
+            path.warnings.push(format!(
+                "{} physically valid decompositions and nothing outside G0 to choose between them; \
+                 give `normal_hint` or an epipole",
+                decomposition.candidates.len()
+            ));
+        }
+        path.decomposition = Some(decomposition);
+        Ok(path)
+    }
+
+    /// G(t) and Ġ(t) by the unified formula.
+    #[inline]
+    pub fn sample(&self, t: f64) -> PathSample {
+        let q = timing_q(t);
+        let q_dot = timing_q_dot(t);
+        let p = self.rotation.power(1.0 - q);
+        PathSample {
+            t,
+            q,
+            g: p + self.phi0 * (1.0 - q),
+            g_dot: (self.log_m * p + self.phi0) * (-q_dot),
+        }
+    }
+
+    /// The planned camera pose at t (needs K at planning time).
+    pub fn camera_pose(&self, t: f64) -> Option<CameraPose> {
+        let pose = self.pose.as_ref()?;
+        let s = 1.0 - timing_q(t);
+        let rotation = pose.rotation * s;
+        let translation = pose.translation * s;
+        let centre = -(exp_so3(&rotation).transpose() * translation);
+        Some(CameraPose {
+            rotation,
+            translation,
+            centre,
+        })
+    }
+
+    pub fn motion(&self) -> Motion {
+        self.motion
+    }
+
+    /// λ with G0 = λ G(0).
+    pub fn scale(&self) -> f64 {
+        self.scale
+    }
+
+    /// G(0) = G0/λ.
+    pub fn initial(&self) -> &Mat3 {
+        &self.g_initial
+    }
+
+    /// M = K R0 K⁻¹.
+    pub fn rotation_part(&self) -> Mat3 {
+        self.rotation.power(1.0)
+    }
+
+    /// Φ0 = G(0) − M (rank one, plus the fit residual).
+    pub fn rank_one_part(&self) -> &Mat3 {
+        &self.phi0
+    }
+
+    /// φ, the rotation angle of R0.
+    pub fn rotation_angle(&self) -> f64 {
+        self.rotation.angle
+    }
+
+    /// The epipole e0 = K b0/d* in the scale of G(0) (direction only without K), or
+    /// `None` for a rotation.
+    pub fn epipole(&self) -> Option<Vec3> {
+        self.epipole
+    }
+
+    pub fn decomposition(&self) -> Option<&Decomposition> {
+        self.decomposition.as_ref()
+    }
+
+    pub fn initial_pose(&self) -> Option<&InitialPose> {
+        self.pose.as_ref()
+    }
+
+    /// ‖G(0) − M − e0 m*ᵀ‖/‖G(0)‖: how far G0 is from its class (0 for exact input).
+    pub fn fit_residual(&self) -> f64 {
+        self.fit_residual
+    }
+
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// Replace the epipole by one estimated elsewhere (same scale as G(0)); used by the
+    /// feature pipeline when e0 comes from image data.
+    pub fn with_epipole(mut self, e0: Option<Vec3>) -> Self {
+        self.epipole = e0;
+        self
+    }
+}
+
+/// Σ n·(K⁻¹x*) over the reference points (or n_z without points): > 0 when the plane faces them.
+fn facing_score(n: &Vec3, k: &Intrinsics, points: &[Vec3]) -> f64 {
+    if points.is_empty() {
+        n.z
+    } else {
+        points.iter().map(|x| n.dot(&(k.inverse() * x))).sum()
+    }
+}

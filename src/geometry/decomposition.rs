@@ -1,0 +1,238 @@
+//! Decomposition of a Euclidean homography H = R + (b/d*) n*ᵀ (eq. (2)) into its
+//! candidate solutions, after Faugeras & Lustman by the SVD of H (the construction of
+//! Ma, Soatto, Košecká & Sastry, *An Invitation to 3-D Vision*, §5.3.3), with the
+//! visibility test and the selection rules of MATH.md item 4.
+
+use super::error::{GeometryError, Result};
+use super::rotation::{log_so3, nearest_rotation, skew};
+use super::{Mat3, Vec3};
+
+/// One solution (R0, b0/d*, n*) of H = R0 + (b0/d*) n*ᵀ.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// R0, a proper rotation.
+    pub rotation: Mat3,
+    /// Rotation vector (axis · angle) of R0.
+    pub rotation_vector: Vec3,
+    /// b0/d*.
+    pub translation: Vec3,
+    /// n*, unit.
+    pub normal: Vec3,
+}
+
+/// Why a candidate was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SelectionReason {
+    /// Only one physically valid solution.
+    Unique,
+    /// The candidate whose normal is closest to the caller's hint.
+    NormalHint,
+    /// The candidate whose K̂ b0 is parallel to the epipole.
+    Epipole,
+    /// No outside information: the normal closest to the optical axis.
+    ClosestToOpticalAxis,
+}
+
+impl SelectionReason {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Unique => "unique",
+            Self::NormalHint => "normal_hint",
+            Self::Epipole => "epipole",
+            Self::ClosestToOpticalAxis => "closest_to_optical_axis",
+        }
+    }
+}
+
+/// All physically valid candidates, the choice and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decomposition {
+    pub candidates: Vec<Candidate>,
+    pub selected: usize,
+    pub reason: SelectionReason,
+    /// True when more than one candidate remains and nothing outside H settles it
+    /// (or the outside information fits two candidates equally well).
+    pub ambiguous: bool,
+}
+
+impl Decomposition {
+    pub fn chosen(&self) -> &Candidate {
+        &self.candidates[self.selected]
+    }
+}
+
+/// Every solution of H = R + t nᵀ (up to four, H with σ₂ = 1 and det H > 0).
+///
+/// When σ₁ ≈ σ₃ (no translation) a single solution R = H, t = 0, n = (0, 0, 1) is
+/// returned: the normal is then unobservable and does not enter the path.
+pub fn all_solutions(h: &Mat3) -> Result<Vec<Candidate>> {
+    let svd = h.svd(false, true);
+    let v_t = svd
+        .v_t
+        .ok_or_else(|| GeometryError::degenerate("g0", "the SVD of the homography failed"))?;
+    // nalgebra sorts singular values in decreasing order.
+    let s = svd.singular_values;
+    let (s1, s3) = (s[0] / s[1], s[2] / s[1]);
+    let hn = h / s[1];
+    let v1: Vec3 = v_t.row(0).transpose();
+    let v2: Vec3 = v_t.row(1).transpose();
+    let v3: Vec3 = v_t.row(2).transpose();
+    let (a, b) = (
+        (1.0 - s3 * s3).max(0.0).sqrt(),
+        (s1 * s1 - 1.0).max(0.0).sqrt(),
+    );
+    let c = (s1 * s1 - s3 * s3).sqrt();
+    if c < 1e-12 {
+        let rotation = nearest_rotation(&hn).ok_or_else(|| {
+            GeometryError::degenerate("g0", "the homography has no rotation part")
+        })?;
+        return Ok(vec![candidate(
+            rotation,
+            Vec3::zeros(),
+            Vec3::new(0.0, 0.0, 1.0),
+        )]);
+    }
+    let mut out = Vec::with_capacity(4);
+    for u in [(v1 * a + v3 * b) / c, (v1 * a - v3 * b) / c] {
+        let hv2 = hn * v2;
+        let hu = hn * u;
+        let basis = Mat3::from_columns(&[v2, u, v2.cross(&u)]);
+        let image = Mat3::from_columns(&[hv2, hu, hv2.cross(&hu)]);
+        let Some(r) = nearest_rotation(&(image * basis.transpose())) else {
+            continue;
+        };
+        let n = v2.cross(&u).normalize();
+        let t = (hn - r) * n;
+        out.push(candidate(r, t, n));
+        out.push(candidate(r, -t, -n));
+    }
+    dedupe(&mut out);
+    if out.is_empty() {
+        return Err(GeometryError::degenerate(
+            "g0",
+            "the homography could not be decomposed",
+        ));
+    }
+    Ok(out)
+}
+
+fn candidate(rotation: Mat3, translation: Vec3, normal: Vec3) -> Candidate {
+    Candidate {
+        rotation,
+        rotation_vector: log_so3(&rotation).0,
+        translation,
+        normal,
+    }
+}
+
+fn dedupe(c: &mut Vec<Candidate>) {
+    let mut i = 0;
+    while i < c.len() {
+        let dup = (0..i).any(|j| {
+            (c[i].rotation - c[j].rotation).norm()
+                + (c[i].translation - c[j].translation).norm()
+                + (c[i].normal - c[j].normal).norm()
+                < 1e-9
+        });
+        if dup {
+            c.remove(i);
+        } else {
+            i += 1;
+        }
+    }
+}
+
+/// What outside information there is to pick a candidate with.
+#[derive(Debug, Clone, Default)]
+pub struct Evidence<'a> {
+    /// Rays K̂⁻¹x* of the observed reference points in the desired image; when empty,
+    /// the optical axis (0, 0, 1) stands in for them.
+    pub rays: &'a [Vec3],
+    /// The caller's rough n*.
+    pub normal_hint: Option<Vec3>,
+    /// The epipole mapped by K̂⁻¹ (the direction of b0 in F).
+    pub epipole_direction: Option<Vec3>,
+}
+
+/// Relative score gap under which two candidates count as equally supported.
+const TIE: f64 = 1e-6;
+
+/// Decompose, drop the candidates that put the reference points behind the desired
+/// camera (n*ᵀ K̂⁻¹ x*ᵢ > 0, MATH.md item 4) and select: normal hint, then epipole,
+/// then the normal closest to the optical axis.
+pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
+    let all = all_solutions(h)?;
+    let axis = [Vec3::new(0.0, 0.0, 1.0)];
+    let rays = if evidence.rays.is_empty() {
+        &axis[..]
+    } else {
+        evidence.rays
+    };
+    let candidates: Vec<Candidate> = all
+        .into_iter()
+        .filter(|c| c.translation == Vec3::zeros() || rays.iter().all(|m| c.normal.dot(m) > 0.0))
+        .collect();
+    if candidates.is_empty() {
+        return Err(GeometryError::degenerate(
+            "g0",
+            "no decomposition puts the reference points in front of the desired camera: \
+             check that G0 maps desired-image pixels to initial-image pixels and that k is right",
+        ));
+    }
+    if candidates.len() == 1 {
+        return Ok(Decomposition {
+            candidates,
+            selected: 0,
+            reason: SelectionReason::Unique,
+            ambiguous: false,
+        });
+    }
+    let (scores, reason): (Vec<f64>, SelectionReason) =
+        if let Some(hint) = evidence.normal_hint.filter(|h| h.norm() > 0.0) {
+            let hint = hint.normalize();
+            (
+                candidates.iter().map(|c| c.normal.dot(&hint)).collect(),
+                SelectionReason::NormalHint,
+            )
+        } else if let Some(e) = evidence.epipole_direction.filter(|e| e.norm() > 0.0) {
+            let e = e.normalize();
+            let score = |c: &Candidate| {
+                let t = c.translation.norm();
+                if t == 0.0 {
+                    0.0
+                } else {
+                    c.translation.dot(&e).abs() / t
+                }
+            };
+            (
+                candidates.iter().map(score).collect(),
+                SelectionReason::Epipole,
+            )
+        } else {
+            (
+                candidates.iter().map(|c| c.normal.z).collect(),
+                SelectionReason::ClosestToOpticalAxis,
+            )
+        };
+    let mut order: Vec<usize> = (0..candidates.len()).collect();
+    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]));
+    let selected = order[0];
+    let tie = scores[order[0]] - scores[order[1]] <= TIE;
+    let ambiguous = reason == SelectionReason::ClosestToOpticalAxis || tie;
+    Ok(Decomposition {
+        candidates,
+        selected,
+        reason,
+        ambiguous,
+    })
+}
+
+/// R0 + t nᵀ of a candidate (used by checks).
+pub fn recompose(c: &Candidate) -> Mat3 {
+    c.rotation + c.translation * c.normal.transpose()
+}
+
+/// [t]× R, the essential matrix of a candidate (kept for checks on epipolar geometry).
+pub fn essential(c: &Candidate) -> Mat3 {
+    skew(&c.translation) * c.rotation
+}

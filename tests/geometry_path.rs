@@ -1,0 +1,449 @@
+//! Issue 2: the optimal collineation path against a physical ground truth.
+
+mod support;
+
+use servopath::geometry::paper::{self, Printing};
+use servopath::geometry::{
+    classify, CollineationPath, GeometryError, InitialCollineation, Intrinsics, Motion,
+    MotionRequest, SelectionHints,
+};
+use support::scene::{rel, Class, Rng, Scene, M3, V3};
+
+const SCENES: usize = 100;
+const SCALES: [f64; 5] = [1.0, -1.0, 3.7, -0.0042, -650.0];
+
+fn times() -> Vec<f64> {
+    (0..=20).map(|i| i as f64 / 20.0).collect()
+}
+
+fn plan(scene: &Scene, lambda: f64, with_k: bool, hint: Option<V3>) -> CollineationPath {
+    let g0 = InitialCollineation::new(scene.collineation_at(0.0) * lambda).expect("valid G0");
+    let k = Intrinsics::new(scene.k, "k").expect("valid K");
+    let hints = SelectionHints {
+        normal: hint,
+        ..Default::default()
+    };
+    CollineationPath::plan(&g0, MotionRequest::Auto, with_k.then_some(&k), &hints, 1e-6)
+        .expect("plans")
+}
+
+fn check_path(scene: &Scene, path: &CollineationPath, lambda: f64, tol: f64) {
+    assert!(
+        ((path.scale() - lambda) / lambda).abs() < 1e-9,
+        "λ {} vs {lambda}",
+        path.scale()
+    );
+    for t in times() {
+        let s = path.sample(t);
+        let truth = scene.collineation_at(t);
+        let e = rel(&s.g, &truth);
+        assert!(e < tol, "G({t}) off by {e:e} (class {:?})", path.motion());
+        let rate = scene.collineation_rate(t);
+        let motion_scale = (scene.collineation_at(0.0) - M3::identity()).norm();
+        let d = (s.g_dot - rate).norm() / rate.norm().max(motion_scale);
+        assert!(d < 1e-6, "Ġ({t}) off by {d:e}");
+    }
+    assert_eq!(path.sample(1.0).g, M3::identity(), "G(1) = I exactly");
+}
+
+#[test]
+fn rotation_scenes_match_truth_without_k() {
+    let mut rng = Rng::new(1);
+    for _ in 0..SCENES {
+        let scene = Scene::random(&mut rng, Class::Rotation);
+        for lambda in SCALES {
+            let path = plan(&scene, lambda, false, None);
+            assert_eq!(path.motion(), Motion::Rotation);
+            assert!((path.rotation_angle() - scene.r0.norm()).abs() < 1e-9);
+            assert!(path.epipole().is_none());
+            check_path(&scene, &path, lambda, 1e-9);
+        }
+    }
+}
+
+#[test]
+fn translation_scenes_match_truth_without_k() {
+    let mut rng = Rng::new(2);
+    for _ in 0..SCENES {
+        let scene = Scene::random(&mut rng, Class::Translation);
+        for lambda in SCALES {
+            let path = plan(&scene, lambda, false, None);
+            assert_eq!(path.motion(), Motion::Translation);
+            assert_eq!(path.rotation_angle(), 0.0);
+            check_path(&scene, &path, lambda, 1e-9);
+        }
+    }
+}
+
+#[test]
+fn general_scenes_match_truth_and_decompose() {
+    let mut rng = Rng::new(3);
+    let mut ambiguous_without_hint = 0;
+    for _ in 0..SCENES {
+        let scene = Scene::random(&mut rng, Class::General);
+        for lambda in SCALES {
+            let path = plan(
+                &scene,
+                lambda,
+                true,
+                Some(scene.normal + V3::new(0.05, -0.05, 0.0)),
+            );
+            assert_eq!(path.motion(), Motion::General);
+            let dec = path.decomposition().expect("general has a decomposition");
+            let truth_b = scene.b0 / scene.distance;
+            let is_truth = |c: &servopath::geometry::Candidate| {
+                (c.rotation - scene.r0_matrix()).norm() < 1e-8
+                    && (c.translation - truth_b).norm() < 1e-8
+                    && (c.normal - scene.normal).norm() < 1e-8
+            };
+            assert!(
+                dec.candidates.iter().any(is_truth),
+                "truth among candidates"
+            );
+            assert!(is_truth(dec.chosen()), "hint selects the truth");
+            assert_eq!(dec.reason.as_str(), "normal_hint");
+            check_path(&scene, &path, lambda, 1e-9);
+            let e = path.epipole().unwrap();
+            assert!((e - scene.epipole()).norm() < 1e-7 * scene.epipole().norm().max(1.0));
+            // Camera pose: R(t), b(t)/d*, centre.
+            for t in [0.0, 0.3, 0.5, 1.0] {
+                let pose = path.camera_pose(t).unwrap();
+                let r = nalgebra::Rotation3::new(pose.rotation).into_inner();
+                assert!((r - scene.rotation_at(t)).norm() < 1e-8);
+                assert!(
+                    (pose.translation - scene.translation_at(t) / scene.distance).norm() < 1e-8
+                );
+                let centre =
+                    -(scene.rotation_at(t).transpose() * scene.translation_at(t)) / scene.distance;
+                assert!((pose.centre - centre).norm() < 1e-8);
+            }
+            // Without the hint the truth is still a candidate; the choice may be ambiguous.
+            let blind = plan(&scene, lambda, true, None);
+            let d = blind.decomposition().unwrap();
+            assert!(d.candidates.iter().any(is_truth));
+            if d.ambiguous {
+                ambiguous_without_hint += 1;
+                assert_eq!(d.reason.as_str(), "closest_to_optical_axis");
+                assert!(d.candidates.len() >= 2);
+            }
+        }
+    }
+    assert!(
+        ambiguous_without_hint > 0,
+        "the no-hint case must be reported as ambiguous"
+    );
+}
+
+#[test]
+fn unified_formula_agrees_with_propositions_1_and_2() {
+    let mut rng = Rng::new(4);
+    for _ in 0..SCENES {
+        let rot = Scene::random(&mut rng, Class::Rotation);
+        let g0 = rot.collineation_at(0.0) * -2.0;
+        let path = plan(&rot, -2.0, false, None);
+        for t in times() {
+            let closed = paper::proposition1(&g0, t, Printing::Corrected).unwrap();
+            // Relative, in coordinates where K is O(1) (D = diag(1, 1, f)).
+            let d = M3::from_diagonal(&V3::new(1.0, 1.0, rot.k[(0, 0)]));
+            let d_inv = d.try_inverse().unwrap();
+            let (a, b) = (d * closed * d_inv, d * path.sample(t).g * d_inv);
+            let e = rel(&a, &b);
+            assert!(e < 1e-12, "Prop. 1 at {t}: {e:e}");
+        }
+        let tr = Scene::random(&mut rng, Class::Translation);
+        let g0 = tr.collineation_at(0.0) * 5.0;
+        let path = plan(&tr, 5.0, false, None);
+        for t in times() {
+            let closed = paper::proposition2(&g0, path.scale(), t);
+            assert!(rel(&closed, &path.sample(t).g) < 1e-12, "Prop. 2 at {t}");
+        }
+    }
+}
+
+#[test]
+fn printed_eq13_fails_the_truth_and_the_corrected_one_passes() {
+    let mut rng = Rng::new(5);
+    let mut printed_failures = 0;
+    for _ in 0..SCENES {
+        let scene = Scene::random(&mut rng, Class::Rotation);
+        let g0 = scene.collineation_at(0.0) * 1.7;
+        let mid = scene.collineation_at(0.5);
+        let corrected = paper::proposition1(&g0, 0.5, Printing::Corrected).unwrap();
+        assert!(rel(&corrected, &mid) < 1e-9);
+        let angle = paper::eq13_angle(&g0, Printing::Corrected);
+        assert!((angle - scene.r0.norm()).abs() < 1e-7);
+        let printed = paper::proposition1(&g0, 0.5, Printing::AsPrinted).unwrap();
+        if rel(&printed, &mid) > 1e-3 {
+            printed_failures += 1;
+        }
+    }
+    assert!(
+        printed_failures >= SCENES * 9 / 10,
+        "printed eq. (13) failed only {printed_failures} times"
+    );
+}
+
+#[test]
+fn printed_eq21_fails_the_truth_and_the_corrected_one_passes() {
+    let mut rng = Rng::new(6);
+    for _ in 0..SCENES {
+        let scene = Scene::random(&mut rng, Class::General);
+        let g_initial = scene.collineation_at(0.0);
+        let phi0 = scene.k * (scene.b0 / scene.distance) * scene.normal.transpose() * scene.k_inv();
+        let mid = scene.collineation_at(0.5);
+        let ok = paper::proposition3(
+            &g_initial,
+            &phi0,
+            &scene.k,
+            &scene.r0,
+            0.5,
+            Printing::Corrected,
+        )
+        .unwrap();
+        assert!(rel(&ok, &mid) < 1e-9);
+        let bad = paper::proposition3(
+            &g_initial,
+            &phi0,
+            &scene.k,
+            &scene.r0,
+            0.5,
+            Printing::AsPrinted,
+        )
+        .unwrap();
+        // Even up to scale the printed form is not the truth.
+        let bad_n = bad / bad.determinant().cbrt();
+        let mid_n = mid / mid.determinant().cbrt();
+        assert!(
+            rel(&bad_n, &mid_n) > 1e-3,
+            "printed eq. (21) matched the truth"
+        );
+    }
+}
+
+#[test]
+fn a_wrong_root_of_eq19_ends_right_and_is_wrong_in_between() {
+    let mut rng = Rng::new(7);
+    for _ in 0..SCENES {
+        let scene = Scene::random(&mut rng, Class::Translation);
+        let g0 = scene.collineation_at(0.0) * 2.5;
+        let roots = paper::eq19_roots(&g0);
+        assert_eq!(roots.len(), 3, "three real roots in a physical translation");
+        let path = plan(&scene, 2.5, false, None);
+        let mut wrong = 0;
+        for alpha in roots {
+            let mid = paper::proposition2(&g0, alpha, 0.5);
+            let end = paper::proposition2(&g0, alpha, 1.0);
+            assert!(rel(&end, &M3::identity()) < 1e-12, "every root ends at I");
+            if (alpha - path.scale()).abs() < 1e-9 * alpha.abs() {
+                assert!(rel(&mid, &scene.collineation_at(0.5)) < 1e-9);
+            } else {
+                wrong += 1;
+                let mid_n = mid / mid.determinant().cbrt();
+                let truth = scene.collineation_at(0.5);
+                assert!(
+                    rel(&mid_n, &(truth / truth.determinant().cbrt())) > 1e-4,
+                    "wrong root gave the truth"
+                );
+            }
+        }
+        assert_eq!(wrong, 2);
+    }
+}
+
+#[test]
+fn translation_parallel_to_the_plane_is_a_translation() {
+    let mut rng = Rng::new(8);
+    for _ in 0..20 {
+        let mut scene = Scene::random(&mut rng, Class::Translation);
+        // b0 ⟂ n*: G0/α0 − I is nilpotent.
+        scene.b0 -= scene.normal * scene.normal.dot(&scene.b0);
+        let g0 = InitialCollineation::new(scene.collineation_at(0.0) * -3.0).unwrap();
+        assert_eq!(classify(&g0, 1e-6), Some(Motion::Translation));
+        let path = plan(&scene, -3.0, false, None);
+        check_path(&scene, &path, -3.0, 1e-9);
+    }
+}
+
+#[test]
+fn identity_is_no_motion() {
+    let g0 = InitialCollineation::new(M3::identity() * -4.0).unwrap();
+    let path = CollineationPath::plan(
+        &g0,
+        MotionRequest::Auto,
+        None,
+        &SelectionHints::default(),
+        1e-6,
+    )
+    .unwrap();
+    assert_eq!(path.motion(), Motion::None);
+    assert_eq!(path.scale(), -4.0);
+    assert_eq!(path.sample(0.5).g, M3::identity());
+}
+
+#[test]
+fn near_zero_and_near_pi_rotations() {
+    let mut rng = Rng::new(9);
+    for angle in [
+        1e-7,
+        1e-4,
+        0.01,
+        std::f64::consts::PI - 1e-3,
+        std::f64::consts::PI - 1e-6,
+    ] {
+        let mut scene = Scene::random(&mut rng, Class::Rotation);
+        scene.r0 = rng.unit_vector() * angle;
+        let g0 = scene.collineation_at(0.0) * 2.0;
+        let g0 = InitialCollineation::new(g0).unwrap();
+        let path = CollineationPath::plan(
+            &g0,
+            MotionRequest::Rotation,
+            None,
+            &SelectionHints::default(),
+            1e-6,
+        )
+        .expect("plans");
+        let tol = if angle > 3.0 {
+            1e-6 / (std::f64::consts::PI - angle) * 1e-3
+        } else {
+            1e-9
+        };
+        for t in times() {
+            assert!(
+                rel(&path.sample(t).g, &scene.collineation_at(t)) < tol.max(1e-9),
+                "angle {angle} t {t}"
+            );
+        }
+    }
+    // Exactly π: without K refused with a reason, with K planned and flagged.
+    let mut scene = Scene::random(&mut rng, Class::Rotation);
+    scene.r0 = V3::new(0.0, 1.0, 0.0) * std::f64::consts::PI;
+    let g0 = InitialCollineation::new(scene.collineation_at(0.0)).unwrap();
+    let err = CollineationPath::plan(
+        &g0,
+        MotionRequest::Auto,
+        None,
+        &SelectionHints::default(),
+        1e-6,
+    )
+    .unwrap_err();
+    assert!(err.message().contains("π"), "{err}");
+    let k = Intrinsics::new(scene.k, "k").unwrap();
+    let path = CollineationPath::plan(
+        &g0,
+        MotionRequest::Auto,
+        Some(&k),
+        &SelectionHints::default(),
+        1e-6,
+    )
+    .unwrap();
+    assert!(path.warnings().iter().any(|w| w.contains("two geodesics")));
+    let mid = path.sample(0.5).g;
+    let mut other = scene.clone();
+    other.r0 = -scene.r0;
+    let a = rel(&mid, &scene.collineation_at(0.5));
+    let b = rel(&mid, &other.collineation_at(0.5));
+    assert!(a.min(b) < 1e-9, "one of the two geodesics: {a:e} {b:e}");
+    assert_eq!(path.sample(1.0).g, M3::identity());
+}
+
+#[test]
+fn noisy_g0_still_starts_at_g0_and_ends_at_identity() {
+    let mut rng = Rng::new(10);
+    for class in [Class::Rotation, Class::Translation, Class::General] {
+        for _ in 0..30 {
+            let scene = Scene::random(&mut rng, class);
+            let mut g0 = scene.collineation_at(0.0) * 3.0;
+            for v in g0.iter_mut() {
+                *v *= 1.0 + 1e-4 * rng.gauss();
+            }
+            let g = InitialCollineation::new(g0).unwrap();
+            let k = Intrinsics::new(scene.k, "k").unwrap();
+            let request = match class {
+                Class::Rotation => MotionRequest::Rotation,
+                Class::Translation => MotionRequest::Translation,
+                Class::General => MotionRequest::General,
+            };
+            let hints = SelectionHints {
+                normal: Some(scene.normal),
+                ..Default::default()
+            };
+            let path = CollineationPath::plan(&g, request, Some(&k), &hints, 1e-6).unwrap();
+            assert!(rel(&path.sample(0.0).g, &(g0 / path.scale())) < 1e-13);
+            assert_eq!(path.sample(1.0).g, M3::identity());
+            assert!(path.fit_residual() > 0.0 && path.fit_residual() < 1e-2);
+            // Close to the noise-free path in between.
+            let e = rel(&path.sample(0.5).g, &scene.collineation_at(0.5));
+            assert!(
+                e < 1e-2,
+                "{class:?}: mid-path off by {e:e}, residual {:e}",
+                path.fit_residual()
+            );
+        }
+    }
+}
+
+#[test]
+fn the_paper_section_7_collineation_plans() {
+    let g0 = M3::new(
+        0.4603, 0.4145, -597.3284, -0.2476, 0.6107, -376.0835, -0.0001, 0.0006, -1.5281,
+    );
+    let k = Intrinsics::new(
+        M3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0),
+        "k",
+    )
+    .unwrap();
+    let g = InitialCollineation::new(g0).unwrap();
+    let path = CollineationPath::plan(
+        &g,
+        MotionRequest::Auto,
+        Some(&k),
+        &SelectionHints::default(),
+        1e-6,
+    )
+    .unwrap();
+    assert_eq!(path.motion(), Motion::General);
+    assert_eq!(path.sample(1.0).g, M3::identity());
+    assert!(rel(&path.sample(0.0).g, &(g0 / path.scale())) < 1e-13);
+    for t in times() {
+        assert!(path.sample(t).g.determinant() > 0.0);
+    }
+}
+
+#[test]
+fn invalid_inputs_are_typed_errors() {
+    let nan = M3::new(1.0, 0.0, f64::NAN, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+    assert!(matches!(
+        InitialCollineation::new(nan),
+        Err(GeometryError::Invalid { .. })
+    ));
+    let singular = M3::new(1.0, 2.0, 3.0, 2.0, 4.0, 6.0, 0.0, 0.0, 1.0);
+    assert!(matches!(
+        InitialCollineation::new(singular),
+        Err(GeometryError::Degenerate { .. })
+    ));
+    let nearly = M3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1e-14);
+    assert!(InitialCollineation::new(nearly).is_err());
+    let bad_k = M3::new(800.0, 0.0, 320.0, 0.1, 800.0, 240.0, 0.0, 0.0, 1.0);
+    assert_eq!(Intrinsics::new(bad_k, "k").unwrap_err().field(), "k");
+    let neg_f = M3::new(-800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0);
+    assert!(Intrinsics::new(neg_f, "k").is_err());
+    let last_row = M3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 2.0);
+    assert!(Intrinsics::new(last_row, "k").is_err());
+    // General without K, auto without K on a general G0.
+    let mut rng = Rng::new(11);
+    let scene = Scene::random(&mut rng, Class::General);
+    let g0 = InitialCollineation::new(scene.collineation_at(0.0)).unwrap();
+    let h = SelectionHints::default();
+    assert!(matches!(
+        CollineationPath::plan(&g0, MotionRequest::General, None, &h, 1e-6),
+        Err(GeometryError::NeedsIntrinsics(_))
+    ));
+    assert!(matches!(
+        CollineationPath::plan(&g0, MotionRequest::Auto, None, &h, 1e-6),
+        Err(GeometryError::Undecidable(_))
+    ));
+    assert!(CollineationPath::plan(&g0, MotionRequest::Auto, None, &h, f64::NAN).is_err());
+    assert!(servopath::geometry::Times::evenly(1).is_err());
+    assert!(servopath::geometry::Times::from_list(vec![0.0, 1.5]).is_err());
+    assert!(servopath::geometry::Times::from_list(vec![f64::NAN]).is_err());
+}

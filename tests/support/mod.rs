@@ -1,0 +1,4 @@
+//! Shared test support: the ground-truth scene generator and the server spawner.
+#![allow(dead_code)]
+
+pub mod scene;
