@@ -1,1 +1,479 @@
-//! (in progress)
+//! Estimation from matched points (MATH.md, "Estimating from matched points"):
+//! normalized DLT (Hartley) and Levenberg–Marquardt refinement of the homography,
+//! the normalized 8-point fundamental matrix with rank 2 enforced, the homography of a
+//! virtual plane through three points given the epipole, and MSAC.
+//!
+//! Points are pixel coordinates; `desired` are x*ᵢ, `initial` are x0ᵢ, and every
+//! homography maps desired to initial: x0 ∝ G x*.
+
+use nalgebra::{SMatrix, SVector, SymmetricEigen, Vector2};
+
+use super::error::{GeometryError, Result};
+use super::{all_finite, Mat3, Vec3};
+
+pub type Point = Vector2<f64>;
+type Mat9 = SMatrix<f64, 9, 9>;
+type Vec9 = SVector<f64, 9>;
+
+/// Hartley's normalization: centroid to the origin, mean distance √2.
+#[derive(Debug, Clone, Copy)]
+pub struct Normalization {
+    pub t: Mat3,
+    pub t_inv: Mat3,
+}
+
+impl Normalization {
+    pub fn of<'a>(points: impl Iterator<Item = &'a Point> + Clone) -> Self {
+        let n = points.clone().count().max(1) as f64;
+        let c = points.clone().fold(Point::zeros(), |a, p| a + p) / n;
+        let d = points.map(|p| (p - c).norm()).sum::<f64>() / n;
+        let s = if d > 0.0 {
+            std::f64::consts::SQRT_2 / d
+        } else {
+            1.0
+        };
+        let t = Mat3::new(s, 0.0, -s * c.x, 0.0, s, -s * c.y, 0.0, 0.0, 1.0);
+        let t_inv = Mat3::new(1.0 / s, 0.0, c.x, 0.0, 1.0 / s, c.y, 0.0, 0.0, 1.0);
+        Self { t, t_inv }
+    }
+
+    #[inline]
+    pub fn apply(&self, p: &Point) -> Vec3 {
+        self.t * Vec3::new(p.x, p.y, 1.0)
+    }
+}
+
+/// The projection of a homogeneous point, or `None` at infinity.
+#[inline]
+pub fn dehomogenize(h: &Vec3) -> Option<Point> {
+    let p = Point::new(h.x / h.z, h.y / h.z);
+    (p.x.is_finite() && p.y.is_finite()).then_some(p)
+}
+
+/// Distance in pixels between π(G x*) and x0 (infinite when G x* is at infinity).
+pub fn transfer_error(g: &Mat3, desired: &Point, initial: &Point) -> f64 {
+    dehomogenize(&(g * Vec3::new(desired.x, desired.y, 1.0)))
+        .map_or(f64::INFINITY, |p| (p - initial).norm())
+}
+
+/// The unit null vector of a 9 × 9 normal matrix AᵀA and the conditioning of its null
+/// space: √(λ₂/λ_max), small when the null space has dimension > 1.
+fn null_vector(ata: &Mat9) -> (Vec9, f64) {
+    let eig = SymmetricEigen::new(*ata);
+    let mut order: Vec<usize> = (0..9).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let max = eig.eigenvalues[order[8]].max(f64::MIN_POSITIVE);
+    let second = eig.eigenvalues[order[1]].max(0.0);
+    (
+        eig.eigenvectors.column(order[0]).into_owned(),
+        (second / max).sqrt(),
+    )
+}
+
+fn add_row(ata: &mut Mat9, row: &Vec9) {
+    *ata += row * row.transpose();
+}
+
+fn mat_of(v: &Vec9) -> Mat3 {
+    Mat3::from_row_slice(v.as_slice())
+}
+
+/// Conditioning below which a linear system counts as degenerate.
+const DEGENERATE: f64 = 1e-7;
+
+/// Normalized DLT of the homography (Hartley & Zisserman, Alg. 4.2), ≥ 4 points.
+pub fn homography_dlt(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
+    if desired.len() < 4 {
+        return Err(GeometryError::invalid(
+            "points",
+            "at least 4 matched points are needed for a homography",
+        ));
+    }
+    let (nd, ni) = (
+        Normalization::of(desired.iter()),
+        Normalization::of(initial.iter()),
+    );
+    let mut ata = Mat9::zeros();
+    for (d, i) in desired.iter().zip(initial) {
+        let x = nd.apply(d);
+        let y = ni.apply(i);
+        let (u, v) = (y.x, y.y);
+        add_row(
+            &mut ata,
+            &Vec9::from_column_slice(&[0.0, 0.0, 0.0, -x.x, -x.y, -1.0, v * x.x, v * x.y, v]),
+        );
+        add_row(
+            &mut ata,
+            &Vec9::from_column_slice(&[x.x, x.y, 1.0, 0.0, 0.0, 0.0, -u * x.x, -u * x.y, -u]),
+        );
+    }
+    let (h, conditioning) = null_vector(&ata);
+    if conditioning < DEGENERATE {
+        return Err(GeometryError::degenerate(
+            "points",
+            "the points do not determine a homography: three or more of them are collinear \
+             (or all lie on a line) in one of the images",
+        ));
+    }
+    let g = ni.t_inv * mat_of(&h) * nd.t;
+    finite_or(g, "the homography estimate is not finite")
+}
+
+fn finite_or(g: Mat3, message: &str) -> Result<Mat3> {
+    if all_finite(&g) && g.determinant() != 0.0 {
+        Ok(g)
+    } else {
+        Err(GeometryError::degenerate("points", message))
+    }
+}
+
+/// Levenberg–Marquardt refinement of Σ‖x0ᵢ − π(G x*ᵢ)‖² over the nine entries of G
+/// (in normalized coordinates, unit norm kept), at most `iterations` steps.
+pub fn refine_homography(
+    g: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    iterations: usize,
+) -> Mat3 {
+    let (nd, ni) = (
+        Normalization::of(desired.iter()),
+        Normalization::of(initial.iter()),
+    );
+    let xs: Vec<Vec3> = desired.iter().map(|p| nd.apply(p)).collect();
+    let ys: Vec<Vec3> = initial.iter().map(|p| ni.apply(p)).collect();
+    let mut h = ni.t * g * nd.t_inv;
+    h /= h.norm();
+    let cost = |h: &Mat3| -> f64 {
+        xs.iter()
+            .zip(&ys)
+            .map(|(x, y)| {
+                let w = h * x;
+                (w.x / w.z - y.x).powi(2) + (w.y / w.z - y.y).powi(2)
+            })
+            .sum()
+    };
+    let mut current = cost(&h);
+    let mut mu = 1e-3;
+    for _ in 0..iterations {
+        if current.is_nan() || current <= 1e-30 {
+            break;
+        }
+        let mut jtj = Mat9::zeros();
+        let mut jtr = Vec9::zeros();
+        for (x, y) in xs.iter().zip(&ys) {
+            let w = h * x;
+            let iz = 1.0 / w.z;
+            let (px, py) = (w.x * iz, w.y * iz);
+            let mut jx = Vec9::zeros();
+            let mut jy = Vec9::zeros();
+            for c in 0..3 {
+                jx[c] = x[c] * iz;
+                jx[6 + c] = -px * x[c] * iz;
+                jy[3 + c] = x[c] * iz;
+                jy[6 + c] = -py * x[c] * iz;
+            }
+            jtj += jx * jx.transpose() + jy * jy.transpose();
+            jtr += jx * (px - y.x) + jy * (py - y.y);
+        }
+        let mut improved = false;
+        for _ in 0..10 {
+            let mut a = jtj;
+            for d in 0..9 {
+                a[(d, d)] += mu * (jtj[(d, d)] + 1e-12);
+            }
+            let Some(step) = a.cholesky().map(|c| c.solve(&(-jtr))) else {
+                mu *= 10.0;
+                continue;
+            };
+            let mut candidate = h + mat_of(&step);
+            candidate /= candidate.norm();
+            let c = cost(&candidate);
+            if c < current {
+                let gain = current - c;
+                h = candidate;
+                current = c;
+                mu = (mu * 0.3).max(1e-12);
+                improved = gain > 1e-15 * current.max(1e-300);
+                break;
+            }
+            mu *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    ni.t_inv * h * nd.t
+}
+
+/// DLT followed by refinement.
+pub fn estimate_homography(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
+    let g = homography_dlt(desired, initial)?;
+    finite_or(
+        refine_homography(&g, desired, initial, 30),
+        "the refined homography is not finite",
+    )
+}
+
+/// Normalized 8-point fundamental matrix with rank 2 enforced (x0ᵀ F x* = 0), ≥ 8 points.
+pub fn fundamental_8point(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
+    if desired.len() < 8 {
+        return Err(GeometryError::invalid(
+            "points",
+            "a non-coplanar target without an epipole needs at least 8 matched points (fundamental matrix)",
+        ));
+    }
+    let (nd, ni) = (
+        Normalization::of(desired.iter()),
+        Normalization::of(initial.iter()),
+    );
+    let mut ata = Mat9::zeros();
+    for (d, i) in desired.iter().zip(initial) {
+        let x = nd.apply(d);
+        let y = ni.apply(i);
+        add_row(
+            &mut ata,
+            &Vec9::from_column_slice(&[
+                y.x * x.x,
+                y.x * x.y,
+                y.x,
+                y.y * x.x,
+                y.y * x.y,
+                y.y,
+                x.x,
+                x.y,
+                1.0,
+            ]),
+        );
+    }
+    let (f, conditioning) = null_vector(&ata);
+    if conditioning < DEGENERATE {
+        return Err(GeometryError::degenerate(
+            "points",
+            "the points do not determine a fundamental matrix (they are nearly coplanar, or the camera \
+             only rotated): give `epipole`, or raise `coplanar_tolerance_px` to treat the target as planar",
+        ));
+    }
+    let svd = mat_of(&f).svd(true, true);
+    let (u, v_t) = match (svd.u, svd.v_t) {
+        (Some(u), Some(v)) => (u, v),
+        _ => {
+            return Err(GeometryError::degenerate(
+                "points",
+                "the SVD of the fundamental matrix failed",
+            ))
+        }
+    };
+    let mut s = svd.singular_values;
+    let min = s.imin();
+    s[min] = 0.0;
+    let rank2 = u * Mat3::from_diagonal(&s) * v_t;
+    let f = ni.t.transpose() * rank2 * nd.t;
+    if all_finite(&f) {
+        Ok(f / f.norm())
+    } else {
+        Err(GeometryError::degenerate(
+            "points",
+            "the fundamental matrix estimate is not finite",
+        ))
+    }
+}
+
+/// The epipole in the initial image: the left null vector of F (e0ᵀF = 0).
+pub fn epipole_of(f: &Mat3) -> Option<Vec3> {
+    let svd = f.svd(true, false);
+    let u = svd.u?;
+    let i = svd.singular_values.imin();
+    let e: Vec3 = u.column(i).into_owned();
+    Some(if e.z < 0.0 { -e } else { e })
+}
+
+/// The Sampson distance of a correspondence to F, in pixels.
+pub fn sampson_distance(f: &Mat3, desired: &Point, initial: &Point) -> f64 {
+    let x = Vec3::new(desired.x, desired.y, 1.0);
+    let y = Vec3::new(initial.x, initial.y, 1.0);
+    let fx = f * x;
+    let fty = f.transpose() * y;
+    let e = y.dot(&fx);
+    let d = fx.x * fx.x + fx.y * fx.y + fty.x * fty.x + fty.y * fty.y;
+    if d > 0.0 {
+        e.abs() / d.sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The homography of the plane through the three points `plane`, given the epipole e0
+/// in the initial image: G x*ᵢ ∝ x0ᵢ for the three points, and for every other point j
+/// x0ⱼ, G x*ⱼ and e0 are collinear, (x0ⱼ × e0)ᵀ G x*ⱼ = 0. Least squares, ≥ 5 points.
+pub fn plane_homography(
+    desired: &[Point],
+    initial: &[Point],
+    e0: &Vec3,
+    plane: [usize; 3],
+) -> Result<Mat3> {
+    if desired.len() < 5 {
+        return Err(GeometryError::invalid(
+            "points",
+            "a virtual plane through three points needs at least 5 matched points",
+        ));
+    }
+    let (nd, ni) = (
+        Normalization::of(desired.iter()),
+        Normalization::of(initial.iter()),
+    );
+    let e = ni.t * e0;
+    let e = e / e.norm();
+    let mut ata = Mat9::zeros();
+    for (j, (d, i)) in desired.iter().zip(initial).enumerate() {
+        let x = nd.apply(d);
+        let y = ni.apply(i);
+        if plane.contains(&j) {
+            // y × (G x) = 0: three rows, two independent.
+            let rows = [
+                [
+                    0.0,
+                    0.0,
+                    0.0,
+                    -y.z * x.x,
+                    -y.z * x.y,
+                    -y.z * x.z,
+                    y.y * x.x,
+                    y.y * x.y,
+                    y.y * x.z,
+                ],
+                [
+                    y.z * x.x,
+                    y.z * x.y,
+                    y.z * x.z,
+                    0.0,
+                    0.0,
+                    0.0,
+                    -y.x * x.x,
+                    -y.x * x.y,
+                    -y.x * x.z,
+                ],
+                [
+                    -y.y * x.x,
+                    -y.y * x.y,
+                    -y.y * x.z,
+                    y.x * x.x,
+                    y.x * x.y,
+                    y.x * x.z,
+                    0.0,
+                    0.0,
+                    0.0,
+                ],
+            ];
+            for r in rows {
+                add_row(&mut ata, &Vec9::from_column_slice(&r));
+            }
+        } else {
+            let c = y.cross(&e);
+            let n = c.norm();
+            if n == 0.0 {
+                continue;
+            }
+            let c = c / n;
+            let mut r = Vec9::zeros();
+            for a in 0..3 {
+                for b in 0..3 {
+                    r[3 * a + b] = c[a] * x[b];
+                }
+            }
+            add_row(&mut ata, &r);
+        }
+    }
+    let (h, conditioning) = null_vector(&ata);
+    if conditioning < DEGENERATE {
+        return Err(GeometryError::degenerate(
+            "plane_points",
+            "the three plane points and the epipole do not determine a plane homography \
+             (collinear plane points, or the epipole on their line)",
+        ));
+    }
+    finite_or(
+        ni.t_inv * mat_of(&h) * nd.t,
+        "the virtual-plane homography is not finite",
+    )
+}
+
+/// A small deterministic generator for sampling (SplitMix64).
+#[derive(Debug, Clone)]
+pub struct SampleRng(u64);
+
+impl SampleRng {
+    pub fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// `k` distinct indices below `n`.
+    pub fn sample(&mut self, n: usize, k: usize, out: &mut Vec<usize>) {
+        out.clear();
+        while out.len() < k {
+            let i = (self.next() % n as u64) as usize;
+            if !out.contains(&i) {
+                out.push(i);
+            }
+        }
+    }
+}
+
+/// Limits of the robust search.
+pub const RANSAC_MAX_ITERATIONS: usize = 2000;
+const RANSAC_CONFIDENCE: f64 = 0.999;
+
+/// MSAC: fit a model to random minimal samples, score Σ min(r², τ²), keep the best.
+/// Deterministic for a given input (fixed seed). Returns the inlier mask of the best
+/// model (r ≤ τ), or `None` when no sample gave a model.
+pub fn msac<M>(
+    n: usize,
+    sample_size: usize,
+    threshold: f64,
+    fit: impl Fn(&[usize]) -> Option<M>,
+    residual: impl Fn(&M, usize) -> f64,
+) -> Option<Vec<bool>> {
+    if n < sample_size {
+        return None;
+    }
+    let mut rng = SampleRng::new(0x5EED_5E70_0A7B_0001 ^ n as u64);
+    let t2 = threshold * threshold;
+    let mut best: Option<(f64, Vec<bool>)> = None;
+    let mut sample = Vec::with_capacity(sample_size);
+    let mut limit = RANSAC_MAX_ITERATIONS;
+    let mut i = 0;
+    while i < limit {
+        i += 1;
+        rng.sample(n, sample_size, &mut sample);
+        let Some(model) = fit(&sample) else { continue };
+        let mut score = 0.0;
+        let mut mask = vec![false; n];
+        for (j, m) in mask.iter_mut().enumerate() {
+            let r = residual(&model, j);
+            let r2 = if r.is_finite() { r * r } else { f64::INFINITY };
+            *m = r2 <= t2;
+            score += r2.min(t2);
+        }
+        if best.as_ref().is_none_or(|(s, _)| score < *s) {
+            let inliers = mask.iter().filter(|m| **m).count() as f64 / n as f64;
+            let p_good = inliers.powi(sample_size as i32);
+            if p_good >= 1.0 {
+                limit = i;
+            } else if p_good > 0.0 {
+                let needed = ((1.0 - RANSAC_CONFIDENCE).ln() / (1.0 - p_good).ln()).ceil();
+                if needed.is_finite() {
+                    limit = limit.min((needed as usize).max(i));
+                }
+            }
+            best = Some((score, mask));
+        }
+    }
+    best.map(|(_, m)| m)
+}

@@ -1,1 +1,546 @@
-//! (in progress)
+//! Feature trajectories in the image (Section 6 of the paper, MATH.md "Features"):
+//!
+//! hᵢ(t) = G(t) x*ᵢ + βᵢ e(t),  e(t) = (1 − q) e0,  sᵢ*(t) = (hᵢ₁/hᵢ₃, hᵢ₂/hᵢ₃)  (eqs. (24)–(27))
+//!
+//! with G0, the plane and e0 taken from the request or estimated from matched points,
+//! and βᵢ by least squares over all components of (G(0)x*ᵢ + βᵢe0) × x0ᵢ = 0 (MATH.md
+//! item 5, in place of eq. (26)).
+
+use super::collineation::{
+    CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
+};
+use super::error::{GeometryError, Result};
+use super::estimation::{
+    self, dehomogenize, estimate_homography, fundamental_8point, plane_homography,
+    sampson_distance, transfer_error, Point,
+};
+use super::{timing_q, timing_q_dot, Mat3, Motion, Times, Vec3};
+
+/// Default pixel tolerance under which a homography "fits every point" (coplanar target).
+pub const DEFAULT_COPLANAR_TOLERANCE_PX: f64 = 1.0;
+
+/// Where a quantity came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    Given,
+    Estimated,
+    Decomposition,
+}
+
+impl Source {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Given => "given",
+            Self::Estimated => "estimated",
+            Self::Decomposition => "decomposition",
+        }
+    }
+}
+
+/// The reference plane Π.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Plane {
+    /// G0 was given: its plane.
+    Given,
+    /// One homography fits every (inlier) point.
+    Coplanar,
+    /// A virtual plane through three of the points.
+    Virtual([usize; 3]),
+}
+
+impl Plane {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Given => "given",
+            Self::Coplanar => "coplanar",
+            Self::Virtual(_) => "virtual",
+        }
+    }
+}
+
+/// What the pipeline needs besides the points.
+#[derive(Debug, Clone)]
+pub struct FeatureInput<'a> {
+    /// x0ᵢ, initial image.
+    pub initial: &'a [Point],
+    /// x*ᵢ, desired image.
+    pub desired: &'a [Point],
+    pub g0: Option<Mat3>,
+    pub epipole: Option<Vec3>,
+    pub k: Option<&'a Intrinsics>,
+    pub motion: MotionRequest,
+    pub normal_hint: Option<Vec3>,
+    pub tolerance: f64,
+    pub plane_points: Option<[usize; 3]>,
+    /// Inlier threshold in pixels for robust estimation.
+    pub robust_threshold_px: Option<f64>,
+    pub coplanar_tolerance_px: f64,
+}
+
+/// The planned features, ready to be sampled.
+#[derive(Debug, Clone)]
+pub struct FeaturePlan {
+    pub path: CollineationPath,
+    pub g0_source: Source,
+    pub plane: Plane,
+    /// e0 as used by the trajectories (any scale; βᵢ carries the rest), none for rotation.
+    pub epipole: Option<Vec3>,
+    pub epipole_source: Option<Source>,
+    pub beta: Vec<f64>,
+    pub residual_px: Vec<f64>,
+    pub inliers: Vec<bool>,
+    desired_h: Vec<Vec3>,
+}
+
+/// Whether the points stay in the image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Visibility {
+    pub inside: bool,
+    pub min_margin_px: f64,
+    /// (point, first sample time at which it is outside).
+    pub exits: Vec<(usize, f64)>,
+}
+
+/// The sampled trajectories: `points` and `velocities` are row-major, sample by sample.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectories {
+    pub times: Vec<f64>,
+    pub point_count: usize,
+    pub points: Vec<[f64; 2]>,
+    pub velocities: Vec<[f64; 2]>,
+    pub visibility: Option<Visibility>,
+}
+
+impl Trajectories {
+    /// The points of sample `k`.
+    pub fn sample_points(&self, k: usize) -> &[[f64; 2]] {
+        &self.points[k * self.point_count..(k + 1) * self.point_count]
+    }
+
+    pub fn sample_velocities(&self, k: usize) -> &[[f64; 2]] {
+        &self.velocities[k * self.point_count..(k + 1) * self.point_count]
+    }
+}
+
+fn check_points(initial: &[Point], desired: &[Point]) -> Result<()> {
+    if initial.len() != desired.len() {
+        return Err(GeometryError::invalid(
+            "points",
+            "every point needs an initial and a desired position",
+        ));
+    }
+    if initial.len() < 4 {
+        return Err(GeometryError::invalid(
+            "points",
+            format!(
+                "at least 4 matched points are needed, got {}",
+                initial.len()
+            ),
+        ));
+    }
+    for (i, (a, b)) in initial.iter().zip(desired).enumerate() {
+        if !(a.x.is_finite() && a.y.is_finite() && b.x.is_finite() && b.y.is_finite()) {
+            return Err(GeometryError::invalid(
+                format!("points[{i}]"),
+                "coordinates must be finite numbers",
+            ));
+        }
+    }
+    let mut order: Vec<usize> = (0..desired.len()).collect();
+    for (set, name) in [(desired, "desired"), (initial, "initial")] {
+        order.sort_by(|&a, &b| {
+            set[a]
+                .x
+                .total_cmp(&set[b].x)
+                .then(set[a].y.total_cmp(&set[b].y))
+        });
+        for w in order.windows(2) {
+            if (set[w[0]] - set[w[1]]).norm() <= 1e-9 * (1.0 + set[w[0]].norm()) {
+                let (a, b) = (w[0].min(w[1]), w[0].max(w[1]));
+                return Err(GeometryError::degenerate(
+                    "points",
+                    format!("points[{a}] and points[{b}] have the same {name} position: remove the duplicate"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Indices of the three points spanning the largest triangle (exact up to 64 points,
+/// by coordinate ascent beyond).
+pub fn largest_triangle(points: &[Point], candidates: &[usize]) -> Option<[usize; 3]> {
+    let area = |a: usize, b: usize, c: usize| {
+        let (u, v) = (points[b] - points[a], points[c] - points[a]);
+        (u.x * v.y - u.y * v.x).abs()
+    };
+    let n = candidates.len();
+    if n < 3 {
+        return None;
+    }
+    let mut best = (0.0, [candidates[0], candidates[1], candidates[2]]);
+    if n <= 64 {
+        for i in 0..n {
+            for j in i + 1..n {
+                for k in j + 1..n {
+                    let a = area(candidates[i], candidates[j], candidates[k]);
+                    if a > best.0 {
+                        best = (a, [candidates[i], candidates[j], candidates[k]]);
+                    }
+                }
+            }
+        }
+    } else {
+        let c = candidates
+            .iter()
+            .fold(Point::zeros(), |s, &i| s + points[i])
+            / n as f64;
+        let far = |from: Point, skip: &[usize]| {
+            candidates
+                .iter()
+                .copied()
+                .filter(|i| !skip.contains(i))
+                .max_by(|&a, &b| {
+                    (points[a] - from)
+                        .norm()
+                        .total_cmp(&(points[b] - from).norm())
+                })
+        };
+        let a = far(c, &[])?;
+        let b = far(points[a], &[a])?;
+        let mut tri = [
+            a,
+            b,
+            candidates.iter().copied().find(|&i| i != a && i != b)?,
+        ];
+        for _ in 0..4 {
+            for slot in 0..3 {
+                let (p, q) = (tri[(slot + 1) % 3], tri[(slot + 2) % 3]);
+                if let Some(&best_i) = candidates
+                    .iter()
+                    .filter(|&&i| i != p && i != q)
+                    .max_by(|&&x, &&y| area(p, q, x).total_cmp(&area(p, q, y)))
+                {
+                    tri[slot] = best_i;
+                }
+            }
+        }
+        best = (area(tri[0], tri[1], tri[2]), tri);
+    }
+    (best.0 > 0.0).then_some(best.1)
+}
+
+fn subset(points: &[Point], mask: &[bool]) -> (Vec<Point>, Vec<usize>) {
+    let idx: Vec<usize> = (0..points.len()).filter(|&i| mask[i]).collect();
+    (idx.iter().map(|&i| points[i]).collect(), idx)
+}
+
+/// Robust inlier mask: MSAC on the homography; when it explains fewer than half of the
+/// points and there are ≥ 8, MSAC on the fundamental matrix (Sampson distance).
+fn robust_inliers(desired: &[Point], initial: &[Point], threshold: f64) -> Result<Vec<bool>> {
+    let n = desired.len();
+    let fit_h = |s: &[usize]| {
+        let d: Vec<Point> = s.iter().map(|&i| desired[i]).collect();
+        let p: Vec<Point> = s.iter().map(|&i| initial[i]).collect();
+        estimation::homography_dlt(&d, &p).ok()
+    };
+    let h_mask = estimation::msac(n, 4, threshold, fit_h, |g, j| {
+        transfer_error(g, &desired[j], &initial[j])
+    })
+    .ok_or_else(|| GeometryError::degenerate("points", "robust estimation found no homography"))?;
+    let h_count = h_mask.iter().filter(|m| **m).count();
+    if h_count * 2 >= n || n < 8 {
+        return Ok(h_mask);
+    }
+    let fit_f = |s: &[usize]| {
+        let d: Vec<Point> = s.iter().map(|&i| desired[i]).collect();
+        let p: Vec<Point> = s.iter().map(|&i| initial[i]).collect();
+        fundamental_8point(&d, &p).ok()
+    };
+    let f_mask = estimation::msac(n, 8, threshold, fit_f, |f, j| {
+        sampson_distance(f, &desired[j], &initial[j])
+    });
+    Ok(f_mask
+        .filter(|m| m.iter().filter(|x| **x).count() > h_count)
+        .unwrap_or(h_mask))
+}
+
+/// Plan the features: estimate what is missing, plan the collineation path, fit βᵢ.
+pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
+    let (initial, desired) = (input.initial, input.desired);
+    check_points(initial, desired)?;
+    let n = initial.len();
+    if !(input.coplanar_tolerance_px.is_finite() && input.coplanar_tolerance_px > 0.0) {
+        return Err(GeometryError::invalid(
+            "coplanar_tolerance_px",
+            "must be a number > 0",
+        ));
+    }
+    if let Some(p) = input.plane_points {
+        if let Some(&bad) = p.iter().find(|&&i| i >= n) {
+            return Err(GeometryError::invalid(
+                "plane_points",
+                format!("index {bad} is out of range (there are {n} points)"),
+            ));
+        }
+        if p[0] == p[1] || p[1] == p[2] || p[0] == p[2] {
+            return Err(GeometryError::invalid(
+                "plane_points",
+                "the three indices must be distinct",
+            ));
+        }
+    }
+    if let Some(e) = input.epipole {
+        if !e.iter().all(|v| v.is_finite()) || e.norm() == 0.0 {
+            return Err(GeometryError::invalid(
+                "epipole",
+                "must be a finite, non-zero homogeneous point",
+            ));
+        }
+    }
+    let inliers = match input.robust_threshold_px {
+        Some(t) if t.is_finite() && t > 0.0 => robust_inliers(desired, initial, t)?,
+        Some(_) => {
+            return Err(GeometryError::invalid(
+                "robust.threshold_px",
+                "must be a number > 0",
+            ))
+        }
+        None => vec![true; n],
+    };
+    let (d_in, idx_in) = subset(desired, &inliers);
+    let (i_in, _) = subset(initial, &inliers);
+    if d_in.len() < 4 {
+        return Err(GeometryError::degenerate(
+            "points",
+            format!("only {} inliers: at least 4 are needed", d_in.len()),
+        ));
+    }
+    let tol_px = input.coplanar_tolerance_px;
+    let fits_all = |g: &Mat3| {
+        d_in.iter()
+            .zip(&i_in)
+            .all(|(d, i)| transfer_error(g, d, i) <= tol_px)
+    };
+
+    // G0 and the plane.
+    let mut data_epipole: Option<(Vec3, Source)> = input.epipole.map(|e| (e, Source::Given));
+    let estimate_epipole = |d: &[Point], i: &[Point]| -> Result<Vec3> {
+        let f = fundamental_8point(d, i)?;
+        estimation::epipole_of(&f)
+            .ok_or_else(|| GeometryError::degenerate("points", "no epipole from F"))
+    };
+    let (g0, g0_source, plane) = match input.g0 {
+        Some(g) => {
+            if !fits_all(&g) && data_epipole.is_none() && d_in.len() >= 8 {
+                data_epipole = Some((estimate_epipole(&d_in, &i_in)?, Source::Estimated));
+            }
+            (g, Source::Given, Plane::Given)
+        }
+        None => {
+            let h = estimate_homography(&d_in, &i_in)?;
+            if fits_all(&h) && input.plane_points.is_none() {
+                (h, Source::Estimated, Plane::Coplanar)
+            } else {
+                let e0 = match data_epipole {
+                    Some((e, _)) => e,
+                    None => {
+                        let e = estimate_epipole(&d_in, &i_in)?;
+                        data_epipole = Some((e, Source::Estimated));
+                        e
+                    }
+                };
+                let three = match input.plane_points {
+                    Some(p) => p,
+                    None => largest_triangle(desired, &idx_in).ok_or_else(|| {
+                        GeometryError::degenerate(
+                            "points",
+                            "all points are collinear in the desired image",
+                        )
+                    })?,
+                };
+                let mut local = [0usize; 3];
+                for (slot, &i) in local.iter_mut().zip(&three) {
+                    *slot = idx_in.iter().position(|&j| j == i).ok_or_else(|| {
+                        GeometryError::invalid(
+                            "plane_points",
+                            format!("points[{i}] is an outlier and cannot define the plane"),
+                        )
+                    })?;
+                }
+                let g = plane_homography(&d_in, &i_in, &e0, local)?;
+                (g, Source::Estimated, Plane::Virtual(three))
+            }
+        }
+    };
+    let g0 = InitialCollineation::new(g0)?;
+
+    // The collineation path. Points on Π carry the visibility test of the decomposition.
+    let on_plane: Vec<Vec3> = match plane {
+        Plane::Virtual(p) => p
+            .iter()
+            .map(|&i| Vec3::new(desired[i].x, desired[i].y, 1.0))
+            .collect(),
+        _ => d_in.iter().map(|p| Vec3::new(p.x, p.y, 1.0)).collect(),
+    };
+    let hints = SelectionHints {
+        normal: input.normal_hint,
+        epipole: data_epipole.map(|(e, _)| e),
+        desired_points: &on_plane,
+    };
+    let path = CollineationPath::plan(&g0, input.motion, input.k, &hints, input.tolerance)?;
+
+    // The epipole the trajectories use.
+    let (epipole, epipole_source) =
+        if path.motion() == Motion::Rotation || path.motion() == Motion::None {
+            (None, None)
+        } else if let Some((e, s)) = data_epipole {
+            (Some(e), Some(s))
+        } else {
+            (
+                path.epipole(),
+                path.epipole().map(|_| Source::Decomposition),
+            )
+        };
+    let path = path.with_epipole(epipole);
+
+    // βᵢ and the residual at t = 0.
+    let g_init = *path.initial();
+    let desired_h: Vec<Vec3> = desired.iter().map(|p| Vec3::new(p.x, p.y, 1.0)).collect();
+    let coplanar = matches!(plane, Plane::Coplanar);
+    let mut beta = Vec::with_capacity(n);
+    let mut residual_px = Vec::with_capacity(n);
+    for (x_star, x0) in desired_h.iter().zip(initial) {
+        let x0h = Vec3::new(x0.x, x0.y, 1.0);
+        let gx = g_init * x_star;
+        let b = match epipole {
+            Some(e) if !coplanar => {
+                let c = e.cross(&x0h);
+                let a = gx.cross(&x0h);
+                let cc = c.norm_squared();
+                if cc > 0.0 {
+                    -a.dot(&c) / cc
+                } else {
+                    0.0
+                }
+            }
+            _ => 0.0,
+        };
+        let h = gx + epipole.map_or(Vec3::zeros(), |e| e * b);
+        let r = dehomogenize(&h).map_or(f64::INFINITY, |p| (p - x0).norm());
+        if !r.is_finite() {
+            return Err(GeometryError::degenerate(
+                "points",
+                "a point maps to infinity at t = 0: G0 does not fit the points",
+            ));
+        }
+        beta.push(b);
+        residual_px.push(r);
+    }
+    Ok(FeaturePlan {
+        path,
+        g0_source,
+        plane,
+        epipole,
+        epipole_source,
+        beta,
+        residual_px,
+        inliers,
+        desired_h,
+    })
+}
+
+impl FeaturePlan {
+    /// Sample sᵢ*(t) and dsᵢ*/dt (per unit t, or per second when `duration_s` is given),
+    /// with visibility when an image size is given.
+    pub fn trajectories(
+        &self,
+        times: &Times,
+        duration_s: Option<f64>,
+        image_size: Option<[f64; 2]>,
+    ) -> Result<Trajectories> {
+        let n = self.desired_h.len();
+        let per = duration_s.map_or(1.0, |d| 1.0 / d);
+        let mut points = Vec::with_capacity(times.len() * n);
+        let mut velocities = Vec::with_capacity(times.len() * n);
+        let e0 = self.epipole.unwrap_or_else(Vec3::zeros);
+        let mut margin = f64::INFINITY;
+        let mut exits: Vec<Option<f64>> = vec![None; if image_size.is_some() { n } else { 0 }];
+        for &t in times.as_slice() {
+            let s = self.path.sample(t);
+            let (q, q_dot) = (timing_q(t), timing_q_dot(t));
+            let e = e0 * (1.0 - q);
+            let e_dot = e0 * (-q_dot);
+            for (i, x) in self.desired_h.iter().enumerate() {
+                let h = s.g * x + e * self.beta[i];
+                let hd = s.g_dot * x + e_dot * self.beta[i];
+                if h.z.abs() <= 1e-12 * h.norm() || !h.z.is_finite() {
+                    return Err(GeometryError::degenerate(
+                        "points",
+                        format!("points[{i}] reaches the camera's focal plane at t = {t}: no image position exists there"),
+                    ));
+                }
+                let iz = 1.0 / h.z;
+                let (x_t, y_t) = (h.x * iz, h.y * iz);
+                let vx = (hd.x * h.z - h.x * hd.z) * iz * iz * per;
+                let vy = (hd.y * h.z - h.y * hd.z) * iz * iz * per;
+                if !(x_t.is_finite() && y_t.is_finite() && vx.is_finite() && vy.is_finite()) {
+                    return Err(GeometryError::degenerate(
+                        "points",
+                        format!("points[{i}] has no finite image position at t = {t}"),
+                    ));
+                }
+                if let Some([w, hgt]) = image_size {
+                    let m = x_t.min(w - x_t).min(y_t).min(hgt - y_t);
+                    margin = margin.min(m);
+                    if m < 0.0 && exits[i].is_none() {
+                        exits[i] = Some(t);
+                    }
+                }
+                points.push([x_t, y_t]);
+                velocities.push([vx, vy]);
+            }
+        }
+        let visibility = image_size.map(|_| {
+            let exits: Vec<(usize, f64)> = exits
+                .iter()
+                .enumerate()
+                .filter_map(|(i, e)| e.map(|t| (i, t)))
+                .collect();
+            Visibility {
+                inside: exits.is_empty(),
+                min_margin_px: margin,
+                exits,
+            }
+        });
+        Ok(Trajectories {
+            times: times.as_slice().to_vec(),
+            point_count: n,
+            points,
+            velocities,
+            visibility,
+        })
+    }
+}
+
+/// Validate an image size.
+pub fn check_image_size(size: [f64; 2]) -> Result<[f64; 2]> {
+    if size.iter().all(|v| v.is_finite() && *v > 0.0) {
+        Ok(size)
+    } else {
+        Err(GeometryError::invalid(
+            "image_size",
+            "width and height must be numbers > 0",
+        ))
+    }
+}
+
+/// Validate a duration.
+pub fn check_duration(d: Option<f64>) -> Result<Option<f64>> {
+    match d {
+        Some(v) if !(v.is_finite() && v > 0.0) => {
+            Err(GeometryError::invalid("duration_s", "must be a number > 0"))
+        }
+        other => Ok(other),
+    }
+}

@@ -1,1 +1,315 @@
-//! (in progress)
+//! How the plan depends on the calibration K̂ (MATH.md item 6). Proposition 3 claims the
+//! general path does not depend on K̂; that holds only under eqs. (3)–(5), which no
+//! decomposition returns. This module measures instead of assuming: it plans with K̂
+//! and with each reference calibration and compares the normalized G(t) and the image
+//! trajectories of probe points.
+
+use super::collineation::{
+    CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
+};
+use super::error::{GeometryError, Result};
+use super::estimation::Point;
+use super::features::{self, FeatureInput, FeaturePlan};
+use super::{relative_distance, Mat3, Motion, Times, Vec3};
+
+/// What is compared.
+#[derive(Debug, Clone)]
+pub enum Probe<'a> {
+    /// A collineation: trajectories of a 5 × 5 grid over [0, 2u0] × [0, 2v0] as points of Π.
+    Collineation(Mat3),
+    /// Matched points: their own planned trajectories.
+    Points(FeatureInput<'a>),
+}
+
+/// One reference calibration and what it changed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Case {
+    pub k: Mat3,
+    pub max_deviation_px: f64,
+    pub max_deviation_g: f64,
+    /// Sample time of the largest pixel deviation.
+    pub at_t: f64,
+    /// Why planning with this calibration failed, if it did.
+    pub error: Option<String>,
+}
+
+/// One verified assumption.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Check {
+    pub name: &'static str,
+    pub ok: bool,
+    pub detail: String,
+}
+
+/// The whole measurement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Report {
+    pub motion: Motion,
+    pub invariant: bool,
+    pub max_deviation_px: f64,
+    pub max_deviation_g: f64,
+    /// `points` or `grid`.
+    pub probe: &'static str,
+    pub cases: Vec<Case>,
+    pub checks: Vec<Check>,
+}
+
+/// The default references: K̂ with fx, fy scaled by 0.9 and by 1.1, and the principal
+/// point moved by +5 % and −5 % of (2u0, 2v0).
+pub fn default_references(k_hat: &Intrinsics) -> Result<Vec<Intrinsics>> {
+    let (u0, v0) = k_hat.principal_point();
+    Ok(vec![
+        k_hat.perturbed(0.9, 0.9, 0.0, 0.0)?,
+        k_hat.perturbed(1.1, 1.1, 0.0, 0.0)?,
+        k_hat.perturbed(1.0, 1.0, 0.1 * u0, 0.1 * v0)?,
+        k_hat.perturbed(1.0, 1.0, -0.1 * u0, -0.1 * v0)?,
+    ])
+}
+
+/// A planned result reduced to what is compared.
+struct Planned {
+    motion: Motion,
+    samples: Vec<Mat3>,
+    /// Per sample, per point.
+    points: Vec<[f64; 2]>,
+    rotation_part: Mat3,
+    fit_residual: f64,
+    candidates: usize,
+    front: Option<bool>,
+    warnings: Vec<String>,
+}
+
+fn grid(k: &Intrinsics) -> Vec<Vec3> {
+    let (u0, v0) = k.principal_point();
+    let mut out = Vec::with_capacity(25);
+    for j in 0..5 {
+        for i in 0..5 {
+            out.push(Vec3::new(
+                2.0 * u0 * i as f64 / 4.0,
+                2.0 * v0 * j as f64 / 4.0,
+                1.0,
+            ));
+        }
+    }
+    out
+}
+
+fn plan_with(
+    probe: &Probe<'_>,
+    k: &Intrinsics,
+    motion: MotionRequest,
+    tol: f64,
+    times: &Times,
+    grid_points: &[Vec3],
+) -> Result<Planned> {
+    match probe {
+        Probe::Collineation(g0) => {
+            let g = InitialCollineation::new(*g0)?;
+            let hints = SelectionHints {
+                desired_points: grid_points,
+                ..Default::default()
+            };
+            let path = CollineationPath::plan(&g, motion, Some(k), &hints, tol)?;
+            let mut samples = Vec::with_capacity(times.len());
+            let mut points = Vec::with_capacity(times.len() * grid_points.len());
+            for &t in times.as_slice() {
+                let s = path.sample(t);
+                samples.push(s.g);
+                for x in grid_points {
+                    let h = s.g * x;
+                    points.push([h.x / h.z, h.y / h.z]);
+                }
+            }
+            let front = path.decomposition().map(|d| {
+                let n = d.chosen().normal;
+                grid_points.iter().all(|x| n.dot(&(k.inverse() * x)) > 0.0)
+            });
+            Ok(Planned {
+                motion: path.motion(),
+                samples,
+                points,
+                rotation_part: path.rotation_part(),
+                fit_residual: path.fit_residual(),
+                candidates: path.decomposition().map_or(1, |d| d.candidates.len()),
+                front,
+                warnings: path.warnings().to_vec(),
+            })
+        }
+        Probe::Points(input) => {
+            let mut input = input.clone();
+            input.k = Some(k);
+            input.motion = motion;
+            input.tolerance = tol;
+            let plan: FeaturePlan = features::plan(&input)?;
+            let tr = plan.trajectories(times, None, None)?;
+            let samples = times
+                .as_slice()
+                .iter()
+                .map(|&t| plan.path.sample(t).g)
+                .collect();
+            let front = plan.path.decomposition().map(|d| {
+                let n = d.chosen().normal;
+                input
+                    .desired
+                    .iter()
+                    .all(|p: &Point| n.dot(&(k.inverse() * Vec3::new(p.x, p.y, 1.0))) > 0.0)
+            });
+            Ok(Planned {
+                motion: plan.path.motion(),
+                samples,
+                points: tr.points,
+                rotation_part: plan.path.rotation_part(),
+                fit_residual: plan.path.fit_residual(),
+                candidates: plan.path.decomposition().map_or(1, |d| d.candidates.len()),
+                front,
+                warnings: plan.path.warnings().to_vec(),
+            })
+        }
+    }
+}
+
+/// Plan with `k_hat` and with every reference; compare.
+pub fn validate(
+    probe: &Probe<'_>,
+    k_hat: &Intrinsics,
+    references: &[Intrinsics],
+    motion: MotionRequest,
+    tolerance: f64,
+    times: &Times,
+    tolerance_px: f64,
+) -> Result<Report> {
+    if !(tolerance_px.is_finite() && tolerance_px >= 0.0) {
+        return Err(GeometryError::invalid(
+            "tolerance_px",
+            "must be a number ≥ 0",
+        ));
+    }
+    if references.is_empty() {
+        return Err(GeometryError::invalid(
+            "references",
+            "give at least one reference calibration, or omit the field",
+        ));
+    }
+    let grid_points = match probe {
+        Probe::Collineation(_) => grid(k_hat),
+        Probe::Points(_) => Vec::new(),
+    };
+    let base = plan_with(probe, k_hat, motion, tolerance, times, &grid_points)?;
+    let per_sample = base.points.len() / times.len().max(1);
+    let mut cases = Vec::with_capacity(references.len());
+    let mut rotation_part_change: f64 = 0.0;
+    let mut failures = 0;
+    for r in references {
+        match plan_with(probe, r, motion, tolerance, times, &grid_points) {
+            Ok(p) => {
+                let max_g = base
+                    .samples
+                    .iter()
+                    .zip(&p.samples)
+                    .map(|(a, b)| relative_distance(b, a))
+                    .fold(0.0, f64::max);
+                let (mut max_px, mut at_t) = (0.0, 0.0);
+                for (k, &t) in times.as_slice().iter().enumerate() {
+                    for i in 0..per_sample {
+                        let (a, b) = (
+                            base.points[k * per_sample + i],
+                            p.points[k * per_sample + i],
+                        );
+                        let d = (a[0] - b[0]).hypot(a[1] - b[1]);
+                        if d > max_px {
+                            max_px = d;
+                            at_t = t;
+                        }
+                    }
+                }
+                rotation_part_change = rotation_part_change
+                    .max(relative_distance(&p.rotation_part, &base.rotation_part));
+                cases.push(Case {
+                    k: *r.matrix(),
+                    max_deviation_px: max_px,
+                    max_deviation_g: max_g,
+                    at_t,
+                    error: None,
+                });
+            }
+            Err(e) => {
+                failures += 1;
+                cases.push(Case {
+                    k: *r.matrix(),
+                    max_deviation_px: 0.0,
+                    max_deviation_g: 0.0,
+                    at_t: 0.0,
+                    error: Some(e.to_string()),
+                });
+            }
+        }
+    }
+    let max_deviation_px = cases.iter().map(|c| c.max_deviation_px).fold(0.0, f64::max);
+    let max_deviation_g = cases.iter().map(|c| c.max_deviation_g).fold(0.0, f64::max);
+    let mut checks = vec![
+        Check {
+            name: "g0_finite_and_invertible",
+            ok: true,
+            detail: "G0 is finite and well conditioned".into(),
+        },
+        Check {
+            name: "motion_class_consistent_with_g0",
+            ok: base.fit_residual <= tolerance.max(1e-9),
+            detail: format!(
+                "resolved as {}; G0 departs from that class by {:.3e} (relative)",
+                base.motion.as_str(),
+                base.fit_residual
+            ),
+        },
+        Check {
+            name: "references_planned",
+            ok: failures == 0,
+            detail: format!(
+                "{} of {} reference calibrations gave a plan",
+                references.len() - failures,
+                references.len()
+            ),
+        },
+        Check {
+            name: "rotation_part_independent_of_k",
+            ok: rotation_part_change <= 1e-9,
+            detail: format!(
+                "K R0 K⁻¹ moved by {rotation_part_change:.3e} (relative) across the references; \
+                 Proposition 3's assumptions (3)–(5) would make it 0"
+            ),
+        },
+    ];
+    if base.motion == Motion::General {
+        checks.push(Check {
+            name: "decomposition_valid",
+            ok: base.candidates >= 1,
+            detail: format!("{} physically valid candidate(s) with K̂", base.candidates),
+        });
+        checks.push(Check {
+            name: "points_in_front_of_camera",
+            ok: base.front.unwrap_or(true),
+            detail: "n*ᵀ K̂⁻¹ x*ᵢ > 0 for every probe point".into(),
+        });
+    }
+    checks.push(Check {
+        name: "single_geodesic",
+        ok: base.warnings.iter().all(|w| !w.contains("geodesic")),
+        detail: if base.warnings.is_empty() {
+            "no warnings".into()
+        } else {
+            base.warnings.join("; ")
+        },
+    });
+    Ok(Report {
+        motion: base.motion,
+        invariant: failures == 0 && max_deviation_px <= tolerance_px,
+        max_deviation_px,
+        max_deviation_g,
+        probe: match probe {
+            Probe::Collineation(_) => "grid",
+            Probe::Points(_) => "points",
+        },
+        cases,
+        checks,
+    })
+}

@@ -136,6 +136,43 @@ impl Scene {
         }
     }
 
+    /// A random scene of the class whose target (the plane around the desired image's
+    /// centre) is in front of every camera of the path and inside the initial image.
+    pub fn visible(rng: &mut Rng, class: Class) -> Self {
+        loop {
+            let mut s = Self::random(rng, class);
+            if class != Class::Translation {
+                s.r0 = s.r0.normalize() * rng.range(0.05, 1.0);
+            }
+            let k_inv = s.k_inv();
+            let ok = [
+                (0.25, 0.25),
+                (0.75, 0.25),
+                (0.5, 0.5),
+                (0.25, 0.75),
+                (0.75, 0.75),
+            ]
+            .iter()
+            .all(|&(u, v)| {
+                let ray = k_inv * V3::new(u * s.width, v * s.height, 1.0);
+                let x = ray * (s.distance / s.normal.dot(&ray));
+                let front = (0..=20).all(|i| {
+                    let t = i as f64 / 20.0;
+                    (s.rotation_at(t) * x + s.translation_at(t)).z > 0.1 * s.distance
+                });
+                let [px, py] = s.project(&x, 0.0);
+                front
+                    && px > -0.5 * s.width
+                    && px < 1.5 * s.width
+                    && py > -0.5 * s.height
+                    && py < 1.5 * s.height
+            });
+            if ok {
+                return s;
+            }
+        }
+    }
+
     pub fn k_inv(&self) -> M3 {
         self.k.try_inverse().expect("K is invertible")
     }
@@ -172,7 +209,13 @@ impl Scene {
     pub fn points(&self, rng: &mut Rng, on_plane: usize, off_plane: usize) -> Vec<V3> {
         let mut out = Vec::with_capacity(on_plane + off_plane);
         let k_inv = self.k_inv();
+        let mut attempts = 0;
         while out.len() < on_plane + off_plane {
+            attempts += 1;
+            assert!(
+                attempts < 100_000,
+                "no visible points in this scene: use Scene::visible"
+            );
             let px = V3::new(
                 rng.range(0.1, 0.9) * self.width,
                 rng.range(0.1, 0.9) * self.height,
@@ -246,4 +289,31 @@ where
 /// Relative Frobenius distance.
 pub fn rel(a: &M3, b: &M3) -> f64 {
     (a - b).norm() / b.norm()
+}
+
+/// A matched-point view of a scene: x0ᵢ (initial image) and x*ᵢ (desired image).
+pub fn matches(
+    scene: &Scene,
+    points: &[V3],
+) -> (Vec<nalgebra::Vector2<f64>>, Vec<nalgebra::Vector2<f64>>) {
+    let initial = points
+        .iter()
+        .map(|x| scene.project(x, 0.0).into())
+        .collect();
+    let desired = points
+        .iter()
+        .map(|x| scene.project(x, 1.0).into())
+        .collect();
+    (initial, desired)
+}
+
+/// Unit normal and distance of the plane through three points of F*.
+pub fn plane_through(a: &V3, b: &V3, c: &V3) -> (V3, f64) {
+    let mut n = (b - a).cross(&(c - a)).normalize();
+    let mut d = n.dot(a);
+    if d < 0.0 {
+        n = -n;
+        d = -d;
+    }
+    (n, d)
 }

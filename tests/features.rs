@@ -1,0 +1,346 @@
+//! Issue 3: feature trajectories against projected ground truth.
+
+mod support;
+
+use nalgebra::Vector2;
+use servopath::geometry::features::{
+    self, FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX,
+};
+use servopath::geometry::{Intrinsics, Motion, MotionRequest, Times};
+use support::scene::{matches, plane_through, Class, Rng, Scene, V3};
+
+const SCENES: usize = 30;
+
+fn input<'a>(
+    initial: &'a [Vector2<f64>],
+    desired: &'a [Vector2<f64>],
+    k: Option<&'a Intrinsics>,
+) -> FeatureInput<'a> {
+    FeatureInput {
+        initial,
+        desired,
+        g0: None,
+        epipole: None,
+        k,
+        motion: MotionRequest::Auto,
+        normal_hint: None,
+        tolerance: 1e-6,
+        plane_points: None,
+        robust_threshold_px: None,
+        coplanar_tolerance_px: DEFAULT_COPLANAR_TOLERANCE_PX,
+    }
+}
+
+/// s*(t) within `px` of the projected truth at 11 samples, velocities within 1e-4 relative.
+fn check_against_truth(
+    scene: &Scene,
+    xs: &[V3],
+    plan: &features::FeaturePlan,
+    only: Option<&[bool]>,
+    px: f64,
+) -> f64 {
+    let times = Times::evenly(11).unwrap();
+    let tr = plan.trajectories(&times, None, None).unwrap();
+    let mut worst: f64 = 0.0;
+    for (k, &t) in times.as_slice().iter().enumerate() {
+        for (i, x) in xs.iter().enumerate() {
+            if only.is_some_and(|m| !m[i]) {
+                continue;
+            }
+            let truth = scene.project(x, t);
+            let got = tr.sample_points(k)[i];
+            let e = ((got[0] - truth[0]).powi(2) + (got[1] - truth[1]).powi(2)).sqrt();
+            worst = worst.max(e);
+            assert!(e < px, "point {i} at t = {t}: {e:e} px");
+            let rate = scene.project_rate(x, t);
+            let v = tr.sample_velocities(k)[i];
+            let dv = ((v[0] - rate[0]).powi(2) + (v[1] - rate[1]).powi(2)).sqrt();
+            let size = (rate[0].hypot(rate[1])).max(1.0);
+            assert!(dv / size < 1e-4, "velocity of point {i} at t = {t}: {dv:e}");
+        }
+    }
+    worst
+}
+
+fn check_beta(scene: &Scene, xs: &[V3], plan: &features::FeaturePlan, plane: (V3, f64)) {
+    let (n, d) = plane;
+    let e_phys = scene.k * scene.b0 / d;
+    for (i, x) in xs.iter().enumerate() {
+        let physical = e_phys * ((d - n.dot(x)) / x.z);
+        let got = plan.epipole.unwrap_or_else(V3::zeros) * plan.beta[i];
+        assert!(
+            (got - physical).norm() < 1e-6 * e_phys.norm().max(1.0),
+            "β e0 of point {i}: {got:?} vs {physical:?}"
+        );
+    }
+}
+
+#[test]
+fn coplanar_general_motion_with_g0_estimated() {
+    let mut rng = Rng::new(21);
+    for _ in 0..SCENES {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 12, 0);
+        let (initial, desired) = matches(&scene, &xs);
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let mut inp = input(&initial, &desired, Some(&k));
+        inp.normal_hint = Some(scene.normal + V3::new(0.01, 0.0, -0.005));
+        let plan = features::plan(&inp).unwrap();
+        assert_eq!(plan.plane, Plane::Coplanar);
+        assert_eq!(plan.g0_source, Source::Estimated);
+        assert_eq!(plan.path.motion(), Motion::General);
+        assert!(plan.beta.iter().all(|b| *b == 0.0));
+        assert!(plan.residual_px.iter().all(|r| *r < 1e-6));
+        check_against_truth(&scene, &xs, &plan, None, 1e-6);
+        check_beta(&scene, &xs, &plan, (scene.normal, scene.distance));
+    }
+}
+
+#[test]
+fn non_coplanar_with_g0_and_epipole_given() {
+    let mut rng = Rng::new(22);
+    for _ in 0..SCENES {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 4, 8);
+        let (initial, desired) = matches(&scene, &xs);
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let mut inp = input(&initial, &desired, Some(&k));
+        inp.g0 = Some(scene.collineation_at(0.0) * -2.0);
+        inp.epipole = Some(scene.epipole() * 0.37);
+        let plan = features::plan(&inp).unwrap();
+        assert_eq!(plan.plane, Plane::Given);
+        assert_eq!(plan.epipole_source, Some(Source::Given));
+        assert!(matches!(
+            plan.path.decomposition().unwrap().reason.as_str(),
+            "epipole" | "unique"
+        ));
+        check_against_truth(&scene, &xs, &plan, None, 1e-6);
+        check_beta(&scene, &xs, &plan, (scene.normal, scene.distance));
+    }
+}
+
+#[test]
+fn non_coplanar_with_neither_given() {
+    let mut rng = Rng::new(23);
+    for _ in 0..SCENES {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 0, 12);
+        let (initial, desired) = matches(&scene, &xs);
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let plan = features::plan(&input(&initial, &desired, Some(&k))).unwrap();
+        let Plane::Virtual(three) = plan.plane else {
+            panic!("expected a virtual plane, got {:?}", plan.plane)
+        };
+        assert_eq!(plan.epipole_source, Some(Source::Estimated));
+        assert!(matches!(
+            plan.path.decomposition().unwrap().reason.as_str(),
+            "epipole" | "unique"
+        ));
+        check_against_truth(&scene, &xs, &plan, None, 1e-6);
+        check_beta(
+            &scene,
+            &xs,
+            &plan,
+            plane_through(&xs[three[0]], &xs[three[1]], &xs[three[2]]),
+        );
+    }
+}
+
+#[test]
+fn pure_rotation_without_k() {
+    let mut rng = Rng::new(24);
+    for _ in 0..SCENES {
+        let scene = Scene::visible(&mut rng, Class::Rotation);
+        let xs = scene.points(&mut rng, 3, 7);
+        let (initial, desired) = matches(&scene, &xs);
+        let plan = features::plan(&input(&initial, &desired, None)).unwrap();
+        assert_eq!(plan.path.motion(), Motion::Rotation);
+        assert_eq!(
+            plan.plane,
+            Plane::Coplanar,
+            "a rotation maps every point by one homography"
+        );
+        assert!(plan.epipole.is_none());
+        check_against_truth(&scene, &xs, &plan, None, 1e-6);
+    }
+}
+
+#[test]
+fn pure_translation_without_k() {
+    let mut rng = Rng::new(25);
+    for _ in 0..SCENES {
+        let scene = Scene::visible(&mut rng, Class::Translation);
+        let xs = scene.points(&mut rng, 2, 10);
+        let (initial, desired) = matches(&scene, &xs);
+        let plan = features::plan(&input(&initial, &desired, None)).unwrap();
+        assert_eq!(plan.path.motion(), Motion::Translation);
+        let Plane::Virtual(three) = plan.plane else {
+            panic!("expected a virtual plane")
+        };
+        check_against_truth(&scene, &xs, &plan, None, 1e-6);
+        check_beta(
+            &scene,
+            &xs,
+            &plan,
+            plane_through(&xs[three[0]], &xs[three[1]], &xs[three[2]]),
+        );
+    }
+}
+
+#[test]
+fn gaussian_noise_half_a_pixel_on_twenty_points() {
+    let mut rng = Rng::new(26);
+    let mut worst_overall: f64 = 0.0;
+    let mut mid: Vec<f64> = Vec::new();
+    for _ in 0..SCENES {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 20, 0);
+        let (mut initial, mut desired) = matches(&scene, &xs);
+        for p in initial.iter_mut().chain(desired.iter_mut()) {
+            *p += Vector2::new(0.5 * rng.gauss(), 0.5 * rng.gauss());
+        }
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let mut inp = input(&initial, &desired, Some(&k));
+        inp.normal_hint = Some(scene.normal);
+        // Noise in both images puts transfer errors above the 1 px default.
+        inp.coplanar_tolerance_px = 5.0;
+        let plan = features::plan(&inp).unwrap();
+        assert_eq!(plan.plane, Plane::Coplanar);
+        let times = Times::evenly(11).unwrap();
+        let tr = plan.trajectories(&times, None, None).unwrap();
+        for i in 0..xs.len() {
+            let first = tr.sample_points(0)[i];
+            let d0 = (first[0] - initial[i].x).hypot(first[1] - initial[i].y);
+            assert!(
+                (d0 - plan.residual_px[i]).abs() < 1e-9,
+                "first sample within the residual"
+            );
+            assert_eq!(
+                tr.sample_points(10)[i],
+                [desired[i].x, desired[i].y],
+                "last sample is the desired point"
+            );
+        }
+        for (k, &t) in times.as_slice().iter().enumerate() {
+            for (i, x) in xs.iter().enumerate() {
+                let truth = scene.project(x, t);
+                let got = tr.sample_points(k)[i];
+                let e = (got[0] - truth[0]).hypot(got[1] - truth[1]);
+                worst_overall = worst_overall.max(e);
+                if k == 5 {
+                    mid.push(e);
+                }
+            }
+        }
+    }
+    mid.sort_by(f64::total_cmp);
+    let median = mid[mid.len() / 2];
+    let mid_max = mid[mid.len() - 1];
+    println!(
+        "noise σ = 0.5 px, 20 coplanar points, {SCENES} scenes: deviation from the noise-free truth at t = 0.5 \
+         median {median:.3} px, max {mid_max:.3} px; worst over all samples {worst_overall:.3} px"
+    );
+    assert!(median < 1.0, "median mid-path deviation {median} px");
+    assert!(mid_max < 4.0, "max mid-path deviation {mid_max} px");
+    assert!(worst_overall < 4.0, "worst deviation {worst_overall} px");
+}
+
+#[test]
+fn gross_outliers_are_flagged_with_robust_estimation() {
+    let mut rng = Rng::new(27);
+    for _ in 0..SCENES {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 24, 0);
+        let (mut initial, desired) = matches(&scene, &xs);
+        let outliers: Vec<usize> = (0..xs.len()).filter(|i| i % 5 == 2).collect();
+        assert!(outliers.len() * 5 >= xs.len() - 4, "20 % outliers");
+        for &i in &outliers {
+            let angle = rng.range(0.0, std::f64::consts::TAU);
+            initial[i] += Vector2::new(angle.cos(), angle.sin()) * rng.range(20.0, 100.0);
+        }
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let mut inp = input(&initial, &desired, Some(&k));
+        inp.normal_hint = Some(scene.normal);
+        inp.robust_threshold_px = Some(2.0);
+        let plan = features::plan(&inp).unwrap();
+        for i in 0..xs.len() {
+            assert_eq!(plan.inliers[i], !outliers.contains(&i), "point {i}");
+        }
+        let mask = plan.inliers.clone();
+        check_against_truth(&scene, &xs, &plan, Some(&mask), 1e-6);
+    }
+}
+
+#[test]
+fn degenerate_inputs_are_refused_clearly() {
+    let p = |x: f64, y: f64| Vector2::new(x, y);
+    let line: Vec<_> = (0..6)
+        .map(|i| p(10.0 * i as f64, 5.0 * i as f64 + 1.0))
+        .collect();
+    let other: Vec<_> = (0..6)
+        .map(|i| p(3.0 * i as f64, 2.0 * (i * i) as f64))
+        .collect();
+    let err = features::plan(&input(&other, &line, None)).unwrap_err();
+    assert!(err.message().contains("collinear"), "{err}");
+    let few = [p(0.0, 0.0), p(1.0, 0.0), p(0.0, 1.0)];
+    assert!(features::plan(&input(&few, &few, None)).is_err());
+    let mut dup = vec![
+        p(0.0, 0.0),
+        p(100.0, 0.0),
+        p(0.0, 100.0),
+        p(100.0, 100.0),
+        p(50.0, 30.0),
+    ];
+    dup.push(dup[1]);
+    let err = features::plan(&input(&dup, &dup, None)).unwrap_err();
+    assert!(err.message().contains("points[1] and points[5]"), "{err}");
+    let nan = [
+        p(0.0, 0.0),
+        p(100.0, 0.0),
+        p(0.0, f64::NAN),
+        p(100.0, 100.0),
+    ];
+    assert_eq!(
+        features::plan(&input(&nan, &nan, None))
+            .unwrap_err()
+            .field(),
+        "points[2]"
+    );
+}
+
+#[test]
+fn leaving_the_image_is_reported() {
+    let mut rng = Rng::new(28);
+    let scene = Scene::visible(&mut rng, Class::Rotation);
+    let xs = scene.points(&mut rng, 8, 0);
+    let (initial, desired) = matches(&scene, &xs);
+    let plan = features::plan(&input(&initial, &desired, None)).unwrap();
+    let times = Times::evenly(101).unwrap();
+    // A small window around the image centre: some points must leave it.
+    let size = [scene.width * 0.5, scene.height * 0.5];
+    let tr = plan.trajectories(&times, None, Some(size)).unwrap();
+    let vis = tr.visibility.clone().unwrap();
+    let mut expected = Vec::new();
+    for i in 0..xs.len() {
+        let first_out = times.as_slice().iter().enumerate().find(|(k, _)| {
+            let [x, y] = tr.sample_points(*k)[i];
+            x < 0.0 || y < 0.0 || x > size[0] || y > size[1]
+        });
+        if let Some((_, &t)) = first_out {
+            expected.push((i, t));
+        }
+    }
+    assert!(!expected.is_empty());
+    assert_eq!(vis.exits, expected);
+    assert!(!vis.inside && vis.min_margin_px < 0.0);
+    let full = plan
+        .trajectories(&times, Some(2.0), Some([1e6, 1e6]))
+        .unwrap();
+    let v = full.visibility.unwrap();
+    assert!(v.inside || v.min_margin_px < 0.0);
+    let unit = plan.trajectories(&times, None, None).unwrap();
+    assert!(
+        (full.velocities[50][0] * 2.0 - unit.velocities[50][0]).abs()
+            < 1e-9 * unit.velocities[50][0].abs().max(1.0)
+    );
+}

@@ -1,0 +1,40 @@
+//! Issue 4 (/validate core): the dependence on K̂ is measured, not assumed.
+
+mod support;
+
+use servopath::geometry::sensitivity::{default_references, validate, Probe};
+use servopath::geometry::{Intrinsics, Motion, MotionRequest, Times};
+use support::scene::{Class, Rng, Scene};
+
+#[test]
+fn rotation_and_translation_are_exactly_invariant_general_is_not() {
+    let mut rng = Rng::new(31);
+    let times = Times::evenly(11).unwrap();
+    for class in [Class::Rotation, Class::Translation, Class::General] {
+        let scene = Scene::visible(&mut rng, class);
+        let k = Intrinsics::new(scene.k, "k_hat").unwrap();
+        let refs = default_references(&k).unwrap();
+        assert_eq!(refs.len(), 4);
+        let probe = Probe::Collineation(scene.collineation_at(0.0) * 2.0);
+        let report = validate(&probe, &k, &refs, MotionRequest::Auto, 1e-6, &times, 1e-3).unwrap();
+        assert_eq!(report.probe, "grid");
+        match class {
+            Class::General => {
+                assert_eq!(report.motion, Motion::General);
+                assert!(!report.invariant, "general motion depends on K̂: {report:?}");
+                assert!(report.max_deviation_px > 0.01);
+                assert!(report
+                    .checks
+                    .iter()
+                    .any(|c| c.name == "rotation_part_independent_of_k" && !c.ok));
+            }
+            _ => {
+                assert!(
+                    report.invariant,
+                    "{class:?} must be exactly invariant: {report:?}"
+                );
+                assert!(report.max_deviation_px < 1e-6);
+            }
+        }
+    }
+}
