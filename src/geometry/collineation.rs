@@ -650,11 +650,17 @@ impl CollineationPath {
         let q = timing_q(t);
         let q_dot = timing_q_dot(t);
         let p = self.rotation.power(1.0 - q);
+        // At rest (t = 0, 1) Ġ is exactly zero, not −0.
+        let g_dot = if q_dot == 0.0 {
+            Mat3::zeros()
+        } else {
+            (self.log_m * p + self.phi0) * (-q_dot)
+        };
         PathSample {
             t,
             q,
             g: p + self.phi0 * (1.0 - q),
-            g_dot: (self.log_m * p + self.phi0) * (-q_dot),
+            g_dot,
         }
     }
 

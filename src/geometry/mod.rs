@@ -41,7 +41,7 @@ pub fn timing_q_dot(t: f64) -> f64 {
 }
 
 /// True when every entry of the matrix is finite.
-pub(crate) fn all_finite(m: &Mat3) -> bool {
+pub fn all_finite(m: &Mat3) -> bool {
     m.iter().all(|v| v.is_finite())
 }
 

@@ -1,0 +1,327 @@
+//! Every failure of the HTTP layer as `application/problem+json` (RFC 9457), in one
+//! place: core errors, request parsing, limits, auth, overload and axum's own bare
+//! error responses.
+
+use axum::body::Bytes;
+use axum::extract::{FromRequest, Request};
+use axum::http::{header, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use serde::de::DeserializeOwned;
+
+use super::types::{FieldError, Problem};
+use crate::geometry::GeometryError;
+
+/// The problem+json media type.
+pub const PROBLEM_JSON: &str = "application/problem+json";
+
+/// An error response.
+#[derive(Debug, Clone)]
+pub struct ApiError {
+    pub status: StatusCode,
+    pub slug: &'static str,
+    pub title: &'static str,
+    pub detail: String,
+    pub errors: Vec<FieldError>,
+    pub retry_after_s: Option<u64>,
+}
+
+impl ApiError {
+    pub fn new(
+        status: StatusCode,
+        slug: &'static str,
+        title: &'static str,
+        detail: impl Into<String>,
+    ) -> Self {
+        Self {
+            status,
+            slug,
+            title,
+            detail: detail.into(),
+            errors: Vec::new(),
+            retry_after_s: None,
+        }
+    }
+
+    /// 422 about one field.
+    pub fn field(field: impl Into<String>, message: impl Into<String>) -> Self {
+        let (field, message) = (field.into(), message.into());
+        Self {
+            errors: vec![FieldError {
+                field: field.clone(),
+                message: message.clone(),
+            }],
+            ..Self::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid-input",
+                "Invalid input",
+                format!("{field}: {message}"),
+            )
+        }
+    }
+
+    pub fn unauthorized() -> Self {
+        Self::new(
+            StatusCode::UNAUTHORIZED,
+            "unauthorized",
+            "Unauthorized",
+            "this endpoint needs the header `Authorization: Bearer <token>` with the configured token",
+        )
+    }
+
+    pub fn overloaded(retry_after_s: u64) -> Self {
+        Self {
+            retry_after_s: Some(retry_after_s),
+            ..Self::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "overloaded",
+                "Service overloaded",
+                "too many requests in flight: retry after the time in `Retry-After`",
+            )
+        }
+    }
+
+    pub fn not_acceptable(offered: &str) -> Self {
+        Self::new(
+            StatusCode::NOT_ACCEPTABLE,
+            "not-acceptable",
+            "Not acceptable",
+            format!("the `Accept` header admits none of the media types offered here: {offered}"),
+        )
+    }
+
+    /// The problem body.
+    pub fn problem(&self) -> Problem {
+        Problem {
+            kind: format!("urn:servopath:problem:{}", self.slug),
+            title: self.title.to_string(),
+            status: self.status.as_u16(),
+            detail: self.detail.clone(),
+            errors: self.errors.clone(),
+        }
+    }
+}
+
+impl From<GeometryError> for ApiError {
+    fn from(e: GeometryError) -> Self {
+        let (slug, title) = match &e {
+            GeometryError::Invalid { .. } => ("invalid-input", "Invalid input"),
+            GeometryError::Degenerate { .. } => ("degenerate-input", "Degenerate input"),
+            GeometryError::Undecidable(_) => ("undecidable-motion", "Motion class undecidable"),
+            GeometryError::NeedsIntrinsics(_) => ("needs-intrinsics", "Intrinsics needed"),
+        };
+        Self {
+            errors: vec![FieldError {
+                field: e.field().to_string(),
+                message: e.message().to_string(),
+            }],
+            ..Self::new(StatusCode::UNPROCESSABLE_ENTITY, slug, title, e.to_string())
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let body = serde_json::to_vec(&self.problem()).unwrap_or_default();
+        let mut response = (self.status, body).into_response();
+        let headers = response.headers_mut();
+        headers.insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
+        if let Some(s) = self.retry_after_s {
+            headers.insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        if self.status == StatusCode::UNAUTHORIZED {
+            headers.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+        }
+        response
+    }
+}
+
+/// A JSON body extractor whose every rejection is problem+json: 415 for another
+/// Content-Type, 413 past the body limit, 400 for malformed JSON, 422 naming the field
+/// for a schema mismatch (wrong type, missing or unknown field).
+#[derive(Debug, Clone)]
+pub struct ApiJson<T>(pub T);
+
+fn is_json(content_type: Option<&HeaderValue>) -> bool {
+    let Some(ct) = content_type.and_then(|v| v.to_str().ok()) else {
+        return false;
+    };
+    let essence = ct
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .to_ascii_lowercase();
+    essence == "application/json"
+        || (essence.starts_with("application/") && essence.ends_with("+json"))
+}
+
+/// The field a serde error is about: the path, or the name inside "missing field `x`".
+fn field_of(path: &str, message: &str) -> String {
+    let named = ["missing field `", "unknown field `"].iter().find_map(|p| {
+        message
+            .split_once(p)
+            .and_then(|(_, rest)| rest.split_once('`'))
+            .map(|(f, _)| f.to_string())
+    });
+    match (path, named) {
+        ("." | "", Some(f)) => f,
+        ("." | "", None) => "body".to_string(),
+        (p, Some(f)) if message.starts_with("missing field") => format!("{p}.{f}"),
+        (p, _) => p.to_string(),
+    }
+}
+
+/// Parse a JSON body into `T` with problem+json errors.
+pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let message = inner.to_string();
+        // A literal beyond the f64 range (1e400) is a non-finite number: 422, like NaN would be.
+        let out_of_range = message.starts_with("number out of range");
+        match inner.classify() {
+            serde_json::error::Category::Data => {
+                let field = field_of(&path, &message);
+                ApiError {
+                    errors: vec![FieldError {
+                        field: field.clone(),
+                        message: message.clone(),
+                    }],
+                    ..ApiError::new(
+                        StatusCode::UNPROCESSABLE_ENTITY,
+                        "schema-mismatch",
+                        "Body does not match the schema",
+                        format!("{field}: {message}"),
+                    )
+                }
+            }
+            _ if out_of_range => ApiError {
+                errors: vec![FieldError {
+                    field: field_of(&path, &message),
+                    message: "not a finite number".into(),
+                }],
+                ..ApiError::new(
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                    "non-finite-number",
+                    "Non-finite number",
+                    format!(
+                        "{}: the number is outside the finite range of a double ({message})",
+                        field_of(&path, &message)
+                    ),
+                )
+            },
+            _ => ApiError::new(
+                StatusCode::BAD_REQUEST,
+                "malformed-json",
+                "Malformed JSON",
+                format!("the body is not valid JSON: {message}"),
+            ),
+        }
+    })?;
+    de.end().map_err(|e| {
+        ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "malformed-json",
+            "Malformed JSON",
+            format!("trailing characters after the JSON value: {e}"),
+        )
+    })?;
+    Ok(value)
+}
+
+impl<S, T> FromRequest<S> for ApiJson<T>
+where
+    S: Send + Sync,
+    T: DeserializeOwned,
+{
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        if !is_json(req.headers().get(header::CONTENT_TYPE)) {
+            return Err(ApiError::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported-media-type",
+                "Unsupported media type",
+                "send the body as JSON with `Content-Type: application/json`",
+            ));
+        }
+        let bytes = Bytes::from_request(req, state).await.map_err(|rejection| {
+            if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                ApiError::new(
+                    StatusCode::PAYLOAD_TOO_LARGE,
+                    "body-too-large",
+                    "Body too large",
+                    "the body is larger than the configured limit (--max-body-bytes)",
+                )
+            } else {
+                ApiError::new(
+                    StatusCode::BAD_REQUEST,
+                    "unreadable-body",
+                    "Unreadable body",
+                    rejection.body_text(),
+                )
+            }
+        })?;
+        parse_json(&bytes).map(ApiJson)
+    }
+}
+
+/// A generic problem for a bare error status produced outside the handlers (unknown
+/// route, wrong method, timeout, caught panic).
+pub fn bare_status(status: StatusCode) -> ApiError {
+    match status {
+        StatusCode::NOT_FOUND => ApiError::new(
+            status,
+            "not-found",
+            "Not found",
+            "no such route: see /docs or /openapi.json",
+        ),
+        StatusCode::METHOD_NOT_ALLOWED => ApiError::new(
+            status,
+            "method-not-allowed",
+            "Method not allowed",
+            "this route does not take that method",
+        ),
+        StatusCode::SERVICE_UNAVAILABLE => ApiError {
+            retry_after_s: Some(1),
+            ..ApiError::new(
+                status,
+                "timeout",
+                "Request timed out",
+                "the request took longer than the configured timeout",
+            )
+        },
+        StatusCode::PAYLOAD_TOO_LARGE => ApiError::new(
+            status,
+            "body-too-large",
+            "Body too large",
+            "the body is larger than the configured limit (--max-body-bytes)",
+        ),
+        s => ApiError::new(
+            s,
+            "error",
+            "Error",
+            s.canonical_reason().unwrap_or("error").to_string(),
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn field_names_come_from_path_or_message() {
+        assert_eq!(field_of(".", "missing field `g0` at line 1"), "g0");
+        assert_eq!(
+            field_of(".", "unknown field `sampels`, expected one of"),
+            "sampels"
+        );
+        assert_eq!(field_of("samples", "invalid type: string"), "samples");
+        assert_eq!(
+            field_of("points[2]", "missing field `desired`"),
+            "points[2].desired"
+        );
+    }
+}

@@ -1,0 +1,521 @@
+//! The three endpoints: translate wire types into core calls and core results into
+//! wire types. No geometry here.
+
+use std::sync::Arc;
+
+use axum::extract::State;
+use axum::http::HeaderMap;
+use axum::response::Response;
+use nalgebra::Vector2;
+
+use super::errors::{ApiError, ApiJson};
+use super::negotiate;
+use super::types::*;
+use crate::geometry::decomposition::Decomposition;
+use crate::geometry::features::{self, FeatureInput, DEFAULT_COPLANAR_TOLERANCE_PX};
+use crate::geometry::sensitivity::{self, Probe};
+use crate::geometry::{
+    self as core, CollineationPath, InitialCollineation, Intrinsics, Mat3, SelectionHints, Times,
+    Vec3,
+};
+use crate::server::AppState;
+
+/// Default relative tolerance of `motion = auto`.
+pub const DEFAULT_TOLERANCE: f64 = 1e-6;
+/// Default number of samples.
+pub const DEFAULT_SAMPLES: u64 = 11;
+/// Work (samples × points) above which a request is computed off the async workers.
+const BLOCKING_WORK: usize = 20_000;
+
+pub(crate) fn mat(m: &Matrix3) -> Mat3 {
+    Mat3::from_row_slice(&[
+        m.0[0][0], m.0[0][1], m.0[0][2], m.0[1][0], m.0[1][1], m.0[1][2], m.0[2][0], m.0[2][1],
+        m.0[2][2],
+    ])
+}
+
+pub(crate) fn wire_mat(m: &Mat3) -> Matrix3 {
+    Matrix3([
+        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+        [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+    ])
+}
+
+fn wire_vec(v: &Vec3) -> Vector3 {
+    Vector3([v.x, v.y, v.z])
+}
+
+fn vec_of(v: &Vector3, field: &str) -> Result<Vec3, ApiError> {
+    if v.0.iter().all(|x| x.is_finite()) {
+        Ok(Vec3::new(v.0[0], v.0[1], v.0[2]))
+    } else {
+        Err(ApiError::field(
+            field,
+            "every entry must be a finite number",
+        ))
+    }
+}
+
+fn motion_request(m: MotionRequest) -> core::MotionRequest {
+    match m {
+        MotionRequest::Auto => core::MotionRequest::Auto,
+        MotionRequest::Rotation => core::MotionRequest::Rotation,
+        MotionRequest::Translation => core::MotionRequest::Translation,
+        MotionRequest::General => core::MotionRequest::General,
+    }
+}
+
+fn wire_motion(m: core::Motion) -> Motion {
+    match m {
+        core::Motion::None => Motion::None,
+        core::Motion::Rotation => Motion::Rotation,
+        core::Motion::Translation => Motion::Translation,
+        core::Motion::General => Motion::General,
+    }
+}
+
+/// Timing: `samples` or `times`, within the sample limit.
+pub(crate) fn timing(
+    samples: Option<u64>,
+    times: Option<Vec<f64>>,
+    max_samples: usize,
+) -> Result<Times, ApiError> {
+    match (samples, times) {
+        (Some(_), Some(_)) => Err(ApiError::field(
+            "times",
+            "give either `samples` or `times`, not both",
+        )),
+        (_, Some(times)) => {
+            if times.len() > max_samples {
+                return Err(ApiError::field(
+                    "times",
+                    format!("at most {max_samples} times per request"),
+                ));
+            }
+            Ok(Times::from_list(times)?)
+        }
+        (samples, None) => {
+            let n = samples.unwrap_or(DEFAULT_SAMPLES);
+            if n > max_samples as u64 {
+                return Err(ApiError::field(
+                    "samples",
+                    format!("at most {max_samples} samples per request, got {n}"),
+                ));
+            }
+            Ok(Times::evenly(n as usize)?)
+        }
+    }
+}
+
+fn intrinsics(k: Option<&Matrix3>, field: &str) -> Result<Option<Intrinsics>, ApiError> {
+    k.map(|k| Intrinsics::new(mat(k), field))
+        .transpose()
+        .map_err(ApiError::from)
+}
+
+fn tolerance(t: Option<f64>) -> Result<f64, ApiError> {
+    Ok(core::collineation::check_tolerance(
+        t.unwrap_or(DEFAULT_TOLERANCE),
+    )?)
+}
+
+fn decomposition_wire(d: &Decomposition) -> DecompositionWire {
+    let c = d.chosen();
+    DecompositionWire {
+        rotation: wire_vec(&c.rotation_vector),
+        translation: wire_vec(&c.translation),
+        normal: wire_vec(&c.normal),
+        ambiguous: d.ambiguous,
+        selected: d.selected,
+        reason: d.reason.as_str().to_string(),
+        candidates: d
+            .candidates
+            .iter()
+            .map(|c| CandidateWire {
+                rotation: wire_vec(&c.rotation_vector),
+                translation: wire_vec(&c.translation),
+                normal: wire_vec(&c.normal),
+            })
+            .collect(),
+    }
+}
+
+fn finite_or_422(ok: bool) -> Result<(), ApiError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ApiError::field(
+            "g0",
+            "the path leaves the range of finite numbers for this input (G0 is too close to singular)",
+        ))
+    }
+}
+
+/// Plan /collineation-path (core call and translation), shared with the renderers.
+pub fn collineation_path(
+    req: &CollineationPathRequest,
+    max_samples: usize,
+) -> Result<CollineationPathResponse, ApiError> {
+    let times = timing(req.samples, req.times.clone(), max_samples)?;
+    let duration = features::check_duration(req.duration_s)?;
+    let k = intrinsics(req.k.as_ref(), "k")?;
+    let g0 = InitialCollineation::new(mat(&req.g0))?;
+    let normal = req
+        .normal_hint
+        .as_ref()
+        .map(|v| vec_of(v, "normal_hint"))
+        .transpose()?;
+    let hints = SelectionHints {
+        normal,
+        ..Default::default()
+    };
+    let path = CollineationPath::plan(
+        &g0,
+        motion_request(req.motion),
+        k.as_ref(),
+        &hints,
+        tolerance(req.tolerance)?,
+    )?;
+    let per = duration.map_or(1.0, |d| 1.0 / d);
+    let mut samples = Vec::with_capacity(times.len());
+    let mut camera = k.map(|_| Vec::with_capacity(times.len()));
+    let mut finite = true;
+    for &t in times.as_slice() {
+        let s = path.sample(t);
+        let g_dot = s.g_dot * per;
+        finite &= core::all_finite(&s.g) && core::all_finite(&g_dot);
+        let time_s = duration.map(|d| t * d);
+        samples.push(PathSampleWire {
+            t,
+            time_s,
+            q: s.q,
+            g: wire_mat(&s.g),
+            g_dot: wire_mat(&g_dot),
+        });
+        if let (Some(cam), Some(p)) = (camera.as_mut(), path.camera_pose(t)) {
+            finite &= [p.rotation, p.translation, p.centre]
+                .iter()
+                .all(|v| v.iter().all(|x| x.is_finite()));
+            cam.push(CameraWire {
+                t,
+                time_s,
+                rotation: wire_vec(&p.rotation),
+                translation: wire_vec(&p.translation),
+                centre: wire_vec(&p.centre),
+            });
+        }
+    }
+    finite_or_422(finite && path.scale().is_finite())?;
+    Ok(CollineationPathResponse {
+        motion: wire_motion(path.motion()),
+        scale: path.scale(),
+        rotation_angle: path.rotation_angle(),
+        fit_residual: path.fit_residual(),
+        decomposition: path.decomposition().map(decomposition_wire),
+        samples,
+        camera: camera.filter(|c| !c.is_empty()),
+        warnings: path.warnings().to_vec(),
+    })
+}
+
+fn points_of(points: &[PointPair]) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
+    let initial = points
+        .iter()
+        .map(|p| Vector2::new(p.initial.0[0], p.initial.0[1]))
+        .collect();
+    let desired = points
+        .iter()
+        .map(|p| Vector2::new(p.desired.0[0], p.desired.0[1]))
+        .collect();
+    (initial, desired)
+}
+
+/// Plan /feature-trajectories.
+pub fn feature_trajectories(
+    req: &FeatureTrajectoriesRequest,
+    max_samples: usize,
+    max_output: usize,
+) -> Result<FeatureTrajectoriesResponse, ApiError> {
+    let times = timing(req.samples, req.times.clone(), max_samples)?;
+    if times.len().saturating_mul(req.points.len()) > max_output {
+        return Err(ApiError::field(
+            "samples",
+            format!(
+                "samples × points = {} × {} exceeds the output limit of {max_output}: ask for fewer samples",
+                times.len(),
+                req.points.len()
+            ),
+        ));
+    }
+    let duration = features::check_duration(req.duration_s)?;
+    let k = intrinsics(req.k.as_ref(), "k")?;
+    let image_size = req
+        .image_size
+        .map(|s| features::check_image_size(s.0))
+        .transpose()?;
+    let (initial, desired) = points_of(&req.points);
+    let input = FeatureInput {
+        initial: &initial,
+        desired: &desired,
+        g0: req.g0.as_ref().map(mat),
+        epipole: req
+            .epipole
+            .as_ref()
+            .map(|e| vec_of(e, "epipole"))
+            .transpose()?,
+        k: k.as_ref(),
+        motion: motion_request(req.motion),
+        normal_hint: req
+            .normal_hint
+            .as_ref()
+            .map(|v| vec_of(v, "normal_hint"))
+            .transpose()?,
+        tolerance: tolerance(req.tolerance)?,
+        plane_points: req.plane_points.map(|p| p.0),
+        robust_threshold_px: req.robust.map(|r| r.threshold_px),
+        coplanar_tolerance_px: req
+            .coplanar_tolerance_px
+            .unwrap_or(DEFAULT_COPLANAR_TOLERANCE_PX),
+    };
+    let plan = features::plan(&input)?;
+    let tr = plan.trajectories(&times, duration, image_size)?;
+    let finite = plan
+        .beta
+        .iter()
+        .chain(&plan.residual_px)
+        .all(|v| v.is_finite())
+        && plan.epipole.is_none_or(|e| e.iter().all(|v| v.is_finite()));
+    finite_or_422(finite && plan.path.scale().is_finite())?;
+    Ok(FeatureTrajectoriesResponse {
+        motion: wire_motion(plan.path.motion()),
+        g0: wire_mat(plan.path.initial()),
+        g0_source: plan.g0_source.as_str().to_string(),
+        plane: plan.plane.as_str().to_string(),
+        plane_points: match plan.plane {
+            features::Plane::Virtual(p) => Some(Triple(p)),
+            _ => None,
+        },
+        scale: plan.path.scale(),
+        epipole: plan.epipole.as_ref().map(wire_vec),
+        epipole_source: plan.epipole_source.map(|s| s.as_str().to_string()),
+        beta: plan.beta.clone(),
+        residual_px: plan.residual_px.clone(),
+        inliers: plan.inliers.clone(),
+        visibility: tr.visibility.as_ref().map(|v| VisibilityWire {
+            inside: v.inside,
+            min_margin_px: v.min_margin_px,
+            exits: v
+                .exits
+                .iter()
+                .map(|&(point, t)| ExitWire { point, t })
+                .collect(),
+        }),
+        samples: FeatureSamples {
+            times: tr.times,
+            duration_s: duration,
+            point_count: tr.point_count,
+            points: tr.points,
+            velocities: tr.velocities,
+        },
+        decomposition: plan.path.decomposition().map(decomposition_wire),
+        warnings: plan.path.warnings().to_vec(),
+    })
+}
+
+/// Plan /validate.
+pub fn validate(
+    req: &ValidateRequest,
+    max_samples: usize,
+    max_output: usize,
+) -> Result<ValidateResponse, ApiError> {
+    let times = timing(req.samples, req.times.clone(), max_samples)?;
+    let k_hat = Intrinsics::new(mat(&req.k_hat), "k_hat")?;
+    let references = match &req.references {
+        Some(list) => list
+            .iter()
+            .enumerate()
+            .map(|(i, m)| Intrinsics::new(mat(m), &format!("references[{i}]")))
+            .collect::<Result<Vec<_>, _>>()?,
+        None => sensitivity::default_references(&k_hat)?,
+    };
+    let tol = tolerance(req.tolerance)?;
+    let motion = motion_request(req.motion);
+    let (initial, desired) = req.points.as_deref().map(points_of).unwrap_or_default();
+    let probe = match (&req.g0, &req.points) {
+        (Some(_), Some(_)) => {
+            return Err(ApiError::field(
+                "points",
+                "give either `g0` or `points`, not both",
+            ))
+        }
+        (None, None) => return Err(ApiError::field("g0", "give `g0` or `points`")),
+        (Some(g), None) => Probe::Collineation(mat(g)),
+        (None, Some(p)) => {
+            if times.len().saturating_mul(p.len()) > max_output {
+                return Err(ApiError::field(
+                    "samples",
+                    format!("samples × points exceeds the output limit of {max_output}"),
+                ));
+            }
+            Probe::Points(FeatureInput {
+                initial: &initial,
+                desired: &desired,
+                g0: None,
+                epipole: None,
+                k: None,
+                motion,
+                normal_hint: None,
+                tolerance: tol,
+                plane_points: None,
+                robust_threshold_px: None,
+                coplanar_tolerance_px: DEFAULT_COPLANAR_TOLERANCE_PX,
+            })
+        }
+    };
+    let report = sensitivity::validate(
+        &probe,
+        &k_hat,
+        &references,
+        motion,
+        tol,
+        &times,
+        req.tolerance_px.unwrap_or(1e-3),
+    )?;
+    Ok(ValidateResponse {
+        motion: wire_motion(report.motion),
+        invariant: report.invariant,
+        max_deviation_px: report.max_deviation_px,
+        max_deviation_g: report.max_deviation_g,
+        probe: report.probe.to_string(),
+        cases: report
+            .cases
+            .iter()
+            .map(|c| ValidateCase {
+                k: wire_mat(&c.k),
+                max_deviation_px: c.max_deviation_px,
+                max_deviation_g: c.max_deviation_g,
+                at_t: c.at_t,
+                error: c.error.clone(),
+            })
+            .collect(),
+        checks: report
+            .checks
+            .iter()
+            .map(|c| ValidateCheck {
+                name: c.name.to_string(),
+                ok: c.ok,
+                detail: c.detail.clone(),
+            })
+            .collect(),
+    })
+}
+
+/// Run `f` inline when it is small, on the blocking pool when it is large.
+async fn compute<T: Send + 'static>(
+    work: usize,
+    f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
+) -> Result<T, ApiError> {
+    if work <= BLOCKING_WORK {
+        return f();
+    }
+    tokio::task::spawn_blocking(f)
+        .await
+        .unwrap_or_else(|_| Err(ApiError::overloaded(1)))
+}
+
+/// Plan the optimal collineation path G(t) for an initial collineation G0.
+#[utoipa::path(
+    post,
+    path = "/collineation-path",
+    tag = "planning",
+    request_body = CollineationPathRequest,
+    responses(
+        (status = 200, description = "The path G(t), sampled: JSON, or with `Accept` an SVG of the camera \
+            trajectory in F* (needs `k`) or a CSV with one row per sample",
+            content((CollineationPathResponse = "application/json"), (String = "image/svg+xml"), (String = "text/csv"))),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+        (status = 406, description = "Unacceptable `Accept`", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid or degenerate input", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Overloaded or timed out (see Retry-After)", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = []))
+)]
+pub async fn post_collineation_path(
+    State(state): State<Arc<AppState>>,
+    headers: HeaderMap,
+    ApiJson(req): ApiJson<CollineationPathRequest>,
+) -> Result<Response, ApiError> {
+    let repr = negotiate::choose(&headers, req.k.is_some())?;
+    let max = state.limits.max_samples;
+    let work = req.samples.unwrap_or(DEFAULT_SAMPLES) as usize;
+    let body = compute(work, move || collineation_path(&req, max)).await?;
+    negotiate::render_path(repr, &body)
+}
+
+/// Plan the image trajectories s*(t) of matched points.
+#[utoipa::path(
+    post,
+    path = "/feature-trajectories",
+    tag = "planning",
+    request_body = FeatureTrajectoriesRequest,
+    responses(
+        (status = 200, description = "Trajectories, velocities, β: JSON, or with `Accept` an SVG of the image \
+            plane or a CSV with one row per sample and point",
+            content((FeatureTrajectoriesResponse = "application/json"), (String = "image/svg+xml"), (String = "text/csv"))),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+        (status = 406, description = "Unacceptable `Accept`", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid or degenerate input, or output over the limit", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Overloaded or timed out (see Retry-After)", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = []))
+)]
+pub async fn post_feature_trajectories(
+    State(state): State<Arc<AppState>>,
+    headers: HeaderMap,
+    ApiJson(req): ApiJson<FeatureTrajectoriesRequest>,
+) -> Result<Response, ApiError> {
+    let repr = negotiate::choose(&headers, true)?;
+    let (max_s, max_o) = (state.limits.max_samples, state.limits.max_output);
+    let work = (req.samples.unwrap_or(DEFAULT_SAMPLES) as usize).saturating_mul(req.points.len());
+    let image_size = req.image_size.map(|s| s.0);
+    let body = compute(work, move || feature_trajectories(&req, max_s, max_o)).await?;
+    negotiate::render_features(repr, &body, image_size)
+}
+
+/// Measure how the plan depends on the calibration K̂.
+#[utoipa::path(
+    post,
+    path = "/validate",
+    tag = "planning",
+    request_body = ValidateRequest,
+    responses(
+        (status = 200, description = "Deviations per reference calibration and checks", body = ValidateResponse),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid or degenerate input", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Overloaded or timed out (see Retry-After)", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = []))
+)]
+pub async fn post_validate(
+    State(state): State<Arc<AppState>>,
+    headers: HeaderMap,
+    ApiJson(req): ApiJson<ValidateRequest>,
+) -> Result<Response, ApiError> {
+    negotiate::choose_json_only(&headers)?;
+    let (max_s, max_o) = (state.limits.max_samples, state.limits.max_output);
+    let work = (req.samples.unwrap_or(DEFAULT_SAMPLES) as usize)
+        .saturating_mul(req.points.as_ref().map_or(25, |p| p.len()))
+        .saturating_mul(5);
+    let body = compute(work, move || validate(&req, max_s, max_o)).await?;
+    Ok(negotiate::json(&body))
+}

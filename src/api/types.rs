@@ -1,0 +1,456 @@
+//! Wire types of the HTTP contract (`shared/spec/API.md`). Field names here are public:
+//! add fields, never rename one. Requests refuse unknown fields.
+
+use std::borrow::Cow;
+
+use serde::{Deserialize, Serialize};
+use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
+use utoipa::openapi::{RefOr, Schema};
+use utoipa::{PartialSchema, ToSchema};
+
+macro_rules! fixed_array_schema {
+    ($ty:ident, $len:expr, $inner:expr, $desc:expr, $example:expr) => {
+        impl PartialSchema for $ty {
+            fn schema() -> RefOr<Schema> {
+                ArrayBuilder::new()
+                    .items($inner)
+                    .min_items(Some($len))
+                    .max_items(Some($len))
+                    .description(Some($desc))
+                    .examples([serde_json::json!($example)])
+                    .into()
+            }
+        }
+        impl ToSchema for $ty {
+            fn name() -> Cow<'static, str> {
+                Cow::Borrowed(stringify!($ty))
+            }
+        }
+    };
+}
+
+fn number() -> ObjectBuilder {
+    ObjectBuilder::new().schema_type(Type::Number)
+}
+
+/// A 3 × 3 matrix, row-major: `[[a,b,c],[d,e,f],[g,h,i]]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct Matrix3(pub [[f64; 3]; 3]);
+
+fixed_array_schema!(
+    Matrix3,
+    3,
+    ArrayBuilder::new()
+        .items(number())
+        .min_items(Some(3))
+        .max_items(Some(3)),
+    "3 × 3 matrix, row-major, finite numbers",
+    [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]
+);
+
+/// A 3-vector: a homogeneous pixel point (epipole) or a direction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct Vector3(pub [f64; 3]);
+
+fixed_array_schema!(Vector3, 3, number(), "3-vector [x, y, z]", [0.0, 0.0, 1.0]);
+
+/// A pixel position `[x, y]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct Point2(pub [f64; 2]);
+
+fixed_array_schema!(Point2, 2, number(), "pixel position [x, y]", [320.0, 240.0]);
+
+/// Three point indices.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct Triple(pub [usize; 3]);
+
+fixed_array_schema!(
+    Triple,
+    3,
+    ObjectBuilder::new()
+        .schema_type(Type::Integer)
+        .minimum(Some(0)),
+    "three point indices",
+    [0, 1, 2]
+);
+
+/// An image size `[width, height]` in pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct ImageSize(pub [f64; 2]);
+
+fixed_array_schema!(
+    ImageSize,
+    2,
+    number(),
+    "image size [width, height] in pixels",
+    [640.0, 480.0]
+);
+
+/// The motion class asked for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum MotionRequest {
+    #[default]
+    Auto,
+    Rotation,
+    Translation,
+    General,
+}
+
+/// The motion class resolved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Motion {
+    None,
+    Rotation,
+    Translation,
+    General,
+}
+
+/// POST /collineation-path.
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "g0": [[0.4603, 0.4145, -597.3284], [-0.2476, 0.6107, -376.0835], [-0.0001, 0.0006, -1.5281]],
+    "k": [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]],
+    "samples": 11
+}))]
+pub struct CollineationPathRequest {
+    /// Initial collineation G0 (x0 ∝ G0 x*), any scale and sign.
+    pub g0: Matrix3,
+    /// Motion class; `auto` decides from G0.
+    #[serde(default)]
+    pub motion: MotionRequest,
+    /// Intrinsics K (needed for `general`, gives `camera`).
+    pub k: Option<Matrix3>,
+    /// Number of evenly spaced samples on [0, 1], both ends included (default 11).
+    #[schema(minimum = 2)]
+    pub samples: Option<u64>,
+    /// Explicit sample times in [0, 1] (instead of `samples`).
+    pub times: Option<Vec<f64>>,
+    /// Duration of the motion in seconds: adds `time_s`, rates become per second.
+    pub duration_s: Option<f64>,
+    /// Rough normal n* of the plane in F*, to choose among decompositions.
+    pub normal_hint: Option<Vector3>,
+    /// Relative tolerance of `auto` (default 1e-6).
+    pub tolerance: Option<f64>,
+}
+
+/// One candidate decomposition (R0, b0/d*, n*).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct CandidateWire {
+    /// Rotation vector (axis · angle, radians) of R0.
+    pub rotation: Vector3,
+    /// b0/d*.
+    pub translation: Vector3,
+    /// n* (unit).
+    pub normal: Vector3,
+}
+
+/// The decomposition of K̂⁻¹G0K̂ for a general motion.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct DecompositionWire {
+    pub rotation: Vector3,
+    pub translation: Vector3,
+    pub normal: Vector3,
+    /// True when more than one candidate remains and nothing settles the choice.
+    pub ambiguous: bool,
+    /// Index of the chosen candidate.
+    pub selected: usize,
+    /// `unique`, `normal_hint`, `epipole` or `closest_to_optical_axis`.
+    pub reason: String,
+    /// All physically valid candidates.
+    pub candidates: Vec<CandidateWire>,
+}
+
+/// One sample of the collineation path.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct PathSampleWire {
+    pub t: f64,
+    /// t · duration_s, when a duration is given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_s: Option<f64>,
+    /// q(t) = 3t² − 2t³.
+    pub q: f64,
+    /// G(t), in the scale where G(1) = I.
+    pub g: Matrix3,
+    /// dG/dt (per second when `duration_s` is given).
+    pub g_dot: Matrix3,
+}
+
+/// The planned camera pose at one sample, in F* and units of d*.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct CameraWire {
+    pub t: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_s: Option<f64>,
+    /// Rotation vector of R(t).
+    pub rotation: Vector3,
+    /// b(t)/d*.
+    pub translation: Vector3,
+    /// Camera centre −R(t)ᵀ b(t)/d*.
+    pub centre: Vector3,
+}
+
+/// Response of POST /collineation-path.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct CollineationPathResponse {
+    pub motion: Motion,
+    /// λ with G0 = λ G(0).
+    pub scale: f64,
+    /// φ in radians (0 for translation).
+    pub rotation_angle: f64,
+    /// How far G0 is from its motion class (relative, 0 for exact input).
+    pub fit_residual: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub decomposition: Option<DecompositionWire>,
+    pub samples: Vec<PathSampleWire>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub camera: Option<Vec<CameraWire>>,
+    /// Things the caller should know (half-turn, ambiguous decomposition, …).
+    pub warnings: Vec<String>,
+}
+
+/// A matched point.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PointPair {
+    /// Position in the initial image.
+    pub initial: Point2,
+    /// Position in the desired image.
+    pub desired: Point2,
+}
+
+/// Robust estimation.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Robust {
+    /// Inlier threshold in pixels (default 2).
+    #[serde(default = "default_threshold")]
+    pub threshold_px: f64,
+}
+
+fn default_threshold() -> f64 {
+    2.0
+}
+
+/// POST /feature-trajectories.
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "points": [
+        {"initial": [262.2, 142.9], "desired": [200.0, 150.0]},
+        {"initial": [420.5, 160.1], "desired": [440.0, 150.0]},
+        {"initial": [431.8, 331.4], "desired": [440.0, 330.0]},
+        {"initial": [248.3, 318.7], "desired": [200.0, 330.0]}
+    ],
+    "samples": 5,
+    "image_size": [640, 480]
+}))]
+pub struct FeatureTrajectoriesRequest {
+    /// Matched points (at least 4).
+    pub points: Vec<PointPair>,
+    /// G0; estimated from the points when absent.
+    pub g0: Option<Matrix3>,
+    /// Epipole in the initial image (homogeneous).
+    pub epipole: Option<Vector3>,
+    pub k: Option<Matrix3>,
+    #[serde(default)]
+    pub motion: MotionRequest,
+    #[schema(minimum = 2)]
+    pub samples: Option<u64>,
+    pub times: Option<Vec<f64>>,
+    pub duration_s: Option<f64>,
+    pub normal_hint: Option<Vector3>,
+    pub tolerance: Option<f64>,
+    /// `[width, height]`: adds `visibility`.
+    pub image_size: Option<ImageSize>,
+    /// Three indices of points that define a virtual plane.
+    pub plane_points: Option<Triple>,
+    /// Estimate with MSAC and flag outliers.
+    pub robust: Option<Robust>,
+    /// Pixel tolerance under which one homography fits every point (default 1).
+    pub coplanar_tolerance_px: Option<f64>,
+}
+
+/// One sample of the feature trajectories (schema; serialized from flat storage).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct FeatureSampleWire {
+    pub t: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_s: Option<f64>,
+    /// sᵢ*(t) per point.
+    pub points: Vec<Point2>,
+    /// dsᵢ*/dt per point (per second when `duration_s` is given).
+    pub velocities: Vec<Point2>,
+}
+
+/// A point leaving the image.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ExitWire {
+    pub point: usize,
+    /// First sample time at which it is outside.
+    pub t: f64,
+}
+
+/// Whether the points stay in the image.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct VisibilityWire {
+    pub inside: bool,
+    pub min_margin_px: f64,
+    pub exits: Vec<ExitWire>,
+}
+
+/// Response of POST /feature-trajectories.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct FeatureTrajectoriesResponse {
+    pub motion: Motion,
+    /// The collineation used, in the scale where G(1) = I.
+    pub g0: Matrix3,
+    /// `given` or `estimated`.
+    pub g0_source: String,
+    /// `given`, `coplanar` or `virtual`.
+    pub plane: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plane_points: Option<Triple>,
+    /// λ with G0 = λ G(0) (1 when G0 was estimated is not implied: the estimate's own scale).
+    pub scale: f64,
+    /// e0 (null for pure rotation).
+    pub epipole: Option<Vector3>,
+    /// `given`, `estimated` or `decomposition` (null without an epipole).
+    pub epipole_source: Option<String>,
+    pub beta: Vec<f64>,
+    pub residual_px: Vec<f64>,
+    pub inliers: Vec<bool>,
+    #[schema(value_type = Vec<FeatureSampleWire>)]
+    pub samples: FeatureSamples,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub visibility: Option<VisibilityWire>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub decomposition: Option<DecompositionWire>,
+    pub warnings: Vec<String>,
+}
+
+/// POST /validate.
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "g0": [[0.4603, 0.4145, -597.3284], [-0.2476, 0.6107, -376.0835], [-0.0001, 0.0006, -1.5281]],
+    "k_hat": [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]
+}))]
+pub struct ValidateRequest {
+    pub g0: Option<Matrix3>,
+    pub points: Option<Vec<PointPair>>,
+    /// The calibration to assess.
+    pub k_hat: Matrix3,
+    /// Calibrations to compare with (default: fx, fy × 0.9 and × 1.1; principal point ± 5 %).
+    pub references: Option<Vec<Matrix3>>,
+    #[serde(default)]
+    pub motion: MotionRequest,
+    #[schema(minimum = 2)]
+    pub samples: Option<u64>,
+    pub times: Option<Vec<f64>>,
+    /// Pixel deviation up to which the plan counts as invariant (default 1e-3).
+    pub tolerance_px: Option<f64>,
+    /// Relative tolerance of `auto` (default 1e-6).
+    pub tolerance: Option<f64>,
+}
+
+/// One reference calibration.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ValidateCase {
+    pub k: Matrix3,
+    pub max_deviation_px: f64,
+    pub max_deviation_g: f64,
+    pub at_t: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// One verified assumption.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ValidateCheck {
+    pub name: String,
+    pub ok: bool,
+    pub detail: String,
+}
+
+/// Response of POST /validate.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ValidateResponse {
+    pub motion: Motion,
+    pub invariant: bool,
+    pub max_deviation_px: f64,
+    pub max_deviation_g: f64,
+    /// `points` or `grid`.
+    pub probe: String,
+    pub cases: Vec<ValidateCase>,
+    pub checks: Vec<ValidateCheck>,
+}
+
+/// One field at fault.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct FieldError {
+    pub field: String,
+    pub message: String,
+}
+
+/// RFC 9457 problem details.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct Problem {
+    #[serde(rename = "type")]
+    pub kind: String,
+    pub title: String,
+    pub status: u16,
+    pub detail: String,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub errors: Vec<FieldError>,
+}
+
+/// GET /healthz, /readyz.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct Health {
+    pub status: String,
+}
+
+/// The sampled trajectories in flat storage, serialized as `[FeatureSampleWire, …]`
+/// without building a tree of per-sample vectors.
+#[derive(Debug, Clone)]
+pub struct FeatureSamples {
+    pub times: Vec<f64>,
+    pub duration_s: Option<f64>,
+    pub point_count: usize,
+    pub points: Vec<[f64; 2]>,
+    pub velocities: Vec<[f64; 2]>,
+}
+
+#[derive(Serialize)]
+struct SampleView<'a> {
+    t: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    time_s: Option<f64>,
+    points: &'a [[f64; 2]],
+    velocities: &'a [[f64; 2]],
+}
+
+impl Serialize for FeatureSamples {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let n = self.point_count;
+        let mut seq = serializer.serialize_seq(Some(self.times.len()))?;
+        for (k, &t) in self.times.iter().enumerate() {
+            seq.serialize_element(&SampleView {
+                t,
+                time_s: self.duration_s.map(|d| t * d),
+                points: &self.points[k * n..(k + 1) * n],
+                velocities: &self.velocities[k * n..(k + 1) * n],
+            })?;
+        }
+        seq.end()
+    }
+}

@@ -1,0 +1,124 @@
+//! Command line and environment configuration.
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+/// Log output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LogFormat {
+    Text,
+    Json,
+}
+
+/// servopath: optimal image-space trajectories for visual servoing, over HTTP/JSON.
+#[derive(Debug, Clone, Parser)]
+#[command(name = "servopath", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    #[command(flatten)]
+    pub config: Config,
+}
+
+/// What to do (default: serve).
+#[derive(Debug, Clone, Subcommand)]
+pub enum Command {
+    /// Serve HTTP (the default).
+    Serve,
+    /// Print the OpenAPI document (what openapi/openapi.json holds).
+    Openapi,
+    /// Ask a running server's /healthz on --bind; exit 0 when it answers 200.
+    Healthcheck,
+}
+
+/// Server settings; every flag also reads an environment variable.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Config {
+    /// Address to listen on.
+    #[arg(
+        long,
+        env = "SERVOPATH_BIND",
+        default_value = "127.0.0.1:8080",
+        global = true
+    )]
+    pub bind: SocketAddr,
+    /// Largest accepted request body, in bytes (413 beyond).
+    #[arg(long, env = "SERVOPATH_MAX_BODY_BYTES", default_value_t = 1 << 20)]
+    pub max_body_bytes: usize,
+    /// Largest number of samples per request (422 beyond).
+    #[arg(long, env = "SERVOPATH_MAX_SAMPLES", default_value_t = 10_000)]
+    pub max_samples: usize,
+    /// Largest samples × points per request (422 beyond).
+    #[arg(long, env = "SERVOPATH_MAX_OUTPUT", default_value_t = 1_000_000)]
+    pub max_output: usize,
+    /// Request timeout in seconds (503 beyond).
+    #[arg(long, env = "SERVOPATH_REQUEST_TIMEOUT_S", default_value_t = 10.0)]
+    pub request_timeout_s: f64,
+    /// Requests computed at once; more get 503 with Retry-After instead of queueing.
+    #[arg(long, env = "SERVOPATH_CONCURRENCY_LIMIT", default_value_t = 256)]
+    pub concurrency_limit: usize,
+    /// Bearer token required by the three planning endpoints (none: open).
+    #[arg(long, env = "SERVOPATH_AUTH_TOKEN", hide_env_values = true)]
+    pub auth_token: Option<String>,
+    /// Log format.
+    #[arg(long, env = "SERVOPATH_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
+    /// Log filter (tracing EnvFilter syntax).
+    #[arg(long, env = "SERVOPATH_LOG", default_value = "info")]
+    pub log: String,
+    /// Longest wait for requests in flight after SIGTERM/SIGINT, in seconds.
+    #[arg(long, env = "SERVOPATH_SHUTDOWN_GRACE_S", default_value_t = 30.0)]
+    pub shutdown_grace_s: f64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            max_body_bytes: 1 << 20,
+            max_samples: 10_000,
+            max_output: 1_000_000,
+            request_timeout_s: 10.0,
+            concurrency_limit: 256,
+            auth_token: None,
+            log_format: LogFormat::Text,
+            log: "info".into(),
+            shutdown_grace_s: 30.0,
+        }
+    }
+}
+
+impl Config {
+    /// Check values clap cannot.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |v: f64, name: &str| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("--{name} must be a number > 0"))
+            }
+        };
+        positive(self.request_timeout_s, "request-timeout-s")?;
+        positive(self.shutdown_grace_s, "shutdown-grace-s")?;
+        if self.concurrency_limit == 0 {
+            return Err("--concurrency-limit must be at least 1".into());
+        }
+        if self.max_samples < 2 {
+            return Err("--max-samples must be at least 2".into());
+        }
+        if self.auth_token.as_deref().is_some_and(str::is_empty) {
+            return Err("--auth-token must not be empty".into());
+        }
+        Ok(())
+    }
+
+    pub fn request_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.request_timeout_s)
+    }
+
+    pub fn shutdown_grace(&self) -> Duration {
+        Duration::from_secs_f64(self.shutdown_grace_s)
+    }
+}

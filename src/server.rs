@@ -1,0 +1,386 @@
+//! The server: routes, layers, limits, metrics, auth, readiness and graceful shutdown.
+
+use std::collections::HashMap;
+use std::future::{Future, IntoFuture};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use axum::error_handling::HandleErrorLayer;
+use axum::extract::{DefaultBodyLimit, MatchedPath, Request, State};
+use axum::http::{header, HeaderValue, StatusCode};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::{Json, Router};
+use metrics::{
+    Counter, Histogram, Key, KeyName, Label, Level, Metadata, Recorder, SharedString, Unit,
+};
+use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle, PrometheusRecorder};
+use subtle::ConstantTimeEq;
+use tokio::net::TcpListener;
+use tower::ServiceBuilder;
+use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
+use tower_http::timeout::TimeoutLayer;
+use tower_http::trace::TraceLayer;
+use utoipa::OpenApi;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+use utoipa_swagger_ui::SwaggerUi;
+
+use crate::api::docs::ApiDoc;
+use crate::api::errors::{bare_status, ApiError, PROBLEM_JSON};
+use crate::api::handlers;
+use crate::api::types::Health;
+use crate::config::Config;
+
+/// Per-request limits the handlers enforce.
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    pub max_samples: usize,
+    pub max_output: usize,
+}
+
+/// Shared, read-only (but for the readiness flag) server state.
+pub struct AppState {
+    pub limits: Limits,
+    pub metrics: Metrics,
+    pub ready: AtomicBool,
+    token: Option<Vec<u8>>,
+}
+
+/// The routes whose metrics are labelled by name; anything else is `other`.
+const ROUTES: [&str; 7] = [
+    "/collineation-path",
+    "/feature-trajectories",
+    "/validate",
+    "/healthz",
+    "/readyz",
+    "/metrics",
+    "/openapi.json",
+];
+const STATUSES: [u16; 11] = [200, 400, 401, 404, 405, 406, 413, 415, 422, 500, 503];
+const REQUESTS: &str = "servopath_http_requests_total";
+const LATENCY: &str = "servopath_http_request_duration_seconds";
+static METADATA: Metadata<'static> =
+    Metadata::new(module_path!(), Level::INFO, Some(module_path!()));
+
+/// Prometheus metrics: request counter and latency histogram by route and status.
+/// Handles for the known routes and statuses are registered up front, so that the hot
+/// path only touches atomics.
+pub struct Metrics {
+    recorder: PrometheusRecorder,
+    handle: PrometheusHandle,
+    known: HashMap<(&'static str, u16), (Counter, Histogram)>,
+}
+
+impl Metrics {
+    pub fn new() -> Self {
+        let buckets = [
+            0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0,
+            2.5, 5.0, 10.0,
+        ];
+        let recorder = PrometheusBuilder::new()
+            .set_buckets(&buckets)
+            .map(|b| b.build_recorder())
+            .unwrap_or_else(|_| PrometheusBuilder::new().build_recorder());
+        recorder.describe_counter(
+            KeyName::from(REQUESTS),
+            None,
+            SharedString::from("HTTP requests by route and status"),
+        );
+        recorder.describe_histogram(
+            KeyName::from(LATENCY),
+            Some(Unit::Seconds),
+            SharedString::from("HTTP request latency by route and status"),
+        );
+        let handle = recorder.handle();
+        let mut m = Self {
+            recorder,
+            handle,
+            known: HashMap::new(),
+        };
+        for route in ROUTES.iter().chain(["other"].iter()) {
+            for status in STATUSES {
+                let h = m.register(route, status);
+                m.known.insert((route, status), h);
+            }
+        }
+        m
+    }
+
+    fn register(&self, route: &'static str, status: u16) -> (Counter, Histogram) {
+        let labels = vec![
+            Label::new("route", route),
+            Label::new("status", status.to_string()),
+        ];
+        (
+            self.recorder
+                .register_counter(&Key::from_parts(REQUESTS, labels.clone()), &METADATA),
+            self.recorder
+                .register_histogram(&Key::from_parts(LATENCY, labels), &METADATA),
+        )
+    }
+
+    pub fn record(&self, route: &'static str, status: u16, seconds: f64) {
+        match self.known.get(&(route, status)) {
+            Some((c, h)) => {
+                c.increment(1);
+                h.record(seconds);
+            }
+            None => {
+                let (c, h) = self.register(route, status);
+                c.increment(1);
+                h.record(seconds);
+            }
+        }
+    }
+
+    pub fn render(&self) -> String {
+        self.handle.render()
+    }
+
+    pub fn upkeep(&self) {
+        self.handle.run_upkeep();
+    }
+}
+
+impl Default for Metrics {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Liveness: the process answers.
+#[utoipa::path(get, path = "/healthz", tag = "operations", responses((status = 200, body = Health)))]
+async fn healthz() -> Json<Health> {
+    Json(Health {
+        status: "ok".into(),
+    })
+}
+
+/// Readiness: 503 once shutdown has begun.
+#[utoipa::path(get, path = "/readyz", tag = "operations", responses(
+    (status = 200, body = Health),
+    (status = 503, description = "Shutting down", body = crate::api::types::Problem, content_type = "application/problem+json")
+))]
+async fn readyz(State(state): State<Arc<AppState>>) -> Response {
+    if state.ready.load(Ordering::Relaxed) {
+        Json(Health {
+            status: "ready".into(),
+        })
+        .into_response()
+    } else {
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "not-ready",
+            "Not ready",
+            "the server is shutting down",
+        )
+        .into_response()
+    }
+}
+
+/// Prometheus text exposition.
+#[utoipa::path(get, path = "/metrics", tag = "operations", responses((status = 200, description = "Prometheus text format", body = String, content_type = "text/plain")))]
+async fn metrics_text(State(state): State<Arc<AppState>>) -> Response {
+    let mut r = state.metrics.render().into_response();
+    r.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
+    );
+    r
+}
+
+/// The planning endpoints (auth, concurrency limit and timeout apply to these).
+fn planning_routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(handlers::post_collineation_path))
+        .routes(routes!(handlers::post_feature_trajectories))
+        .routes(routes!(handlers::post_validate))
+}
+
+/// Health, readiness and metrics: always open.
+fn ops_routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new()
+        .routes(routes!(healthz))
+        .routes(routes!(readyz))
+        .routes(routes!(metrics_text))
+}
+
+/// The OpenAPI document of every route, generated from the handlers' types.
+pub fn openapi() -> utoipa::openapi::OpenApi {
+    planning_routes().merge(ops_routes()).split_for_parts().1
+}
+
+async fn require_token(State(state): State<Arc<AppState>>, req: Request, next: Next) -> Response {
+    if let Some(token) = &state.token {
+        let given = req
+            .headers()
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .map(str::trim);
+        let ok = given.is_some_and(|g| bool::from(g.as_bytes().ct_eq(token)));
+        if !ok {
+            return ApiError::unauthorized().into_response();
+        }
+    }
+    next.run(req).await
+}
+
+fn route_label(req: &Request) -> &'static str {
+    let path = req.extensions().get::<MatchedPath>().map(|p| p.as_str());
+    match path {
+        Some(p) => ROUTES.iter().find(|r| **r == p).copied().unwrap_or("other"),
+        None => ROUTES
+            .iter()
+            .find(|r| **r == req.uri().path())
+            .copied()
+            .unwrap_or("other"),
+    }
+}
+
+async fn record_metrics(State(state): State<Arc<AppState>>, req: Request, next: Next) -> Response {
+    let route = route_label(&req);
+    let start = Instant::now();
+    let response = next.run(req).await;
+    state.metrics.record(
+        route,
+        response.status().as_u16(),
+        start.elapsed().as_secs_f64(),
+    );
+    response
+}
+
+/// Turn bare error statuses from axum and tower (unknown route, wrong method, timeout,
+/// caught panic) into problem+json, keeping their other headers.
+async fn problem_for_bare_errors(response: Response) -> Response {
+    let status = response.status();
+    let is_problem = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes() == PROBLEM_JSON.as_bytes());
+    if status.as_u16() < 400 || is_problem {
+        return response;
+    }
+    let (parts, _) = response.into_parts();
+    let mut fresh = bare_status(status).into_response();
+    for (name, value) in parts.headers.iter() {
+        if name != header::CONTENT_TYPE
+            && name != header::CONTENT_LENGTH
+            && !fresh.headers().contains_key(name)
+        {
+            fresh.headers_mut().insert(name.clone(), value.clone());
+        }
+    }
+    fresh
+}
+
+/// The application with every layer, and its state.
+pub fn app(config: &Config) -> (Router, Arc<AppState>) {
+    let state = Arc::new(AppState {
+        limits: Limits {
+            max_samples: config.max_samples,
+            max_output: config.max_output,
+        },
+        metrics: Metrics::new(),
+        ready: AtomicBool::new(true),
+        token: config.auth_token.as_ref().map(|t| t.as_bytes().to_vec()),
+    });
+    let (planning, mut api) = planning_routes().split_for_parts();
+    let (ops, ops_api) = ops_routes().split_for_parts();
+    api.merge(ops_api);
+    // Planning endpoints: auth, then load shedding beyond the concurrency limit, then the timeout.
+    let guarded = ServiceBuilder::new()
+        .layer(middleware::from_fn_with_state(state.clone(), require_token))
+        .layer(HandleErrorLayer::new(|_: tower::BoxError| async {
+            ApiError::overloaded(1)
+        }))
+        .load_shed()
+        .concurrency_limit(config.concurrency_limit)
+        .layer(TimeoutLayer::with_status_code(
+            StatusCode::SERVICE_UNAVAILABLE,
+            config.request_timeout(),
+        ));
+    let planning = planning.layer(guarded).with_state(state.clone());
+    let ops = ops.with_state(state.clone());
+    let docs: Router = SwaggerUi::new("/docs").url("/openapi.json", api).into();
+    let app = Router::new()
+        .merge(planning)
+        .merge(ops)
+        .merge(docs)
+        .layer(DefaultBodyLimit::max(config.max_body_bytes))
+        .layer(middleware::map_response(problem_for_bare_errors))
+        .layer(CatchPanicLayer::new())
+        .layer(middleware::from_fn_with_state(state.clone(), record_metrics))
+        .layer(
+            TraceLayer::new_for_http().make_span_with(|req: &Request| {
+                let id = req.headers().get("x-request-id").and_then(|v| v.to_str().ok()).unwrap_or("-");
+                tracing::info_span!("request", method = %req.method(), path = %req.uri().path(), request_id = %id)
+            }),
+        )
+        .layer(PropagateRequestIdLayer::x_request_id())
+        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid));
+    (app, state)
+}
+
+/// Serve on `listener` until `shutdown` resolves, then finish the requests in flight
+/// (at most the configured grace period).
+pub async fn serve(
+    listener: TcpListener,
+    config: Config,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let (app, state) = app(&config);
+    let upkeep_state = state.clone();
+    let upkeep = tokio::spawn(async move {
+        let mut tick = tokio::time::interval(Duration::from_secs(5));
+        loop {
+            tick.tick().await;
+            upkeep_state.metrics.upkeep();
+        }
+    });
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let signal_state = state.clone();
+    let signal = async move {
+        shutdown.await;
+        signal_state.ready.store(false, Ordering::Relaxed);
+        tracing::info!("shutdown requested: finishing requests in flight");
+        let _ = tx.send(());
+    };
+    let grace = config.shutdown_grace();
+    let server = axum::serve(listener, app).with_graceful_shutdown(signal);
+    let result = tokio::select! {
+        r = server.into_future() => r,
+        _ = async { let _ = rx.await; tokio::time::sleep(grace).await } => {
+            tracing::warn!("grace period over: exiting with requests still in flight");
+            Ok(())
+        }
+    };
+    upkeep.abort();
+    tracing::info!("servopath stopped");
+    result
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+}

@@ -1,0 +1,219 @@
+//! Issue 4: the three endpoints over loopback, on ground-truth scenes.
+
+mod support;
+
+use serde_json::{json, Value};
+use support::scene::{matches, Class, Rng, Scene, M3, V3};
+use support::server::spawn_default;
+
+fn mat_json(m: &M3) -> Value {
+    json!([
+        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+        [m[(2, 0)], m[(2, 1)], m[(2, 2)]]
+    ])
+}
+
+fn json_mat(v: &Value) -> M3 {
+    let e = |i: usize, j: usize| v[i][j].as_f64().expect("number");
+    M3::new(
+        e(0, 0),
+        e(0, 1),
+        e(0, 2),
+        e(1, 0),
+        e(1, 1),
+        e(1, 2),
+        e(2, 0),
+        e(2, 1),
+        e(2, 2),
+    )
+}
+
+fn json_vec(v: &Value) -> V3 {
+    V3::new(
+        v[0].as_f64().unwrap(),
+        v[1].as_f64().unwrap(),
+        v[2].as_f64().unwrap(),
+    )
+}
+
+async fn post(client: &reqwest::Client, url: String, body: &Value) -> (u16, Value) {
+    let r = client.post(url).json(body).send().await.expect("request");
+    let status = r.status().as_u16();
+    let ct = r
+        .headers()
+        .get("content-type")
+        .map(|v| v.to_str().unwrap().to_string())
+        .unwrap_or_default();
+    let v: Value = r.json().await.expect("JSON body");
+    if status >= 400 {
+        assert_eq!(ct, "application/problem+json");
+    } else {
+        assert_eq!(ct, "application/json");
+    }
+    (status, v)
+}
+
+fn rel(a: &M3, b: &M3) -> f64 {
+    (a - b).norm() / b.norm()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn collineation_path_on_ground_truth() {
+    let server = spawn_default().await;
+    let client = reqwest::Client::new();
+    let mut rng = Rng::new(41);
+    for class in [Class::Rotation, Class::Translation, Class::General] {
+        for _ in 0..10 {
+            let scene = Scene::random(&mut rng, class);
+            let lambda = rng.range(-5.0, 5.0);
+            let mut body = json!({"g0": mat_json(&(scene.collineation_at(0.0) * lambda)), "samples": 21, "duration_s": 2.0});
+            if class == Class::General {
+                body["k"] = mat_json(&scene.k);
+                body["normal_hint"] = json!([scene.normal.x, scene.normal.y, scene.normal.z]);
+            }
+            let (status, v) = post(&client, server.url("/collineation-path"), &body).await;
+            assert_eq!(status, 200, "{v}");
+            let expected = match class {
+                Class::Rotation => "rotation",
+                Class::Translation => "translation",
+                Class::General => "general",
+            };
+            assert_eq!(v["motion"], expected);
+            assert!((v["scale"].as_f64().unwrap() - lambda).abs() < 1e-9 * lambda.abs());
+            let samples = v["samples"].as_array().unwrap();
+            assert_eq!(samples.len(), 21);
+            for s in samples {
+                let t = s["t"].as_f64().unwrap();
+                assert_eq!(s["time_s"].as_f64().unwrap(), t * 2.0);
+                assert!(rel(&json_mat(&s["g"]), &scene.collineation_at(t)) < 1e-9);
+                let rate = scene.collineation_rate(t) / 2.0;
+                let scale = (scene.collineation_at(0.0) - M3::identity()).norm();
+                assert!(
+                    (json_mat(&s["g_dot"]) - rate).norm() / rate.norm().max(scale) < 1e-6,
+                    "per-second Ġ"
+                );
+            }
+            assert_eq!(json_mat(&samples[20]["g"]), M3::identity());
+            if class == Class::General {
+                let d = &v["decomposition"];
+                assert_eq!(d["reason"], "normal_hint");
+                assert!((json_vec(&d["normal"]) - scene.normal).norm() < 1e-8);
+                assert!((json_vec(&d["translation"]) - scene.b0 / scene.distance).norm() < 1e-8);
+                assert!(d["candidates"].as_array().unwrap().len() >= 2);
+                let cam = v["camera"].as_array().unwrap();
+                assert_eq!(cam.len(), 21);
+                let centre = -(scene.rotation_at(0.5).transpose() * scene.translation_at(0.5))
+                    / scene.distance;
+                assert!((json_vec(&cam[10]["centre"]) - centre).norm() < 1e-8);
+            } else {
+                assert!(v.get("decomposition").is_none());
+                assert!(v.get("camera").is_none(), "no camera without k");
+            }
+        }
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn feature_trajectories_on_ground_truth() {
+    let server = spawn_default().await;
+    let client = reqwest::Client::new();
+    let mut rng = Rng::new(42);
+    for coplanar in [true, false] {
+        for _ in 0..8 {
+            let scene = Scene::visible(&mut rng, Class::General);
+            let xs = if coplanar {
+                scene.points(&mut rng, 10, 0)
+            } else {
+                scene.points(&mut rng, 0, 12)
+            };
+            let (initial, desired) = matches(&scene, &xs);
+            let points: Vec<Value> = initial
+                .iter()
+                .zip(&desired)
+                .map(|(a, b)| json!({"initial": [a.x, a.y], "desired": [b.x, b.y]}))
+                .collect();
+            let mut body = json!({"points": points, "k": mat_json(&scene.k), "samples": 11, "image_size": [scene.width, scene.height]});
+            if coplanar {
+                body["normal_hint"] = json!([scene.normal.x, scene.normal.y, scene.normal.z]);
+            }
+            let (status, v) = post(&client, server.url("/feature-trajectories"), &body).await;
+            assert_eq!(status, 200, "{v}");
+            assert_eq!(v["motion"], "general");
+            assert_eq!(v["g0_source"], "estimated");
+            assert_eq!(v["plane"], if coplanar { "coplanar" } else { "virtual" });
+            assert_eq!(
+                v["epipole_source"],
+                if coplanar {
+                    "decomposition"
+                } else {
+                    "estimated"
+                }
+            );
+            assert_eq!(v["inliers"].as_array().unwrap().len(), xs.len());
+            let g0 = json_mat(&v["g0"]);
+            assert!(g0.iter().all(|x| x.is_finite()));
+            for s in v["samples"].as_array().unwrap() {
+                let t = s["t"].as_f64().unwrap();
+                for (i, x) in xs.iter().enumerate() {
+                    let truth = scene.project(x, t);
+                    let p = &s["points"][i];
+                    let e = (p[0].as_f64().unwrap() - truth[0])
+                        .hypot(p[1].as_f64().unwrap() - truth[1]);
+                    assert!(e < 1e-6, "point {i} at {t}: {e:e} px");
+                    let rate = scene.project_rate(x, t);
+                    let q = &s["velocities"][i];
+                    let dv =
+                        (q[0].as_f64().unwrap() - rate[0]).hypot(q[1].as_f64().unwrap() - rate[1]);
+                    assert!(dv / rate[0].hypot(rate[1]).max(1.0) < 1e-4);
+                }
+            }
+            let vis = &v["visibility"];
+            assert!(
+                vis["inside"].is_boolean()
+                    && vis["min_margin_px"].is_number()
+                    && vis["exits"].is_array()
+            );
+            assert_eq!(v["residual_px"].as_array().unwrap().len(), xs.len());
+            assert_eq!(v["beta"].as_array().unwrap().len(), xs.len());
+        }
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn validate_measures_the_dependence_on_k_hat() {
+    let server = spawn_default().await;
+    let client = reqwest::Client::new();
+    let mut rng = Rng::new(43);
+    let scene = Scene::visible(&mut rng, Class::General);
+    let body = json!({"g0": mat_json(&scene.collineation_at(0.0)), "k_hat": mat_json(&scene.k)});
+    let (status, v) = post(&client, server.url("/validate"), &body).await;
+    assert_eq!(status, 200, "{v}");
+    assert_eq!(v["probe"], "grid");
+    assert_eq!(v["invariant"], false);
+    assert_eq!(v["cases"].as_array().unwrap().len(), 4);
+    assert!(v["max_deviation_px"].as_f64().unwrap() > 0.01);
+    assert!(v["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|c| c["name"] == "g0_finite_and_invertible"));
+    // A pure rotation is exactly invariant (Proposition 1 never uses K).
+    let rot = Scene::visible(&mut rng, Class::Rotation);
+    let xs = rot.points(&mut rng, 6, 0);
+    let (initial, desired) = matches(&rot, &xs);
+    let points: Vec<Value> = initial
+        .iter()
+        .zip(&desired)
+        .map(|(a, b)| json!({"initial": [a.x, a.y], "desired": [b.x, b.y]}))
+        .collect();
+    let body = json!({"points": points, "k_hat": mat_json(&rot.k), "references": [mat_json(&(rot.k * 1.0))]});
+    let (status, v) = post(&client, server.url("/validate"), &body).await;
+    assert_eq!(status, 200, "{v}");
+    assert_eq!(v["probe"], "points");
+    assert_eq!(v["motion"], "rotation");
+    assert_eq!(v["invariant"], true);
+    server.stop().await;
+}

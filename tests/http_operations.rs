@@ -1,0 +1,501 @@
+//! Issue 4: the error table, limits, auth, request ids, metrics, docs, the spec and
+//! graceful shutdown, over loopback.
+
+mod support;
+
+use std::time::Duration;
+
+use serde_json::{json, Value};
+use servopath::config::Config;
+use support::server::{spawn, spawn_binary, spawn_default};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpStream;
+
+const IDENTITY_ROT: &str = "[[0.9,-0.43589,0],[0.43589,0.9,0],[0,0,1]]";
+
+async fn problem(r: reqwest::Response) -> (u16, Value) {
+    let status = r.status().as_u16();
+    assert_eq!(
+        r.headers()["content-type"],
+        "application/problem+json",
+        "status {status}"
+    );
+    let v: Value = r.json().await.unwrap();
+    assert_eq!(v["status"], status);
+    assert!(v["type"].is_string() && v["title"].is_string() && v["detail"].is_string());
+    (status, v)
+}
+
+fn field(v: &Value) -> String {
+    v["errors"][0]["field"].as_str().unwrap_or("").to_string()
+}
+
+async fn post_raw(client: &reqwest::Client, url: String, body: &str) -> reqwest::Response {
+    client
+        .post(url)
+        .header("content-type", "application/json")
+        .body(body.to_string())
+        .send()
+        .await
+        .unwrap()
+}
+
+fn rotation_g0() -> Value {
+    serde_json::from_str(IDENTITY_ROT).unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_row_of_the_error_table() {
+    let server = spawn(Config {
+        max_body_bytes: 4096,
+        max_output: 20_000,
+        ..Config::default()
+    })
+    .await;
+    let c = reqwest::Client::new();
+    let url = server.url("/collineation-path");
+    let g0 = rotation_g0();
+
+    // Not JSON: 400.
+    let (s, _) = problem(post_raw(&c, url.clone(), "{\"g0\": [[1,0,").await).await;
+    assert_eq!(s, 400);
+    // Not of the schema: 422 naming the field.
+    let (s, v) = problem(
+        post_raw(
+            &c,
+            url.clone(),
+            &json!({"g0": g0, "samples": "many"}).to_string(),
+        )
+        .await,
+    )
+    .await;
+    assert_eq!((s, field(&v).as_str()), (422, "samples"));
+    let (s, v) = problem(
+        post_raw(
+            &c,
+            url.clone(),
+            &json!({"g0": g0, "sampels": 5}).to_string(),
+        )
+        .await,
+    )
+    .await;
+    assert_eq!(
+        (s, field(&v).as_str()),
+        (422, "sampels"),
+        "a typo is refused, not ignored"
+    );
+    let (s, v) = problem(post_raw(&c, url.clone(), "{}").await).await;
+    assert_eq!((s, field(&v).as_str()), (422, "g0"));
+    let (s, v) = problem(
+        post_raw(
+            &c,
+            url.clone(),
+            &json!({"g0": [[1, 0], [0, 1]]}).to_string(),
+        )
+        .await,
+    )
+    .await;
+    assert_eq!((s, field(&v).as_str()), (422, "g0[0]"));
+    // Content-Type: 415.
+    let r = c
+        .post(url.clone())
+        .header("content-type", "text/plain")
+        .body(json!({"g0": g0}).to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(problem(r).await.0, 415);
+    let r = c
+        .post(url.clone())
+        .body(json!({"g0": g0}).to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(problem(r).await.0, 415);
+    // Larger than the limit: 413.
+    let big = json!({"g0": g0, "times": vec![0.5; 2000]}).to_string();
+    assert!(big.len() > 4096);
+    assert_eq!(problem(post_raw(&c, url.clone(), &big).await).await.0, 413);
+
+    // A number JSON cannot hold as a finite f64.
+    let (s, v) = problem(
+        post_raw(
+            &c,
+            url.clone(),
+            r#"{"g0": [[1, 0, 1e400], [0, 1, 0], [0, 0, 1]]}"#,
+        )
+        .await,
+    )
+    .await;
+    assert_eq!(s, 422, "{v}");
+    assert_eq!(field(&v), "g0[0][2]", "{v}");
+    // 422 with a detail a person can act on.
+    let cases: Vec<(Value, &str, &str)> = vec![
+        (
+            json!({"g0": [[1, 2, 3], [2, 4, 6], [0, 0, 1]]}),
+            "g0",
+            "singular",
+        ),
+        (
+            json!({"g0": g0, "k": [[800, 0, 320], [1, 800, 240], [0, 0, 1]]}),
+            "k",
+            "upper triangular",
+        ),
+        (
+            json!({"g0": g0, "k": [[-800, 0, 320], [0, 800, 240], [0, 0, 1]]}),
+            "k",
+            "focal",
+        ),
+        (
+            json!({"g0": g0, "times": [0.0, 1.5]}),
+            "times[1]",
+            "outside",
+        ),
+        (
+            json!({"g0": g0, "times": [0.0, 1.0], "samples": 3}),
+            "times",
+            "not both",
+        ),
+        (json!({"g0": g0, "samples": 1}), "samples", "at least 2"),
+        (json!({"g0": g0, "samples": 10001}), "samples", "at most"),
+        (json!({"g0": g0, "motion": "general"}), "k", "intrinsics"),
+        (
+            json!({"g0": g0, "motion": "sideways"}),
+            "motion",
+            "unknown variant",
+        ),
+        (json!({"g0": g0, "duration_s": -1}), "duration_s", "> 0"),
+        (json!({"g0": g0, "tolerance": 2}), "tolerance", "(0, 1)"),
+        (
+            json!({"g0": [[1.2, 0.1, 30], [0.05, 0.9, -12], [0.0002, 0.0001, 1]]}),
+            "motion",
+            "needs the intrinsics",
+        ),
+    ];
+    for (body, expected_field, words) in cases {
+        let (s, v) = problem(post_raw(&c, url.clone(), &body.to_string()).await).await;
+        assert_eq!(s, 422, "{body}: {v}");
+        assert_eq!(field(&v), expected_field, "{body}: {v}");
+        assert!(v["detail"].as_str().unwrap().contains(words), "{body}: {v}");
+    }
+    // Points: too few, degenerate, output over the limit.
+    let url_f = server.url("/feature-trajectories");
+    let p = |a: [f64; 2], b: [f64; 2]| json!({"initial": a, "desired": b});
+    let three =
+        json!({"points": [p([0., 0.], [0., 0.]), p([1., 0.], [1., 0.]), p([0., 1.], [0., 1.])]});
+    let (s, v) = problem(post_raw(&c, url_f.clone(), &three.to_string()).await).await;
+    assert_eq!((s, field(&v).as_str()), (422, "points"));
+    let line: Vec<Value> = (0..6)
+        .map(|i| {
+            p(
+                [i as f64 * 3.0, (i * i) as f64],
+                [i as f64 * 10.0, i as f64 * 5.0 + 1.0],
+            )
+        })
+        .collect();
+    let (s, v) =
+        problem(post_raw(&c, url_f.clone(), &json!({"points": line}).to_string()).await).await;
+    assert_eq!(s, 422);
+    assert!(v["detail"].as_str().unwrap().contains("collinear"), "{v}");
+    let four: Vec<Value> = [[0., 0.], [100., 0.], [0., 100.], [100., 100.]]
+        .iter()
+        .map(|&a| p(a, a))
+        .collect();
+    let (s, v) = problem(
+        post_raw(
+            &c,
+            url_f.clone(),
+            &json!({"points": four, "samples": 10000}).to_string(),
+        )
+        .await,
+    )
+    .await;
+    assert_eq!((s, field(&v).as_str()), (422, "samples"), "{v}");
+    let (s, v) = problem(
+        post_raw(
+            &c,
+            server.url("/validate"),
+            &json!({"k_hat": [[800, 0, 320], [0, 800, 240], [0, 0, 1]]}).to_string(),
+        )
+        .await,
+    )
+    .await;
+    assert_eq!((s, field(&v).as_str()), (422, "g0"));
+    // Unknown route, wrong method, unacceptable Accept.
+    assert_eq!(
+        problem(c.get(server.url("/nope")).send().await.unwrap())
+            .await
+            .0,
+        404
+    );
+    assert_eq!(
+        problem(c.get(url.clone()).send().await.unwrap()).await.0,
+        405
+    );
+    let r = c
+        .post(url.clone())
+        .header("content-type", "application/json")
+        .header("accept", "image/png")
+        .body(json!({"g0": g0}).to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(problem(r).await.0, 406);
+    server.stop().await;
+}
+
+/// Open a request on a raw connection and send only part of its body.
+async fn half_sent_request(
+    addr: std::net::SocketAddr,
+    path: &str,
+    body: &str,
+) -> (TcpStream, String) {
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    let head = format!("POST {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n", body.len());
+    s.write_all(head.as_bytes()).await.unwrap();
+    let (first, rest) = body.split_at(body.len() / 2);
+    s.write_all(first.as_bytes()).await.unwrap();
+    s.flush().await.unwrap();
+    (s, rest.to_string())
+}
+
+async fn finish(mut s: TcpStream, rest: &str) -> String {
+    s.write_all(rest.as_bytes()).await.unwrap();
+    let mut out = String::new();
+    s.read_to_string(&mut out).await.unwrap();
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrency_limit_sheds_with_503_and_retry_after() {
+    let server = spawn(Config {
+        concurrency_limit: 1,
+        ..Config::default()
+    })
+    .await;
+    let c = reqwest::Client::new();
+    let body = json!({"g0": rotation_g0()}).to_string();
+    let (held, rest) = half_sent_request(server.addr, "/collineation-path", &body).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let r = post_raw(&c, server.url("/collineation-path"), &body).await;
+    assert_eq!(r.headers()["retry-after"], "1");
+    assert_eq!(problem(r).await.0, 503);
+    // Health stays open while the planning slot is taken.
+    assert_eq!(
+        c.get(server.url("/healthz")).send().await.unwrap().status(),
+        200
+    );
+    let answer = finish(held, &rest).await;
+    assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
+    assert_eq!(
+        post_raw(&c, server.url("/collineation-path"), &body)
+            .await
+            .status(),
+        200
+    );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn request_timeout_answers_503() {
+    let server = spawn(Config {
+        request_timeout_s: 0.3,
+        ..Config::default()
+    })
+    .await;
+    let body = json!({"g0": rotation_g0()}).to_string();
+    let (held, _rest) = half_sent_request(server.addr, "/collineation-path", &body).await;
+    let mut held = held;
+    let mut out = String::new();
+    tokio::time::timeout(Duration::from_secs(5), held.read_to_string(&mut out))
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(out.starts_with("HTTP/1.1 503"), "{out}");
+    assert!(
+        out.contains("application/problem+json")
+            && out.to_ascii_lowercase().contains("retry-after"),
+        "{out}"
+    );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bearer_token_guards_the_planning_endpoints_only() {
+    let server = spawn(Config {
+        auth_token: Some("s3cret-token".into()),
+        ..Config::default()
+    })
+    .await;
+    let c = reqwest::Client::new();
+    let body = json!({"g0": rotation_g0()}).to_string();
+    for path in ["/collineation-path", "/feature-trajectories", "/validate"] {
+        let r = post_raw(&c, server.url(path), &body).await;
+        assert_eq!(r.headers()["www-authenticate"], "Bearer");
+        assert_eq!(problem(r).await.0, 401);
+        let r = c
+            .post(server.url(path))
+            .header("content-type", "application/json")
+            .bearer_auth("s3cret-tokeN")
+            .body(body.clone())
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(problem(r).await.0, 401);
+    }
+    let r = c
+        .post(server.url("/collineation-path"))
+        .header("content-type", "application/json")
+        .bearer_auth("s3cret-token")
+        .body(body.clone())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    for path in ["/healthz", "/readyz", "/metrics", "/openapi.json"] {
+        assert_eq!(
+            c.get(server.url(path)).send().await.unwrap().status(),
+            200,
+            "{path}"
+        );
+    }
+    server.stop().await;
+    // Off: open.
+    let server = spawn_default().await;
+    assert_eq!(
+        post_raw(&c, server.url("/collineation-path"), &body)
+            .await
+            .status(),
+        200
+    );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn request_ids_metrics_docs_and_spec() {
+    let server = spawn_default().await;
+    let c = reqwest::Client::new();
+    let body = json!({"g0": rotation_g0()}).to_string();
+    let r = post_raw(&c, server.url("/collineation-path"), &body).await;
+    let id = r.headers()["x-request-id"].to_str().unwrap().to_string();
+    assert_eq!(id.len(), 36, "a generated UUID: {id}");
+    let r = c
+        .get(server.url("/nope"))
+        .header("x-request-id", "cell-7-req-42")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(
+        r.headers()["x-request-id"],
+        "cell-7-req-42",
+        "taken from the request, on errors too"
+    );
+    let _ = post_raw(&c, server.url("/collineation-path"), "{").await;
+
+    let metrics = c
+        .get(server.url("/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        metrics.contains(
+            r#"servopath_http_requests_total{route="/collineation-path",status="200"} 1"#
+        ),
+        "{metrics}"
+    );
+    assert!(
+        metrics.contains(
+            r#"servopath_http_requests_total{route="/collineation-path",status="400"} 1"#
+        ),
+        "{metrics}"
+    );
+    assert!(
+        metrics.contains(r#"servopath_http_requests_total{route="other",status="404"} 1"#),
+        "{metrics}"
+    );
+    assert!(metrics.contains("servopath_http_request_duration_seconds_bucket{route=\"/collineation-path\",status=\"200\",le=\"0.005\"}"), "{metrics}");
+    assert!(metrics.contains("# TYPE servopath_http_request_duration_seconds histogram"));
+
+    let docs = c.get(server.url("/docs/")).send().await.unwrap();
+    assert_eq!(docs.status(), 200);
+    let html = docs.text().await.unwrap();
+    assert!(html.to_lowercase().contains("swagger"), "{html}");
+    let init = c
+        .get(server.url("/docs/swagger-initializer.js"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(init.contains("/openapi.json"), "{init}");
+    let bundle = c
+        .get(server.url("/docs/swagger-ui-bundle.js"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(bundle.status(), 200, "Swagger UI is served from the binary");
+
+    let served: Value = c
+        .get(server.url("/openapi.json"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let committed: Value = serde_json::from_str(include_str!("../openapi/openapi.json")).unwrap();
+    assert_eq!(served, committed, "openapi/openapi.json is stale: regenerate with `cargo run -- openapi > openapi/openapi.json`");
+    assert_eq!(served["openapi"], "3.1.0");
+    let generated: Value = serde_json::from_str(&servopath::api::docs::openapi_json()).unwrap();
+    assert_eq!(generated, committed);
+    // Fixed-size arrays keep their length in the schema.
+    let m = &served["components"]["schemas"]["Matrix3"];
+    assert_eq!(m["minItems"], 3);
+    assert_eq!(m["items"]["maxItems"], 3);
+    assert!(
+        served["paths"]["/feature-trajectories"]["post"]["responses"]["200"]["content"]
+            ["image/svg+xml"]
+            .is_object()
+    );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_finishes_the_request_in_flight_and_exits_cleanly() {
+    let (mut guard, addr) = spawn_binary(&["--log-format", "json"]);
+    let body = json!({"g0": rotation_g0(), "samples": 5}).to_string();
+    let (held, rest) = half_sent_request(addr, "/collineation-path", &body).await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let child = &mut guard.0;
+    let status = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "still running while a request is in flight"
+    );
+    let answer = finish(held, &rest).await;
+    assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
+    assert!(answer.contains("\"motion\":\"rotation\""));
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    let exit = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no exit within 10 s of SIGTERM"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert!(exit.success(), "clean exit: {exit:?}");
+    // New connections are refused once it has stopped.
+    assert!(TcpStream::connect(addr).await.is_err());
+}
