@@ -152,7 +152,6 @@ impl Panel {
         Self {
             x0,
             y0,
-            w,
             h,
             b,
             scale,
