@@ -1,1 +1,112 @@
-fn main() {}
+//! Criterion benchmarks of the geometry core (issues 2, 3, 6). Scenes come from the same
+//! ground-truth generator the tests use.
+
+#[path = "../tests/support/scene.rs"]
+#[allow(dead_code)]
+mod scene;
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use nalgebra::Vector2;
+use scene::{matches, Class, Rng, Scene};
+use servopath::geometry::estimation::{estimate_homography, fundamental_8point};
+use servopath::geometry::features::{self, FeatureInput, DEFAULT_COPLANAR_TOLERANCE_PX};
+use servopath::geometry::{
+    CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints, Times,
+};
+
+fn general_scene() -> Scene {
+    Scene::visible(&mut Rng::new(7), Class::General)
+}
+
+fn bench_path(c: &mut Criterion) {
+    let scene = general_scene();
+    let g0 = InitialCollineation::new(scene.collineation_at(0.0) * -2.0).unwrap();
+    let k = Intrinsics::new(scene.k, "k").unwrap();
+    let hints = SelectionHints {
+        normal: Some(scene.normal),
+        ..Default::default()
+    };
+    c.bench_function("split + decomposition (general, with K)", |b| {
+        b.iter(|| {
+            CollineationPath::plan(
+                black_box(&g0),
+                MotionRequest::General,
+                Some(&k),
+                &hints,
+                1e-6,
+            )
+            .unwrap()
+        })
+    });
+    c.bench_function("split + classification (auto, general, with K)", |b| {
+        b.iter(|| {
+            CollineationPath::plan(black_box(&g0), MotionRequest::Auto, Some(&k), &hints, 1e-6)
+                .unwrap()
+        })
+    });
+    let path = CollineationPath::plan(&g0, MotionRequest::General, Some(&k), &hints, 1e-6).unwrap();
+    c.bench_function("one sample of G and Ġ", |b| {
+        b.iter(|| path.sample(black_box(0.37)))
+    });
+}
+
+fn points(n: usize, off_plane: usize) -> (Scene, Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
+    let scene = general_scene();
+    let xs = scene.points(&mut Rng::new(n as u64), n - off_plane, off_plane);
+    let (initial, desired) = matches(&scene, &xs);
+    (scene, initial, desired)
+}
+
+fn bench_estimation(c: &mut Criterion) {
+    let mut group = c.benchmark_group("homography DLT + refinement");
+    for n in [8, 100] {
+        let (_, initial, desired) = points(n, 0);
+        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter(|| estimate_homography(black_box(&desired), black_box(&initial)).unwrap())
+        });
+    }
+    group.finish();
+    let (_, initial, desired) = points(100, 100);
+    c.bench_function("fundamental matrix, 8-point, 100 points", |b| {
+        b.iter(|| fundamental_8point(black_box(&desired), black_box(&initial)).unwrap())
+    });
+}
+
+fn bench_pipeline(c: &mut Criterion) {
+    let mut group = c.benchmark_group("feature pipeline (estimation included)");
+    for (n, samples) in [(100, 101), (100, 1010), (1000, 101)] {
+        let (scene, initial, desired) = points(n, 0);
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let times = Times::evenly(samples).unwrap();
+        let input = FeatureInput {
+            initial: &initial,
+            desired: &desired,
+            g0: None,
+            epipole: None,
+            k: Some(&k),
+            motion: MotionRequest::Auto,
+            normal_hint: Some(scene.normal),
+            tolerance: 1e-6,
+            plane_points: None,
+            robust_threshold_px: None,
+            coplanar_tolerance_px: DEFAULT_COPLANAR_TOLERANCE_PX,
+        };
+        group.throughput(Throughput::Elements((n * samples) as u64));
+        group.bench_with_input(
+            BenchmarkId::new(format!("{n} points"), format!("{samples} samples")),
+            &(),
+            |b, _| {
+                b.iter(|| {
+                    let plan = features::plan(black_box(&input)).unwrap();
+                    plan.trajectories(&times, None, None).unwrap()
+                })
+            },
+        );
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_path, bench_estimation, bench_pipeline);
+criterion_main!(benches);

@@ -444,19 +444,19 @@ pub fn trajectories_svg(
         ));
     }
     doc = doc.add(legend(735.0, 80.0, &items));
-    doc = doc.add(
-        Text::new(
-            format!(
-                "{} points, {} samples, motion {:?}",
-                n, samples, body.motion
-            )
-            .to_lowercase(),
-        )
-        .set("x", 735.0)
-        .set("y", 200.0)
-        .set("font-family", "sans-serif")
-        .set("font-size", 11),
-    );
+    let info = [
+        format!("{n} points, {samples} samples"),
+        format!("motion: {:?}", body.motion).to_lowercase(),
+    ];
+    for (j, line) in info.iter().enumerate() {
+        doc = doc.add(
+            Text::new(line.as_str())
+                .set("x", 735.0)
+                .set("y", 200.0 + 16.0 * j as f64)
+                .set("font-family", "sans-serif")
+                .set("font-size", 11),
+        );
+    }
     doc.to_string()
 }
 
@@ -487,7 +487,7 @@ pub fn camera_svg(body: &CollineationPathResponse) -> String {
         .fold(0.0f64, |m, v| m.max(v.abs()))
         .max(0.05);
     let arrow = 0.15 * span;
-    let (width, height) = (1000.0, 420.0);
+    let (width, height) = (1000.0, 480.0);
     let mut doc = Document::new()
         .set("viewBox", (0, 0, width, height))
         .set("width", width)
@@ -516,13 +516,13 @@ pub fn camera_svg(body: &CollineationPathResponse) -> String {
         let bb = bounds(pts.chain([[0.0, 0.0]]));
         // Y of F* points down in the image convention; draw Y down, X and Z up/right.
         let y_down = *b == 1;
-        let panel = Panel::new(70.0 + 320.0 * v as f64, 50.0, 250.0, 300.0, bb, y_down);
+        let panel = Panel::new(70.0 + 320.0 * v as f64, 75.0, 250.0, 300.0, bb, y_down);
         let mut g = Group::new().set("class", "view").set("data-view", *name);
         g = g.add(panel.axes(xl, yl));
         g = g.add(
             Text::new(*name)
                 .set("x", panel.x0 + 5.0)
-                .set("y", 30.0)
+                .set("y", 18.0)
                 .set("font-family", "sans-serif")
                 .set("font-size", 13),
         );
@@ -617,7 +617,7 @@ pub fn camera_svg(body: &CollineationPathResponse) -> String {
             ),
         ),
     ];
-    doc.add(legend(80.0, 385.0 - 18.0 * 3.0 + 40.0, &items[..2]))
-        .add(legend(480.0, 385.0 - 18.0 * 3.0 + 40.0, &items[2..]))
+    doc.add(legend(80.0, 440.0, &items[..2]))
+        .add(legend(480.0, 440.0, &items[2..]))
         .to_string()
 }

@@ -318,7 +318,7 @@ pub struct FeatureTrajectoriesResponse {
     pub plane: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plane_points: Option<Triple>,
-    /// λ with G0 = λ G(0) (1 when G0 was estimated is not implied: the estimate's own scale).
+    /// λ with G0 = λ G(0), G0 the given or estimated collineation (an estimate has an arbitrary scale).
     pub scale: f64,
     /// e0 (null for pure rotation).
     pub epipole: Option<Vector3>,

@@ -291,15 +291,44 @@ pub fn validate(
             detail: "n*ᵀ K̂⁻¹ x*ᵢ > 0 for every probe point".into(),
         });
     }
+    let half_turn: Vec<&String> = base
+        .warnings
+        .iter()
+        .filter(|w| w.contains("geodesic"))
+        .collect();
     checks.push(Check {
         name: "single_geodesic",
-        ok: base.warnings.iter().all(|w| !w.contains("geodesic")),
-        detail: if base.warnings.is_empty() {
-            "no warnings".into()
+        ok: half_turn.is_empty(),
+        detail: if half_turn.is_empty() {
+            "the rotation angle is below π: one shortest geodesic".into()
         } else {
-            base.warnings.join("; ")
+            half_turn
+                .iter()
+                .map(|w| w.as_str())
+                .collect::<Vec<_>>()
+                .join("; ")
         },
     });
+    if base.motion == Motion::General {
+        let ambiguous: Vec<&String> = base
+            .warnings
+            .iter()
+            .filter(|w| w.contains("decompositions"))
+            .collect();
+        checks.push(Check {
+            name: "decomposition_unambiguous",
+            ok: ambiguous.is_empty(),
+            detail: if ambiguous.is_empty() {
+                "the decomposition was settled".into()
+            } else {
+                ambiguous
+                    .iter()
+                    .map(|w| w.as_str())
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            },
+        });
+    }
     Ok(Report {
         motion: base.motion,
         invariant: failures == 0 && max_deviation_px <= tolerance_px,
