@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# Load test (issue 6): servopath against a serving ceiling on the same stack, in one run.
+#
+#   bench/load.sh                 # 10 s per case
+#   DURATION=20s bench/load.sh
+#
+# Builds the release binary and the `ceiling` example, starts both on loopback, drives
+# each endpoint with real requests (bench/requests/load_*.json) at 1 and 64 connections
+# with oha (installed from crates.io when missing), and prints requests/s, p50, p99,
+# peak RSS and the ratio servopath / ceiling. Everything stays on 127.0.0.1 and stops
+# by itself.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+DURATION=${DURATION:-10s}
+PORT=${PORT:-18181}
+CEILING_PORT=${CEILING_PORT:-18182}
+OUT=$(mktemp -d)
+
+command -v oha >/dev/null || cargo install oha --locked
+cargo build --release --quiet --bin servopath --example ceiling
+
+./target/release/servopath --bind "127.0.0.1:$PORT" --concurrency-limit 1024 --log warn > "$OUT/servopath.log" 2>&1 &
+SERVO=$!
+./target/release/examples/ceiling "127.0.0.1:$CEILING_PORT" > "$OUT/ceiling.log" 2>&1 &
+CEIL=$!
+trap 'kill $SERVO $CEIL 2>/dev/null || true' EXIT
+for _ in $(seq 50); do
+  curl -sf "127.0.0.1:$PORT/healthz" >/dev/null && curl -s -o /dev/null "127.0.0.1:$CEILING_PORT/" && break
+  sleep 0.1
+done
+
+run() { # name port path body connections
+  oha -z "$DURATION" -c "$5" -m POST -H 'content-type: application/json' -D "$4" \
+    --no-tui --output-format json "http://127.0.0.1:$2$3" > "$OUT/$1-$5.json"
+}
+
+for c in 1 64; do
+  run servopath-collineation "$PORT" /collineation-path bench/requests/load_collineation.json "$c"
+  run ceiling-collineation "$CEILING_PORT" /collineation-path bench/requests/load_collineation.json "$c"
+  run servopath-features "$PORT" /feature-trajectories bench/requests/load_features.json "$c"
+  run ceiling-features "$CEILING_PORT" /feature-trajectories bench/requests/load_features.json "$c"
+  run servopath-validate "$PORT" /validate bench/requests/load_validate.json "$c"
+done
+
+rss() { awk '/VmHWM/ {printf "%.1f", $2/1024}' "/proc/$1/status"; }
+echo
+echo "peak RSS: servopath $(rss $SERVO) MiB, ceiling $(rss $CEIL) MiB"
+python3 - "$OUT" <<'PY'
+import json, os, sys
+out = sys.argv[1]
+def load(name):
+    with open(os.path.join(out, name + ".json")) as f:
+        d = json.load(f)
+    s = d["summary"]
+    lat = d.get("latencyPercentiles", {})
+    codes = d.get("statusCodeDistribution", {})
+    return s["requestsPerSec"], lat.get("p50", float("nan")) * 1e3, lat.get("p99", float("nan")) * 1e3, codes
+print(f"{'case':<34}{'conns':>6}{'req/s':>11}{'p50 ms':>9}{'p99 ms':>9}  status codes")
+for c in (1, 64):
+    for case in ("collineation", "features", "validate"):
+        for who in ("servopath", "ceiling"):
+            name = f"{who}-{case}-{c}"
+            if not os.path.exists(os.path.join(out, name + ".json")):
+                continue
+            rps, p50, p99, codes = load(name)
+            print(f"{who + ' /' + case:<34}{c:>6}{rps:>11.0f}{p50:>9.3f}{p99:>9.3f}  {codes}")
+        if os.path.exists(os.path.join(out, f"ceiling-{case}-{c}.json")):
+            ratio = load(f"servopath-{case}-{c}")[0] / load(f"ceiling-{case}-{c}")[0]
+            print(f"{'  ratio servopath / ceiling':<34}{c:>6}{ratio:>11.2f}")
+PY
