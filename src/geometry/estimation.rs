@@ -78,6 +78,27 @@ fn mat_of(v: &Vec9) -> Mat3 {
     Mat3::from_row_slice(v.as_slice())
 }
 
+/// Hartley-normalize both point sets; yields the normalizations and the normalized
+/// homogeneous pairs (x*ᵢ, x0ᵢ).
+fn normalized_pairs<'a>(
+    desired: &'a [Point],
+    initial: &'a [Point],
+) -> (
+    Normalization,
+    Normalization,
+    impl Iterator<Item = (Vec3, Vec3)> + 'a,
+) {
+    let (nd, ni) = (
+        Normalization::of(desired.iter()),
+        Normalization::of(initial.iter()),
+    );
+    let pairs = desired
+        .iter()
+        .zip(initial)
+        .map(move |(d, i)| (nd.apply(d), ni.apply(i)));
+    (nd, ni, pairs)
+}
+
 /// Conditioning below which a linear system counts as degenerate.
 const DEGENERATE: f64 = 1e-7;
 
@@ -89,14 +110,9 @@ pub fn homography_dlt(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
             "at least 4 matched points are needed for a homography",
         ));
     }
-    let (nd, ni) = (
-        Normalization::of(desired.iter()),
-        Normalization::of(initial.iter()),
-    );
+    let (nd, ni, pairs) = normalized_pairs(desired, initial);
     let mut ata = Mat9::zeros();
-    for (d, i) in desired.iter().zip(initial) {
-        let x = nd.apply(d);
-        let y = ni.apply(i);
+    for (x, y) in pairs {
         let (u, v) = (y.x, y.y);
         add_row(
             &mut ata,
@@ -154,8 +170,11 @@ pub fn refine_homography(
     };
     let mut current = cost(&h);
     let mut mu = 1e-3;
+    // Normalized units are ~√2 per mean point spread: an RMS error of 1e-12 there is far
+    // below any pixel that matters, so the fit is done.
+    let floor = 1e-24 * xs.len() as f64;
     for _ in 0..iterations {
-        if current.is_nan() || current <= 1e-30 {
+        if current.is_nan() || current <= floor {
             break;
         }
         let mut jtj = Mat9::zeros();
@@ -193,7 +212,7 @@ pub fn refine_homography(
                 h = candidate;
                 current = c;
                 mu = (mu * 0.3).max(1e-12);
-                improved = gain > 1e-15 * current.max(1e-300);
+                improved = gain > 1e-10 * current;
                 break;
             }
             mu *= 10.0;
@@ -222,14 +241,9 @@ pub fn fundamental_8point(desired: &[Point], initial: &[Point]) -> Result<Mat3> 
             "a non-coplanar target without an epipole needs at least 8 matched points (fundamental matrix)",
         ));
     }
-    let (nd, ni) = (
-        Normalization::of(desired.iter()),
-        Normalization::of(initial.iter()),
-    );
+    let (nd, ni, pairs) = normalized_pairs(desired, initial);
     let mut ata = Mat9::zeros();
-    for (d, i) in desired.iter().zip(initial) {
-        let x = nd.apply(d);
-        let y = ni.apply(i);
+    for (x, y) in pairs {
         add_row(
             &mut ata,
             &Vec9::from_column_slice(&[
@@ -317,16 +331,11 @@ pub fn plane_homography(
             "a virtual plane through three points needs at least 5 matched points",
         ));
     }
-    let (nd, ni) = (
-        Normalization::of(desired.iter()),
-        Normalization::of(initial.iter()),
-    );
+    let (nd, ni, pairs) = normalized_pairs(desired, initial);
     let e = ni.t * e0;
     let e = e / e.norm();
     let mut ata = Mat9::zeros();
-    for (j, (d, i)) in desired.iter().zip(initial).enumerate() {
-        let x = nd.apply(d);
-        let y = ni.apply(i);
+    for (j, (x, y)) in pairs.enumerate() {
         if plane.contains(&j) {
             // y × (G x) = 0: three rows, two independent.
             let rows = [

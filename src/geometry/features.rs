@@ -471,20 +471,27 @@ impl FeaturePlan {
             let (q, q_dot) = (timing_q(t), timing_q_dot(t));
             let e = e0 * (1.0 - q);
             let e_dot = e0 * (-q_dot);
-            for (i, x) in self.desired_h.iter().enumerate() {
-                let h = s.g * x + e * self.beta[i];
-                let hd = s.g_dot * x + e_dot * self.beta[i];
-                if h.z.abs() <= 1e-12 * h.norm() || !h.z.is_finite() {
+            let (g, gd) = (&s.g, &s.g_dot);
+            for (i, (x, &b)) in self.desired_h.iter().zip(&self.beta).enumerate() {
+                // h = G x* + β e(t), ḣ = Ġ x* + β ė (x* has third coordinate 1).
+                let hx = g.m11 * x.x + g.m12 * x.y + g.m13 + b * e.x;
+                let hy = g.m21 * x.x + g.m22 * x.y + g.m23 + b * e.y;
+                let hz = g.m31 * x.x + g.m32 * x.y + g.m33 + b * e.z;
+                let dx = gd.m11 * x.x + gd.m12 * x.y + gd.m13 + b * e_dot.x;
+                let dy = gd.m21 * x.x + gd.m22 * x.y + gd.m23 + b * e_dot.y;
+                let dz = gd.m31 * x.x + gd.m32 * x.y + gd.m33 + b * e_dot.z;
+                let near_focal_plane = hz.abs() <= 1e-12 * (hx.abs() + hy.abs() + hz.abs());
+                if near_focal_plane || hz.is_nan() {
                     return Err(GeometryError::degenerate(
                         "points",
                         format!("points[{i}] reaches the camera's focal plane at t = {t}: no image position exists there"),
                     ));
                 }
-                let iz = 1.0 / h.z;
-                let (x_t, y_t) = (h.x * iz, h.y * iz);
-                let vx = (hd.x * h.z - h.x * hd.z) * iz * iz * per;
-                let vy = (hd.y * h.z - h.y * hd.z) * iz * iz * per;
-                if !(x_t.is_finite() && y_t.is_finite() && vx.is_finite() && vy.is_finite()) {
+                let iz = 1.0 / hz;
+                let (x_t, y_t) = (hx * iz, hy * iz);
+                let vx = (dx - x_t * dz) * iz * per;
+                let vy = (dy - y_t * dz) * iz * per;
+                if !(x_t + y_t + vx + vy).is_finite() {
                     return Err(GeometryError::degenerate(
                         "points",
                         format!("points[{i}] has no finite image position at t = {t}"),
