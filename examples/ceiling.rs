@@ -10,7 +10,7 @@ use axum::response::Response;
 use axum::routing::post;
 use axum::Router;
 use servopath::api::errors::{ApiError, ApiJson};
-use servopath::api::negotiate::json;
+use servopath::api::negotiate::{features_capacity, json_sized, path_capacity};
 use servopath::api::types::*;
 
 /// A filler number with as many digits as a computed one.
@@ -82,7 +82,7 @@ async fn collineation(
             })
             .collect()
     });
-    Ok(json(&CollineationPathResponse {
+    let body = CollineationPathResponse {
         motion: Motion::General,
         scale: filler(seed, 1),
         rotation_angle: filler(seed, 2),
@@ -91,7 +91,8 @@ async fn collineation(
         samples,
         camera,
         warnings: Vec::new(),
-    }))
+    };
+    Ok(json_sized(&body, path_capacity(&body)))
 }
 
 async fn features(
@@ -109,7 +110,7 @@ async fn features(
             velocities.push([filler(p.initial.0[0], 3) - t, filler(p.initial.0[1], 4) - t]);
         }
     }
-    Ok(json(&FeatureTrajectoriesResponse {
+    let body = FeatureTrajectoriesResponse {
         motion: Motion::General,
         g0: filler_matrix(1.0),
         g0_source: "estimated".into(),
@@ -131,7 +132,8 @@ async fn features(
         visibility: None,
         decomposition: Some(decomposition(2.0)),
         warnings: Vec::new(),
-    }))
+    };
+    Ok(json_sized(&body, features_capacity(&body)))
 }
 
 #[tokio::main]

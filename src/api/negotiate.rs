@@ -119,11 +119,30 @@ fn with_type(body: Vec<u8>, media: &'static str) -> Response {
 
 /// Serialize straight to bytes (no intermediate `serde_json::Value`).
 pub fn json<T: Serialize>(body: &T) -> Response {
-    match serde_json::to_vec(body) {
-        Ok(bytes) => with_type(bytes, "application/json"),
+    json_sized(body, 1024)
+}
+
+/// [`json`] into a buffer of `capacity` bytes, so that a large response is not copied
+/// as the buffer grows (a profile of /collineation-path showed 16 % of the time in
+/// `memmove` without it).
+pub fn json_sized<T: Serialize>(body: &T, capacity: usize) -> Response {
+    let mut bytes = Vec::with_capacity(capacity);
+    match serde_json::to_writer(&mut bytes, body) {
+        Ok(()) => with_type(bytes, "application/json"),
         Err(e) => ApiError::field("body", format!("the response could not be serialized: {e}"))
             .into_response(),
     }
+}
+
+/// Expected JSON size of a path response: ~45 bytes a number.
+pub fn path_capacity(body: &CollineationPathResponse) -> usize {
+    2048 + body.samples.len() * (18 * 24 + 60)
+        + body.camera.as_ref().map_or(0, |c| c.len() * (9 * 24 + 60))
+}
+
+/// Expected JSON size of a trajectories response.
+pub fn features_capacity(body: &FeatureTrajectoriesResponse) -> usize {
+    4096 + body.samples.points.len() * 4 * 21 + body.beta.len() * 60
 }
 
 pub fn render_path(
