@@ -2,17 +2,11 @@
 
 mod support;
 
-use serde_json::{json, Value};
-use support::scene::{matches, Class, Rng, Scene, M3, V3};
-use support::server::spawn_default;
+use support::json::{mat_json, points_json};
 
-fn mat_json(m: &M3) -> Value {
-    json!([
-        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
-        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
-        [m[(2, 0)], m[(2, 1)], m[(2, 2)]]
-    ])
-}
+use serde_json::{json, Value};
+use support::scene::{Class, Rng, Scene, M3, V3};
+use support::server::spawn_default;
 
 fn json_mat(v: &Value) -> M3 {
     let e = |i: usize, j: usize| v[i][j].as_f64().expect("number");
@@ -128,12 +122,7 @@ async fn feature_trajectories_on_ground_truth() {
             } else {
                 scene.points(&mut rng, 0, 12)
             };
-            let (initial, desired) = matches(&scene, &xs);
-            let points: Vec<Value> = initial
-                .iter()
-                .zip(&desired)
-                .map(|(a, b)| json!({"initial": [a.x, a.y], "desired": [b.x, b.y]}))
-                .collect();
+            let points = points_json(&scene, &xs);
             let mut body = json!({"points": points, "k": mat_json(&scene.k), "samples": 11, "image_size": [scene.width, scene.height]});
             if coplanar {
                 body["normal_hint"] = json!([scene.normal.x, scene.normal.y, scene.normal.z]);
@@ -203,12 +192,7 @@ async fn validate_measures_the_dependence_on_k_hat() {
     // A pure rotation is exactly invariant (Proposition 1 never uses K).
     let rot = Scene::visible(&mut rng, Class::Rotation);
     let xs = rot.points(&mut rng, 6, 0);
-    let (initial, desired) = matches(&rot, &xs);
-    let points: Vec<Value> = initial
-        .iter()
-        .zip(&desired)
-        .map(|(a, b)| json!({"initial": [a.x, a.y], "desired": [b.x, b.y]}))
-        .collect();
+    let points = points_json(&rot, &xs);
     let body = json!({"points": points, "k_hat": mat_json(&rot.k), "references": [mat_json(&(rot.k * 1.0))]});
     let (status, v) = post(&client, server.url("/validate"), &body).await;
     assert_eq!(status, 200, "{v}");

@@ -2,17 +2,11 @@
 
 mod support;
 
-use serde_json::{json, Value};
-use support::scene::{matches, Class, Rng, Scene, M3};
-use support::server::spawn_default;
+use support::json::{mat_json, points_json};
 
-fn mat_json(m: &M3) -> Value {
-    json!([
-        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
-        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
-        [m[(2, 0)], m[(2, 1)], m[(2, 2)]]
-    ])
-}
+use serde_json::{json, Value};
+use support::scene::{Class, Rng, Scene};
+use support::server::spawn_default;
 
 async fn post(
     c: &reqwest::Client,
@@ -45,12 +39,7 @@ fn count(doc: &roxmltree::Document, tag: &str, class: &str) -> usize {
 fn feature_body(rng: &mut Rng, image: bool) -> (Value, usize) {
     let scene = Scene::visible(rng, Class::Rotation);
     let xs = scene.points(rng, 7, 0);
-    let (initial, desired) = matches(&scene, &xs);
-    let points: Vec<Value> = initial
-        .iter()
-        .zip(&desired)
-        .map(|(a, b)| json!({"initial": [a.x, a.y], "desired": [b.x, b.y]}))
-        .collect();
+    let points = points_json(&scene, &xs);
     let mut body = json!({"points": points, "samples": 13, "duration_s": 4.0});
     if image {
         body["image_size"] = json!([scene.width * 0.6, scene.height * 0.6]);

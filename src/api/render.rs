@@ -265,6 +265,21 @@ fn points_attr(pts: impl Iterator<Item = (f64, f64)>) -> String {
     s.trim_end().to_string()
 }
 
+/// A short horizontal stroke for a legend entry.
+fn line_mark(stroke: &str, width: f64, dash: Option<&str>) -> Group {
+    let mut line = Line::new()
+        .set("x1", -8)
+        .set("x2", 8)
+        .set("y1", 0)
+        .set("y2", 0)
+        .set("stroke", stroke)
+        .set("stroke-width", width);
+    if let Some(d) = dash {
+        line = line.set("stroke-dasharray", d);
+    }
+    Group::new().add(line)
+}
+
 fn legend(x: f64, y: f64, items: &[(&str, Group)]) -> Group {
     let mut g = Group::new()
         .set("class", "legend")
@@ -401,46 +416,17 @@ pub fn trajectories_svg(
             .set("stroke", "#333")
             .set("stroke-width", 2),
     );
-    let mark_path = Group::new().add(
-        Line::new()
-            .set("x1", -8)
-            .set("x2", 8)
-            .set("y1", 0)
-            .set("y2", 0)
-            .set("stroke", "#333")
-            .set("stroke-width", 1.5),
-    );
+    let mark_path = line_mark("#333", 1.5, None);
     let mut items = vec![
         ("initial point", mark_initial),
         ("desired point", mark_desired),
         ("trajectory s*(t)", mark_path),
     ];
     if image_size.is_some() {
-        items.push((
-            "image border",
-            Group::new().add(
-                Line::new()
-                    .set("x1", -8)
-                    .set("x2", 8)
-                    .set("y1", 0)
-                    .set("y2", 0)
-                    .set("stroke", "black")
-                    .set("stroke-dasharray", "6 3")
-                    .set("stroke-width", 2),
-            ),
-        ));
+        items.push(("image border", line_mark("black", 2.0, Some("6 3"))));
         items.push((
             "outside the image",
-            Group::new().add(
-                Line::new()
-                    .set("x1", -8)
-                    .set("x2", 8)
-                    .set("y1", 0)
-                    .set("y2", 0)
-                    .set("stroke", "red")
-                    .set("stroke-width", 4)
-                    .set("stroke-opacity", 0.6),
-            ),
+            line_mark("red", 4.0, None).set("opacity", 0.6),
         ));
     }
     doc = doc.add(legend(735.0, 80.0, &items));
@@ -593,28 +579,10 @@ pub fn camera_svg(body: &CollineationPathResponse) -> String {
                     .set("stroke-width", 2),
             ),
         ),
-        (
-            "camera centre path",
-            Group::new().add(
-                Line::new()
-                    .set("x1", -8)
-                    .set("x2", 8)
-                    .set("y1", 0)
-                    .set("y2", 0)
-                    .set("stroke", "#1f77b4")
-                    .set("stroke-width", 2),
-            ),
-        ),
+        ("camera centre path", line_mark("#1f77b4", 2.0, None)),
         (
             "optical axis at each sample",
-            Group::new().add(
-                Line::new()
-                    .set("x1", -8)
-                    .set("x2", 8)
-                    .set("y1", 0)
-                    .set("y2", 0)
-                    .set("stroke", "#2ca02c"),
-            ),
+            line_mark("#2ca02c", 1.0, None),
         ),
     ];
     doc.add(legend(80.0, 440.0, &items[..2]))

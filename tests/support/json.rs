@@ -1,0 +1,24 @@
+//! JSON shapes of the wire format, for the HTTP tests.
+
+use serde_json::{json, Value};
+
+use super::scene::{Scene, M3};
+
+/// A matrix as `[[…],[…],[…]]`, row-major.
+pub fn mat_json(m: &M3) -> Value {
+    json!([
+        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+        [m[(2, 0)], m[(2, 1)], m[(2, 2)]]
+    ])
+}
+
+/// Matched points `[{"initial": [x, y], "desired": [x, y]}, …]` of a scene's 3-D points.
+pub fn points_json(scene: &Scene, xs: &[super::scene::V3]) -> Vec<Value> {
+    let (initial, desired) = super::scene::matches(scene, xs);
+    initial
+        .iter()
+        .zip(&desired)
+        .map(|(a, b)| json!({"initial": [a.x, a.y], "desired": [b.x, b.y]}))
+        .collect()
+}
