@@ -344,3 +344,34 @@ fn leaving_the_image_is_reported() {
             < 1e-9 * unit.velocities[50][0].abs().max(1.0)
     );
 }
+
+#[test]
+fn gross_outliers_on_a_non_coplanar_target_are_flagged() {
+    let mut rng = Rng::new(29);
+    for _ in 0..10 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 0, 30);
+        let (mut initial, desired) = matches(&scene, &xs);
+        let outliers: Vec<usize> = (0..xs.len()).filter(|i| i % 5 == 3).collect();
+        // Displaced across the point's epipolar line: a point moved along it is consistent
+        // with the two-view geometry (β absorbs it as another depth) and no method can flag it.
+        let e = scene.epipole();
+        for &i in &outliers {
+            let along =
+                Vector2::new(initial[i].x * e.z - e.x, initial[i].y * e.z - e.y).normalize();
+            let across = Vector2::new(-along.y, along.x);
+            let sign = if rng.unit() < 0.5 { -1.0 } else { 1.0 };
+            initial[i] += across * (sign * rng.range(20.0, 100.0));
+        }
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let mut inp = input(&initial, &desired, Some(&k));
+        inp.robust_threshold_px = Some(1.0);
+        let plan = features::plan(&inp).unwrap();
+        assert!(matches!(plan.plane, Plane::Virtual(_)));
+        for i in 0..xs.len() {
+            assert_eq!(plan.inliers[i], !outliers.contains(&i), "point {i}");
+        }
+        let mask = plan.inliers.clone();
+        check_against_truth(&scene, &xs, &plan, Some(&mask), 1e-6);
+    }
+}
