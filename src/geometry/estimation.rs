@@ -445,6 +445,7 @@ const RANSAC_CONFIDENCE: f64 = 0.999;
 pub fn msac<M>(
     n: usize,
     sample_size: usize,
+    max_iterations: usize,
     threshold: f64,
     fit: impl Fn(&[usize]) -> Option<M>,
     residual: impl Fn(&M, usize) -> f64,
@@ -456,7 +457,7 @@ pub fn msac<M>(
     let t2 = threshold * threshold;
     let mut best: Option<(f64, Vec<bool>)> = None;
     let mut sample = Vec::with_capacity(sample_size);
-    let mut limit = RANSAC_MAX_ITERATIONS;
+    let mut limit = max_iterations.min(RANSAC_MAX_ITERATIONS);
     let mut i = 0;
     while i < limit {
         i += 1;

@@ -235,6 +235,9 @@ fn subset(points: &[Point], mask: &[bool]) -> (Vec<Point>, Vec<usize>) {
     (idx.iter().map(|&i| points[i]).collect(), idx)
 }
 
+/// H-MSAC iterations when F-MSAC can take over.
+const H_ITERATIONS_WITH_F_FALLBACK: usize = 500;
+
 /// Robust inlier mask: MSAC on the homography; when it explains fewer than half of the
 /// points and there are ≥ 8, MSAC on the fundamental matrix (Sampson distance).
 fn robust_inliers(desired: &[Point], initial: &[Point], threshold: f64) -> Result<Vec<bool>> {
@@ -244,7 +247,14 @@ fn robust_inliers(desired: &[Point], initial: &[Point], threshold: f64) -> Resul
         let p: Vec<Point> = s.iter().map(|&i| initial[i]).collect();
         estimation::homography_dlt(&d, &p).ok()
     };
-    let h_mask = estimation::msac(n, 4, threshold, fit_h, |g, j| {
+    // With ≥ 8 points F-MSAC follows when the plane explains less than half of them, so
+    // H-MSAC needs only enough iterations for ≥ 40 % inliers (267 at 99.9 % confidence).
+    let h_iterations = if n >= 8 {
+        H_ITERATIONS_WITH_F_FALLBACK
+    } else {
+        estimation::RANSAC_MAX_ITERATIONS
+    };
+    let h_mask = estimation::msac(n, 4, h_iterations, threshold, fit_h, |g, j| {
         transfer_error(g, &desired[j], &initial[j])
     })
     .ok_or_else(|| GeometryError::degenerate("points", "robust estimation found no homography"))?;
@@ -257,9 +267,14 @@ fn robust_inliers(desired: &[Point], initial: &[Point], threshold: f64) -> Resul
         let p: Vec<Point> = s.iter().map(|&i| initial[i]).collect();
         fundamental_8point(&d, &p).ok()
     };
-    let f_mask = estimation::msac(n, 8, threshold, fit_f, |f, j| {
-        sampson_distance(f, &desired[j], &initial[j])
-    });
+    let f_mask = estimation::msac(
+        n,
+        8,
+        estimation::RANSAC_MAX_ITERATIONS,
+        threshold,
+        fit_f,
+        |f, j| sampson_distance(f, &desired[j], &initial[j]),
+    );
     Ok(f_mask
         .filter(|m| m.iter().filter(|x| **x).count() > h_count)
         .unwrap_or(h_mask))
