@@ -4,7 +4,7 @@
 //! visibility test and the selection rules of MATH.md item 4.
 
 use super::error::{GeometryError, Result};
-use super::rotation::{log_so3, nearest_rotation, skew};
+use super::rotation::{log_so3, nearest_rotation};
 use super::{Mat3, Vec3};
 
 /// One solution (R0, b0/d*, n*) of H = R0 + (b0/d*) n*ᵀ.
@@ -225,14 +225,4 @@ pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
         reason,
         ambiguous,
     })
-}
-
-/// R0 + t nᵀ of a candidate (used by checks).
-pub fn recompose(c: &Candidate) -> Mat3 {
-    c.rotation + c.translation * c.normal.transpose()
-}
-
-/// [t]× R, the essential matrix of a candidate (kept for checks on epipolar geometry).
-pub fn essential(c: &Candidate) -> Mat3 {
-    skew(&c.translation) * c.rotation
 }
