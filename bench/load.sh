@@ -29,6 +29,17 @@ for _ in $(seq 50); do
   sleep 0.1
 done
 
+# The ceiling must answer a response of the same shape and size: show both sizes.
+size() { # port path body
+  curl -s -o /dev/null -w '%{size_download}' -X POST -H 'content-type: application/json' \
+    --data-binary "@$3" "http://127.0.0.1:$1$2"
+}
+for case in collineation-path:load_collineation feature-trajectories:load_features; do
+  path=/${case%%:*}; body=bench/requests/${case#*:}.json
+  a=$(size "$PORT" "$path" "$body"); b=$(size "$CEILING_PORT" "$path" "$body")
+  echo "response size $path: servopath $a B, ceiling $b B ($(python3 -c "print(f'{$b/$a:.3f}')") of it)"
+done
+
 run() { # name port path body connections
   oha -z "$DURATION" -c "$5" -m POST -H 'content-type: application/json' -D "$4" \
     --no-tui --output-format json "http://127.0.0.1:$2$3" > "$OUT/$1-$5.json"

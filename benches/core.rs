@@ -108,5 +108,58 @@ fn bench_pipeline(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_path, bench_estimation, bench_pipeline);
+/// Where a load-test request's time goes inside the process, without HTTP: parsing the
+/// body, the handler's work (geometry and wire types), and writing the JSON.
+fn bench_request(c: &mut Criterion) {
+    use servopath::api::handlers::{collineation_path, feature_trajectories};
+    use servopath::api::types::{CollineationPathRequest, FeatureTrajectoriesRequest};
+    let root = env!("CARGO_MANIFEST_DIR");
+    let read = |name: &str| {
+        std::fs::read(format!("{root}/bench/requests/{name}.json")).expect("bench request")
+    };
+    let mut group = c.benchmark_group("load-test request in process");
+    let body = read("load_collineation");
+    group.bench_function("/collineation-path: parse", |b| {
+        b.iter(|| serde_json::from_slice::<CollineationPathRequest>(black_box(&body)).unwrap())
+    });
+    let req: CollineationPathRequest = serde_json::from_slice(&body).unwrap();
+    group.bench_function("/collineation-path: plan and sample", |b| {
+        b.iter(|| collineation_path(black_box(&req), 10_000).unwrap())
+    });
+    let resp = collineation_path(&req, 10_000).unwrap();
+    let mut out = Vec::with_capacity(1 << 17);
+    group.bench_function("/collineation-path: write JSON", |b| {
+        b.iter(|| {
+            out.clear();
+            serde_json::to_writer(&mut out, black_box(&resp)).unwrap();
+            out.len()
+        })
+    });
+    let body = read("load_features");
+    let req: FeatureTrajectoriesRequest = serde_json::from_slice(&body).unwrap();
+    group.bench_function("/feature-trajectories: parse", |b| {
+        b.iter(|| serde_json::from_slice::<FeatureTrajectoriesRequest>(black_box(&body)).unwrap())
+    });
+    group.bench_function("/feature-trajectories: estimate and sample", |b| {
+        b.iter(|| feature_trajectories(black_box(&req), 10_000, 1_000_000).unwrap())
+    });
+    let resp = feature_trajectories(&req, 10_000, 1_000_000).unwrap();
+    let mut out = Vec::with_capacity(1 << 20);
+    group.bench_function("/feature-trajectories: write JSON", |b| {
+        b.iter(|| {
+            out.clear();
+            serde_json::to_writer(&mut out, black_box(&resp)).unwrap();
+            out.len()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_path,
+    bench_estimation,
+    bench_pipeline,
+    bench_request
+);
 criterion_main!(benches);

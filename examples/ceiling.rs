@@ -8,14 +8,18 @@
 use axum::extract::State;
 use axum::response::Response;
 use axum::routing::post;
+use axum::serve::ListenerExt;
 use axum::Router;
 use servopath::api::errors::{ApiError, ApiJson};
 use servopath::api::negotiate::{features_capacity, json_sized, path_capacity};
 use servopath::api::types::*;
 
+/// Scales a short decimal to a number with all 17 digits, as a computed one has.
+const DIGITS: f64 = 1.000_000_000_123_456_7;
+
 /// A filler number with as many digits as a computed one.
 fn filler(seed: f64, i: usize) -> f64 {
-    (seed + i as f64 * 0.123_456_789_012_345_6) * 1.000_000_000_123
+    (seed + i as f64 * 0.123_456_789_012_345_6) * DIGITS
 }
 
 fn filler_matrix(seed: f64) -> Matrix3 {
@@ -27,26 +31,53 @@ fn filler_vector(seed: f64) -> Vector3 {
     Vector3([filler(seed, 0), filler(seed, 1), filler(seed, 2)])
 }
 
+/// `v` with full digits, scaled by `w`: a vector of the size and magnitude of a pose.
+fn scaled(v: [f64; 3], w: f64) -> Vector3 {
+    Vector3(v.map(|x| x * DIGITS * w))
+}
+
+/// G0 blended into the identity by `q`, and its rate: numbers of the magnitudes a real
+/// path has (pixel-sized third column, 1e-4 bottom row), so that the response has the
+/// size and the formatting cost of a computed one. No geometry: one multiply-add each.
+fn blend(g0: &Matrix3, q: f64, rate: f64) -> (Matrix3, Matrix3) {
+    let mut g = [[0.0; 3]; 3];
+    let mut g_dot = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            let id = if i == j { 1.0 } else { 0.0 };
+            let a = g0.0[i][j] * DIGITS;
+            g[i][j] = a * (1.0 - q) + id * q;
+            g_dot[i][j] = (id - a) * rate;
+        }
+    }
+    (Matrix3(g), Matrix3(g_dot))
+}
+
 fn sample_count(samples: Option<u64>, times: &Option<Vec<f64>>) -> usize {
     times
         .as_ref()
         .map_or(samples.unwrap_or(11) as usize, Vec::len)
 }
 
-fn decomposition(seed: f64) -> DecompositionWire {
-    let c = || CandidateWire {
-        rotation: filler_vector(seed),
-        translation: filler_vector(seed + 1.0),
-        normal: filler_vector(seed + 2.0),
+const ROTATION: [f64; 3] = [0.15, -0.35, 0.4];
+const TRANSLATION: [f64; 3] = [0.1, 0.2, 0.3];
+const NORMAL: [f64; 3] = [0.1, -0.15, 0.98];
+const CENTRE: [f64; 3] = [-0.27, -0.16, -0.21];
+
+fn decomposition() -> DecompositionWire {
+    let c = |w| CandidateWire {
+        rotation: scaled(ROTATION, w),
+        translation: scaled(TRANSLATION, w),
+        normal: scaled(NORMAL, w),
     };
     DecompositionWire {
-        rotation: filler_vector(seed),
-        translation: filler_vector(seed + 1.0),
-        normal: filler_vector(seed + 2.0),
+        rotation: scaled(ROTATION, 1.0),
+        translation: scaled(TRANSLATION, 1.0),
+        normal: scaled(NORMAL, 1.0),
         ambiguous: false,
         selected: 0,
         reason: "normal_hint".into(),
-        candidates: vec![c(), c()],
+        candidates: vec![c(1.0), c(-0.47)],
     }
 }
 
@@ -55,39 +86,43 @@ async fn collineation(
     ApiJson(req): ApiJson<CollineationPathRequest>,
 ) -> Result<Response, ApiError> {
     let n = sample_count(req.samples, &req.times);
-    let seed = req.g0.0[0][0];
+    let step = |k: usize| k as f64 / (n.max(2) - 1) as f64;
+    let smooth = |t: f64| t * t * (3.0 - 2.0 * t);
     let samples = (0..n)
         .map(|k| {
-            let t = k as f64 / (n.max(2) - 1) as f64;
+            let t = step(k);
+            let (g, g_dot) = blend(&req.g0, smooth(t), 6.0 * t * (1.0 - t));
             PathSampleWire {
                 t,
                 time_s: None,
-                q: t * t * (3.0 - 2.0 * t),
-                g: filler_matrix(seed + t),
-                g_dot: filler_matrix(seed - t),
+                q: smooth(t),
+                g,
+                g_dot,
             }
         })
         .collect();
     let camera = req.k.map(|_| {
         (0..n)
             .map(|k| {
-                let t = k as f64 / (n.max(2) - 1) as f64;
+                let t = step(k);
+                let w = 1.0 - smooth(t);
                 CameraWire {
                     t,
                     time_s: None,
-                    rotation: filler_vector(t),
-                    translation: filler_vector(t + 1.0),
-                    centre: filler_vector(t + 2.0),
+                    rotation: scaled(ROTATION, w),
+                    translation: scaled(TRANSLATION, w),
+                    centre: scaled(CENTRE, w),
                 }
             })
             .collect()
     });
+    let seed = req.g0.0[0][0];
     let body = CollineationPathResponse {
         motion: Motion::General,
         scale: filler(seed, 1),
         rotation_angle: filler(seed, 2),
-        fit_residual: filler(seed, 3) * 1e-16,
-        decomposition: Some(decomposition(seed)),
+        fit_residual: filler(seed, 3) * 1e-15,
+        decomposition: Some(decomposition()),
         samples,
         camera,
         warnings: Vec::new(),
@@ -130,7 +165,7 @@ async fn features(
             velocities,
         },
         visibility: None,
-        decomposition: Some(decomposition(2.0)),
+        decomposition: Some(decomposition()),
         warnings: Vec::new(),
     };
     Ok(json_sized(&body, features_capacity(&body)))
@@ -147,5 +182,9 @@ async fn main() -> std::io::Result<()> {
         .with_state(());
     let listener = tokio::net::TcpListener::bind(&addr).await?;
     println!("ceiling listening on http://{}", listener.local_addr()?);
+    // As servopath does (src/server.rs).
+    let listener = listener.tap_io(|tcp| {
+        let _ = tcp.set_nodelay(true);
+    });
     axum::serve(listener, app).await
 }

@@ -1,25 +1,28 @@
 //! The server: routes, layers, limits, metrics, auth, readiness and graceful shutdown.
 
 use std::collections::HashMap;
+use std::convert::Infallible;
 use std::future::{Future, IntoFuture};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use axum::error_handling::HandleErrorLayer;
-use axum::extract::{DefaultBodyLimit, MatchedPath, Request, State};
+use axum::body::Body;
+use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::{Json, Router};
+use axum::serve::ListenerExt;
+use axum::{Json, Router, ServiceExt};
 use metrics::{
     Counter, Histogram, Key, KeyName, Label, Level, Metadata, Recorder, SharedString, Unit,
 };
 use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle, PrometheusRecorder};
 use subtle::ConstantTimeEq;
 use tokio::net::TcpListener;
-use tower::ServiceBuilder;
+use tower::{Service, ServiceBuilder};
 use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::map_response_body::MapResponseBodyLayer;
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
@@ -41,13 +44,52 @@ pub struct Limits {
     pub max_output: usize,
 }
 
-/// Shared, read-only (but for the readiness flag) server state.
+/// Shared server state: read-only but for the readiness flag and the in-flight count.
 pub struct AppState {
     pub limits: Limits,
     pub metrics: Metrics,
     pub ready: AtomicBool,
+    in_flight: InFlight,
     token: Option<Vec<u8>>,
 }
+
+/// How many planning requests are being served, against the concurrency limit: an atomic
+/// counter, so that admission takes no lock (a semaphore's release does).
+struct InFlight {
+    count: AtomicUsize,
+    limit: usize,
+}
+
+/// One admitted request; its slot is given back when it is dropped.
+struct Slot<'a>(&'a InFlight);
+
+impl InFlight {
+    fn new(limit: usize) -> Self {
+        Self {
+            count: AtomicUsize::new(0),
+            limit,
+        }
+    }
+
+    /// A slot when fewer than `limit` requests are in flight, else `None` (shed, never queue).
+    fn try_acquire(&self) -> Option<Slot<'_>> {
+        let before = self.count.fetch_add(1, Ordering::AcqRel);
+        if before >= self.limit {
+            self.count.fetch_sub(1, Ordering::AcqRel);
+            return None;
+        }
+        Some(Slot(self))
+    }
+}
+
+impl Drop for Slot<'_> {
+    fn drop(&mut self) {
+        self.0.count.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+/// The planning routes: authenticated, limited in concurrency and time.
+const PLANNING: [&str; 3] = ["/collineation-path", "/feature-trajectories", "/validate"];
 
 /// The routes whose metrics are labelled by name; anything else is `other`.
 const ROUTES: [&str; 7] = [
@@ -213,7 +255,13 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     planning_routes().merge(ops_routes()).split_for_parts().1
 }
 
-async fn require_token(State(state): State<Arc<AppState>>, req: Request, next: Next) -> Response {
+/// Admission to the planning routes: the bearer token when one is configured, then a
+/// slot under the concurrency limit (503 with `Retry-After` beyond it). Other routes
+/// (health, readiness, metrics, docs) are always open.
+async fn admit(State(state): State<Arc<AppState>>, req: Request, next: Next) -> Response {
+    if !PLANNING.contains(&req.uri().path()) {
+        return next.run(req).await;
+    }
     if let Some(token) = &state.token {
         let given = req
             .headers()
@@ -226,19 +274,21 @@ async fn require_token(State(state): State<Arc<AppState>>, req: Request, next: N
             return ApiError::unauthorized().into_response();
         }
     }
+    let Some(_slot) = state.in_flight.try_acquire() else {
+        return ApiError::overloaded(1).into_response();
+    };
     next.run(req).await
 }
 
+/// The metrics label of a request: its route when it is one of ours, else `other`.
+/// (Every route is a literal path, so the URI path is the matched path.)
 fn route_label(req: &Request) -> &'static str {
-    let path = req.extensions().get::<MatchedPath>().map(|p| p.as_str());
-    match path {
-        Some(p) => ROUTES.iter().find(|r| **r == p).copied().unwrap_or("other"),
-        None => ROUTES
-            .iter()
-            .find(|r| **r == req.uri().path())
-            .copied()
-            .unwrap_or("other"),
-    }
+    let path = req.uri().path();
+    ROUTES
+        .iter()
+        .find(|r| **r == path)
+        .copied()
+        .unwrap_or("other")
 }
 
 async fn record_metrics(State(state): State<Arc<AppState>>, req: Request, next: Next) -> Response {
@@ -277,8 +327,23 @@ async fn problem_for_bare_errors(response: Response) -> Response {
     fresh
 }
 
-/// The application with every layer, and its state.
-pub fn app(config: &Config) -> (Router, Arc<AppState>) {
+/// The service servopath answers with: the routes, and around them every layer, and its
+/// state.
+///
+/// The layers wrap the router as a whole (a `ServiceBuilder` stack, cloned per request
+/// without allocating) rather than each route (`Router::layer` boxes every route once per
+/// layer, and each box is cloned, allocating, on every request). From the outside in:
+/// request id, tracing, metrics, caught panics, problem+json for bare statuses, the
+/// body limit, admission (auth and concurrency, planning routes only), the timeout.
+pub fn app(
+    config: &Config,
+) -> (
+    impl Service<Request, Response = Response, Error = Infallible, Future: Send>
+        + Clone
+        + Send
+        + 'static,
+    Arc<AppState>,
+) {
     let state = Arc::new(AppState {
         limits: Limits {
             max_samples: config.max_samples,
@@ -286,42 +351,37 @@ pub fn app(config: &Config) -> (Router, Arc<AppState>) {
         },
         metrics: Metrics::new(),
         ready: AtomicBool::new(true),
+        in_flight: InFlight::new(config.concurrency_limit),
         token: config.auth_token.as_ref().map(|t| t.as_bytes().to_vec()),
     });
     let (planning, mut api) = planning_routes().split_for_parts();
     let (ops, ops_api) = ops_routes().split_for_parts();
     api.merge(ops_api);
-    // Planning endpoints: auth, then load shedding beyond the concurrency limit, then the timeout.
-    let guarded = ServiceBuilder::new()
-        .layer(middleware::from_fn_with_state(state.clone(), require_token))
-        .layer(HandleErrorLayer::new(|_: tower::BoxError| async {
-            ApiError::overloaded(1)
-        }))
-        .load_shed()
-        .concurrency_limit(config.concurrency_limit)
-        .layer(TimeoutLayer::with_status_code(
-            StatusCode::SERVICE_UNAVAILABLE,
-            config.request_timeout(),
-        ));
-    let planning = planning.layer(guarded).with_state(state.clone());
-    let ops = ops.with_state(state.clone());
     let docs: Router = SwaggerUi::new("/docs").url("/openapi.json", api).into();
-    let app = Router::new()
-        .merge(planning)
-        .merge(ops)
-        .merge(docs)
-        .layer(DefaultBodyLimit::max(config.max_body_bytes))
-        .layer(middleware::map_response(problem_for_bare_errors))
-        .layer(CatchPanicLayer::new())
-        .layer(middleware::from_fn_with_state(state.clone(), record_metrics))
+    let router = Router::new()
+        .merge(planning.with_state(state.clone()))
+        .merge(ops.with_state(state.clone()))
+        .merge(docs);
+    let app = ServiceBuilder::new()
+        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
+        .layer(PropagateRequestIdLayer::x_request_id())
+        .layer(MapResponseBodyLayer::new(Body::new))
         .layer(
             TraceLayer::new_for_http().make_span_with(|req: &Request| {
                 let id = req.headers().get("x-request-id").and_then(|v| v.to_str().ok()).unwrap_or("-");
                 tracing::info_span!("request", method = %req.method(), path = %req.uri().path(), request_id = %id)
             }),
         )
-        .layer(PropagateRequestIdLayer::x_request_id())
-        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid));
+        .layer(middleware::from_fn_with_state(state.clone(), record_metrics))
+        .layer(CatchPanicLayer::new())
+        .layer(middleware::map_response(problem_for_bare_errors))
+        .layer(DefaultBodyLimit::max(config.max_body_bytes))
+        .layer(middleware::from_fn_with_state(state.clone(), admit))
+        .layer(TimeoutLayer::with_status_code(
+            StatusCode::SERVICE_UNAVAILABLE,
+            config.request_timeout(),
+        ))
+        .service(router);
     (app, state)
 }
 
@@ -350,7 +410,13 @@ pub async fn serve(
         let _ = tx.send(());
     };
     let grace = config.shutdown_grace();
-    let server = axum::serve(listener, app).with_graceful_shutdown(signal);
+    // Responses are written whole; without TCP_NODELAY the tail segment of a large one
+    // waits for the client's ACK of the first (Nagle).
+    let listener = listener.tap_io(|tcp| {
+        let _ = tcp.set_nodelay(true);
+    });
+    let server = axum::serve(listener, ServiceExt::<Request>::into_make_service(app))
+        .with_graceful_shutdown(signal);
     let result = tokio::select! {
         r = server.into_future() => r,
         _ = async { let _ = rx.await; tokio::time::sleep(grace).await } => {

@@ -300,6 +300,7 @@ async fn concurrency_limit_sheds_with_503_and_retry_after() {
 async fn request_timeout_answers_503() {
     let server = spawn(Config {
         request_timeout_s: 0.3,
+        concurrency_limit: 1,
         ..Config::default()
     })
     .await;
@@ -316,6 +317,14 @@ async fn request_timeout_answers_503() {
         out.contains("application/problem+json")
             && out.to_ascii_lowercase().contains("retry-after"),
         "{out}"
+    );
+    // The timed-out request gave its only slot back.
+    let c = reqwest::Client::new();
+    assert_eq!(
+        post_raw(&c, server.url("/collineation-path"), &body)
+            .await
+            .status(),
+        200
     );
     server.stop().await;
 }

@@ -4,12 +4,11 @@
 use std::sync::Arc;
 
 use axum::extract::State;
-use axum::http::HeaderMap;
 use axum::response::Response;
 use nalgebra::Vector2;
 
 use super::errors::{ApiError, ApiJson};
-use super::negotiate;
+use super::negotiate::{self, Accept};
 use super::types::*;
 use crate::geometry::decomposition::Decomposition;
 use crate::geometry::features::{self, FeatureInput, DEFAULT_COPLANAR_TOLERANCE_PX};
@@ -446,10 +445,10 @@ async fn compute<T: Send + 'static>(
 )]
 pub async fn post_collineation_path(
     State(state): State<Arc<AppState>>,
-    headers: HeaderMap,
+    accept: Accept,
     ApiJson(req): ApiJson<CollineationPathRequest>,
 ) -> Result<Response, ApiError> {
-    let repr = negotiate::choose(&headers, req.k.is_some())?;
+    let repr = negotiate::choose(&accept, req.k.is_some())?;
     let max = state.limits.max_samples;
     let work = req.samples.unwrap_or(DEFAULT_SAMPLES) as usize;
     let body = compute(work, move || collineation_path(&req, max)).await?;
@@ -478,10 +477,10 @@ pub async fn post_collineation_path(
 )]
 pub async fn post_feature_trajectories(
     State(state): State<Arc<AppState>>,
-    headers: HeaderMap,
+    accept: Accept,
     ApiJson(req): ApiJson<FeatureTrajectoriesRequest>,
 ) -> Result<Response, ApiError> {
-    let repr = negotiate::choose(&headers, true)?;
+    let repr = negotiate::choose(&accept, true)?;
     let (max_s, max_o) = (state.limits.max_samples, state.limits.max_output);
     let work = (req.samples.unwrap_or(DEFAULT_SAMPLES) as usize).saturating_mul(req.points.len());
     let image_size = req.image_size.map(|s| s.0);
@@ -508,10 +507,10 @@ pub async fn post_feature_trajectories(
 )]
 pub async fn post_validate(
     State(state): State<Arc<AppState>>,
-    headers: HeaderMap,
+    accept: Accept,
     ApiJson(req): ApiJson<ValidateRequest>,
 ) -> Result<Response, ApiError> {
-    negotiate::choose_json_only(&headers)?;
+    negotiate::choose_json_only(&accept)?;
     let (max_s, max_o) = (state.limits.max_samples, state.limits.max_output);
     let work = (req.samples.unwrap_or(DEFAULT_SAMPLES) as usize)
         .saturating_mul(req.points.as_ref().map_or(25, |p| p.len()))

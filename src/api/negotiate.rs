@@ -1,6 +1,10 @@
 //! Content negotiation: JSON (default), `image/svg+xml` and `text/csv` (issue 7).
 
+use std::convert::Infallible;
+
 use axum::body::Body;
+use axum::extract::FromRequestParts;
+use axum::http::request::Parts;
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
@@ -27,10 +31,47 @@ impl Representation {
     }
 }
 
+/// The request's `Accept` header values, taken without copying the rest of the header
+/// map (one value, the usual case, needs no allocation).
+#[derive(Debug, Clone, Default)]
+pub struct Accept {
+    first: Option<HeaderValue>,
+    rest: Vec<HeaderValue>,
+}
+
+impl Accept {
+    pub fn from_headers(headers: &HeaderMap) -> Self {
+        let mut values = headers.get_all(header::ACCEPT).iter().cloned();
+        Self {
+            first: values.next(),
+            rest: values.collect(),
+        }
+    }
+
+    /// Every media range, in order.
+    fn ranges(&self) -> impl Iterator<Item = &str> {
+        self.first
+            .iter()
+            .chain(&self.rest)
+            .filter_map(|v| v.to_str().ok())
+            .flat_map(|v| v.split(','))
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+    }
+}
+
+impl<S: Send + Sync> FromRequestParts<S> for Accept {
+    type Rejection = Infallible;
+
+    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, Infallible> {
+        Ok(Self::from_headers(&parts.headers))
+    }
+}
+
 /// q-value of `media` under one Accept media range, if it matches.
 fn q_for(range: &str, media: &str) -> Option<f32> {
     let mut parts = range.split(';');
-    let pattern = parts.next()?.trim().to_ascii_lowercase();
+    let pattern = parts.next()?.trim();
     let q = parts
         .filter_map(|p| {
             p.trim()
@@ -40,37 +81,32 @@ fn q_for(range: &str, media: &str) -> Option<f32> {
         .next()
         .unwrap_or(1.0);
     let (kind, _) = media.split_once('/')?;
-    let matches = pattern == media || pattern == "*/*" || pattern == format!("{kind}/*");
+    let exact = pattern.eq_ignore_ascii_case(media);
+    let any = pattern == "*/*";
+    let any_of_kind = pattern
+        .strip_suffix("/*")
+        .is_some_and(|k| k.eq_ignore_ascii_case(kind));
     // Exact ranges rank above wildcards at equal q.
-    let specificity = if pattern == media {
+    let specificity = if exact {
         0.002
-    } else if pattern == "*/*" {
+    } else if any {
         0.0
     } else {
         0.001
     };
-    matches.then_some(q + specificity * (q > 0.0) as u8 as f32)
+    (exact || any || any_of_kind).then_some(q + specificity * (q > 0.0) as u8 as f32)
 }
 
-fn choose_from(
-    headers: &HeaderMap,
-    offered: &[Representation],
-) -> Result<Representation, ApiError> {
-    let accept: Vec<&str> = headers
-        .get_all(header::ACCEPT)
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(','))
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .collect();
-    if accept.is_empty() {
+/// The representation of `offered` that `accept` prefers (the first offered when there
+/// is no `Accept`), without allocating.
+fn choose_from(accept: &Accept, offered: &[Representation]) -> Result<Representation, ApiError> {
+    let ranges = || accept.ranges();
+    if ranges().next().is_none() {
         return Ok(offered[0]);
     }
     let mut best: Option<(f32, Representation)> = None;
     for &r in offered {
-        let q = accept
-            .iter()
+        let q = ranges()
             .filter_map(|range| q_for(range, r.media()))
             .fold(None, |a: Option<f32>, q| Some(a.map_or(q, |a| a.max(q))));
         if let Some(q) = q.filter(|q| *q > 0.0) {
@@ -79,13 +115,14 @@ fn choose_from(
             }
         }
     }
-    let offered_list: Vec<&str> = offered.iter().map(|r| r.media()).collect();
-    best.map(|(_, r)| r)
-        .ok_or_else(|| ApiError::not_acceptable(&offered_list.join(", ")))
+    best.map(|(_, r)| r).ok_or_else(|| {
+        let offered_list: Vec<&str> = offered.iter().map(|r| r.media()).collect();
+        ApiError::not_acceptable(&offered_list.join(", "))
+    })
 }
 
 /// JSON, CSV, and SVG when `svg` is possible for this request.
-pub fn choose(headers: &HeaderMap, svg: bool) -> Result<Representation, ApiError> {
+pub fn choose(accept: &Accept, svg: bool) -> Result<Representation, ApiError> {
     let offered: &[Representation] = if svg {
         &[
             Representation::Json,
@@ -95,7 +132,7 @@ pub fn choose(headers: &HeaderMap, svg: bool) -> Result<Representation, ApiError
     } else {
         &[Representation::Json, Representation::Csv]
     };
-    choose_from(headers, offered).map_err(|mut e| {
+    choose_from(accept, offered).map_err(|mut e| {
         if !svg {
             e.detail.push_str(
                 " (an SVG of /collineation-path needs `k`: it draws the camera path in F*)",
@@ -106,8 +143,8 @@ pub fn choose(headers: &HeaderMap, svg: bool) -> Result<Representation, ApiError
 }
 
 /// JSON only.
-pub fn choose_json_only(headers: &HeaderMap) -> Result<(), ApiError> {
-    choose_from(headers, &[Representation::Json]).map(|_| ())
+pub fn choose_json_only(accept: &Accept) -> Result<(), ApiError> {
+    choose_from(accept, &[Representation::Json]).map(|_| ())
 }
 
 fn with_type(body: Vec<u8>, media: &'static str) -> Response {
@@ -122,9 +159,8 @@ pub fn json<T: Serialize>(body: &T) -> Response {
     json_sized(body, 1024)
 }
 
-/// [`json`] into a buffer of `capacity` bytes, so that a large response is not copied
-/// as the buffer grows (a profile of /collineation-path showed 16 % of the time in
-/// `memmove` without it).
+/// [`json`] into a buffer of `capacity` bytes, so that a large response is written
+/// once instead of being reallocated and copied each time the buffer doubles.
 pub fn json_sized<T: Serialize>(body: &T, capacity: usize) -> Response {
     let mut bytes = Vec::with_capacity(capacity);
     match serde_json::to_writer(&mut bytes, body) {
@@ -134,13 +170,14 @@ pub fn json_sized<T: Serialize>(body: &T, capacity: usize) -> Response {
     }
 }
 
-/// Expected JSON size of a path response: ~45 bytes a number.
+/// Expected JSON size of a path response (at most 24 bytes a number, plus keys),
+/// a little over the real size so that the buffer never grows.
 pub fn path_capacity(body: &CollineationPathResponse) -> usize {
     2048 + body.samples.len() * (18 * 24 + 60)
         + body.camera.as_ref().map_or(0, |c| c.len() * (9 * 24 + 60))
 }
 
-/// Expected JSON size of a trajectories response.
+/// Expected JSON size of a trajectories response, likewise.
 pub fn features_capacity(body: &FeatureTrajectoriesResponse) -> usize {
     4096 + body.samples.points.len() * 4 * 21 + body.beta.len() * 60
 }
@@ -150,7 +187,7 @@ pub fn render_path(
     body: &CollineationPathResponse,
 ) -> Result<Response, ApiError> {
     Ok(match repr {
-        Representation::Json => json(body),
+        Representation::Json => json_sized(body, path_capacity(body)),
         Representation::Csv => with_type(
             render::path_csv(body).into_bytes(),
             "text/csv; charset=utf-8",
@@ -165,7 +202,7 @@ pub fn render_features(
     image_size: Option<[f64; 2]>,
 ) -> Result<Response, ApiError> {
     Ok(match repr {
-        Representation::Json => json(body),
+        Representation::Json => json_sized(body, features_capacity(body)),
         Representation::Csv => with_type(
             render::features_csv(body).into_bytes(),
             "text/csv; charset=utf-8",
@@ -181,16 +218,16 @@ pub fn render_features(
 mod tests {
     use super::*;
 
-    fn h(accept: &str) -> HeaderMap {
+    fn h(accept: &str) -> Accept {
         let mut m = HeaderMap::new();
         m.insert(header::ACCEPT, HeaderValue::from_str(accept).unwrap());
-        m
+        Accept::from_headers(&m)
     }
 
     #[test]
     fn negotiation() {
         assert_eq!(
-            choose(&HeaderMap::new(), true).unwrap(),
+            choose(&Accept::default(), true).unwrap(),
             Representation::Json
         );
         assert_eq!(choose(&h("*/*"), true).unwrap(), Representation::Json);
@@ -210,5 +247,19 @@ mod tests {
         assert!(choose(&h("image/png"), true).is_err());
         assert!(choose(&h("image/svg+xml"), false).is_err());
         assert!(choose(&h("application/json;q=0"), true).is_err());
+    }
+
+    #[test]
+    fn accept_headers_are_combined() {
+        let mut m = HeaderMap::new();
+        m.append(
+            header::ACCEPT,
+            HeaderValue::from_static("application/json;q=0.2"),
+        );
+        m.append(header::ACCEPT, HeaderValue::from_static("text/csv"));
+        let accept = Accept::from_headers(&m);
+        assert_eq!(choose(&accept, true).unwrap(), Representation::Csv);
+        assert_eq!(choose(&h("TEXT/CSV"), true).unwrap(), Representation::Csv);
+        assert_eq!(choose(&h("Image/*"), true).unwrap(), Representation::Svg);
     }
 }

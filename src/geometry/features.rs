@@ -230,8 +230,10 @@ pub fn largest_triangle(points: &[Point], candidates: &[usize]) -> Option<[usize
     (best.0 > 0.0).then_some(best.1)
 }
 
+/// The points `mask` keeps, and their indices (each vector allocated once).
 fn subset(points: &[Point], mask: &[bool]) -> (Vec<Point>, Vec<usize>) {
-    let idx: Vec<usize> = (0..points.len()).filter(|&i| mask[i]).collect();
+    let mut idx = Vec::with_capacity(mask.iter().filter(|&&m| m).count());
+    idx.extend((0..points.len()).filter(|&i| mask[i]));
     (idx.iter().map(|&i| points[i]).collect(), idx)
 }
 
