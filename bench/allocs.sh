@@ -16,7 +16,7 @@ command -v oha >/dev/null || cargo install oha --locked
 cargo build --release --quiet --bin servopath --example ceiling
 for f in malloc realloc calloc; do perf probe -q -x "$LIBC" "$f" 2>/dev/null || true; done
 
-./target/release/servopath --bind "127.0.0.1:$PORT" --log warn >/dev/null 2>&1 &
+./target/release/servopath --bind "127.0.0.1:$PORT" >/dev/null 2>&1 &
 SERVO=$!
 ./target/release/examples/ceiling "127.0.0.1:$CEILING_PORT" >/dev/null 2>&1 &
 CEIL=$!

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Load test (issue 6): servopath against a serving ceiling on the same stack, in one run.
 #
-#   bench/load.sh                 # 10 s per case
-#   DURATION=20s bench/load.sh
+#   bench/load.sh                      # 3 rounds of 5 s per case (about 3 minutes)
+#   DURATION=10s ROUNDS=5 bench/load.sh
 #
 # Builds the release binary and the `ceiling` example, starts both on loopback, drives
 # each endpoint with real requests (bench/requests/load_*.json) at 1 and 64 connections
@@ -11,7 +11,8 @@
 # by itself.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-DURATION=${DURATION:-10s}
+DURATION=${DURATION:-5s}
+ROUNDS=${ROUNDS:-3}
 PORT=${PORT:-18181}
 CEILING_PORT=${CEILING_PORT:-18182}
 OUT=$(mktemp -d)
@@ -19,7 +20,8 @@ OUT=$(mktemp -d)
 command -v oha >/dev/null || cargo install oha --locked
 cargo build --release --quiet --bin servopath --example ceiling
 
-./target/release/servopath --bind "127.0.0.1:$PORT" --concurrency-limit 1024 --log warn > "$OUT/servopath.log" 2>&1 &
+# The defaults (log level info, concurrency limit 256 > 64 connections), as deployed.
+./target/release/servopath --bind "127.0.0.1:$PORT" > "$OUT/servopath.log" 2>&1 &
 SERVO=$!
 ./target/release/examples/ceiling "127.0.0.1:$CEILING_PORT" > "$OUT/ceiling.log" 2>&1 &
 CEIL=$!
@@ -40,42 +42,54 @@ for case in collineation-path:load_collineation feature-trajectories:load_featur
   echo "response size $path: servopath $a B, ceiling $b B ($(python3 -c "print(f'{$b/$a:.3f}')") of it)"
 done
 
-run() { # name port path body connections
+run() { # name port path body connections round
   oha -z "$DURATION" -c "$5" -m POST -H 'content-type: application/json' -D "$4" \
-    --no-tui --output-format json "http://127.0.0.1:$2$3" > "$OUT/$1-$5.json"
+    --no-tui --output-format json "http://127.0.0.1:$2$3" > "$OUT/$1-$5-$6.json"
 }
 
+# The machine's speed drifts over a minute; servopath and the ceiling alternate, ROUNDS
+# times each, and the report takes the median of each figure and the ratio of medians.
 for c in 1 64; do
-  run servopath-collineation "$PORT" /collineation-path bench/requests/load_collineation.json "$c"
-  run ceiling-collineation "$CEILING_PORT" /collineation-path bench/requests/load_collineation.json "$c"
-  run servopath-features "$PORT" /feature-trajectories bench/requests/load_features.json "$c"
-  run ceiling-features "$CEILING_PORT" /feature-trajectories bench/requests/load_features.json "$c"
-  run servopath-validate "$PORT" /validate bench/requests/load_validate.json "$c"
+  for r in $(seq "$ROUNDS"); do
+    run servopath-collineation "$PORT" /collineation-path bench/requests/load_collineation.json "$c" "$r"
+    run ceiling-collineation "$CEILING_PORT" /collineation-path bench/requests/load_collineation.json "$c" "$r"
+    run servopath-features "$PORT" /feature-trajectories bench/requests/load_features.json "$c" "$r"
+    run ceiling-features "$CEILING_PORT" /feature-trajectories bench/requests/load_features.json "$c" "$r"
+    run servopath-validate "$PORT" /validate bench/requests/load_validate.json "$c" "$r"
+  done
 done
 
 rss() { awk '/VmHWM/ {printf "%.1f", $2/1024}' "/proc/$1/status"; }
 echo
 echo "peak RSS: servopath $(rss $SERVO) MiB, ceiling $(rss $CEIL) MiB"
-python3 - "$OUT" <<'PY'
-import json, os, sys
-out = sys.argv[1]
+python3 - "$OUT" "$ROUNDS" <<'PY'
+import glob, json, os, statistics, sys
+out, rounds = sys.argv[1], int(sys.argv[2])
 def load(name):
-    with open(os.path.join(out, name + ".json")) as f:
-        d = json.load(f)
-    s = d["summary"]
-    lat = d.get("latencyPercentiles", {})
-    codes = d.get("statusCodeDistribution", {})
-    return s["requestsPerSec"], lat.get("p50", float("nan")) * 1e3, lat.get("p99", float("nan")) * 1e3, codes
+    """Median requests/s, p50 and p99 (ms) over the rounds, and the status codes seen."""
+    rps, p50, p99, codes = [], [], [], {}
+    for path in sorted(glob.glob(os.path.join(out, name + "-*.json"))):
+        with open(path) as f:
+            d = json.load(f)
+        lat = d.get("latencyPercentiles", {})
+        rps.append(d["summary"]["requestsPerSec"])
+        p50.append(lat.get("p50", float("nan")) * 1e3)
+        p99.append(lat.get("p99", float("nan")) * 1e3)
+        for k, v in d.get("statusCodeDistribution", {}).items():
+            codes[k] = codes.get(k, 0) + v
+    med = statistics.median
+    return med(rps), med(p50), med(p99), codes
+print(f"medians of {rounds} rounds")
 print(f"{'case':<34}{'conns':>6}{'req/s':>11}{'p50 ms':>9}{'p99 ms':>9}  status codes")
 for c in (1, 64):
     for case in ("collineation", "features", "validate"):
         for who in ("servopath", "ceiling"):
             name = f"{who}-{case}-{c}"
-            if not os.path.exists(os.path.join(out, name + ".json")):
+            if not glob.glob(os.path.join(out, name + "-*.json")):
                 continue
             rps, p50, p99, codes = load(name)
             print(f"{who + ' /' + case:<34}{c:>6}{rps:>11.0f}{p50:>9.3f}{p99:>9.3f}  {codes}")
-        if os.path.exists(os.path.join(out, f"ceiling-{case}-{c}.json")):
+        if glob.glob(os.path.join(out, f"ceiling-{case}-{c}-*.json")):
             ratio = load(f"servopath-{case}-{c}")[0] / load(f"ceiling-{case}-{c}")[0]
             print(f"{'  ratio servopath / ceiling':<34}{c:>6}{ratio:>11.2f}")
 PY
