@@ -140,13 +140,17 @@ fn decomposition_wire(d: &Decomposition) -> DecompositionWire {
     }
 }
 
-fn finite_or_422(ok: bool) -> Result<(), ApiError> {
+/// 422 naming `field` (the input the plan came from) when a computed number is not finite.
+fn finite_or_422(ok: bool, field: &str) -> Result<(), ApiError> {
     if ok {
         Ok(())
     } else {
         Err(ApiError::field(
-            "g0",
-            "the path leaves the range of finite numbers for this input (G0 is too close to singular)",
+            field,
+            format!(
+                "the plan leaves the range of finite numbers for this input \
+                 (`{field}` is too close to degenerate)"
+            ),
         ))
     }
 }
@@ -205,7 +209,7 @@ pub fn collineation_path(
             });
         }
     }
-    finite_or_422(finite && path.scale().is_finite())?;
+    finite_or_422(finite && path.scale().is_finite(), "g0")?;
     Ok(CollineationPathResponse {
         motion: wire_motion(path.motion()),
         scale: path.scale(),
@@ -285,7 +289,9 @@ pub fn feature_trajectories(
         .chain(&plan.residual_px)
         .all(|v| v.is_finite())
         && plan.epipole.is_none_or(|e| e.iter().all(|v| v.is_finite()));
-    finite_or_422(finite && plan.path.scale().is_finite())?;
+    // G0 comes from the request when given, else from the points.
+    let source = if req.g0.is_some() { "g0" } else { "points" };
+    finite_or_422(finite && plan.path.scale().is_finite(), source)?;
     Ok(FeatureTrajectoriesResponse {
         motion: wire_motion(plan.path.motion()),
         g0: wire_mat(plan.path.initial()),
