@@ -88,10 +88,8 @@ impl Drop for Slot<'_> {
     }
 }
 
-/// The planning routes: authenticated, limited in concurrency and time.
-const PLANNING: [&str; 3] = ["/collineation-path", "/feature-trajectories", "/validate"];
-
 /// The routes whose metrics are labelled by name; anything else is `other`.
+/// (The planning routes come first.)
 const ROUTES: [&str; 7] = [
     "/collineation-path",
     "/feature-trajectories",
@@ -101,6 +99,8 @@ const ROUTES: [&str; 7] = [
     "/metrics",
     "/openapi.json",
 ];
+/// The planning routes: authenticated and limited in concurrency (see [`admit`]).
+const PLANNING: &[&str] = ROUTES.split_at(3).0;
 const STATUSES: [u16; 11] = [200, 400, 401, 404, 405, 406, 413, 415, 422, 500, 503];
 const REQUESTS: &str = "servopath_http_requests_total";
 const LATENCY: &str = "servopath_http_request_duration_seconds";
@@ -234,7 +234,8 @@ async fn metrics_text(State(state): State<Arc<AppState>>) -> Response {
     r
 }
 
-/// The planning endpoints (auth, concurrency limit and timeout apply to these).
+/// The planning endpoints (auth and the concurrency limit apply to these, by path:
+/// [`PLANNING`]).
 fn planning_routes() -> OpenApiRouter<Arc<AppState>> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(handlers::post_collineation_path))

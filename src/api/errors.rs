@@ -147,13 +147,10 @@ fn is_json(content_type: Option<&HeaderValue>) -> bool {
     };
     let essence = ct.split(';').next().unwrap_or("").trim();
     let (kind, subtype) = essence.split_once('/').unwrap_or((essence, ""));
+    let tail = subtype.len().saturating_sub(5);
     kind.eq_ignore_ascii_case("application")
         && (subtype.eq_ignore_ascii_case("json")
-            || subtype
-                .len()
-                .checked_sub(5)
-                .and_then(|i| subtype.get(i..))
-                .is_some_and(|tail| tail.eq_ignore_ascii_case("+json")))
+            || subtype.as_bytes()[tail..].eq_ignore_ascii_case(b"+json"))
 }
 
 /// The field a serde error is about: the path, or the name inside "missing field `x`".
@@ -335,5 +332,29 @@ mod tests {
             field_of("points[2]", "missing field `desired`"),
             "points[2].desired"
         );
+    }
+
+    #[test]
+    fn json_media_types() {
+        let is = |ct: &str| is_json(Some(&HeaderValue::from_str(ct).unwrap()));
+        for yes in [
+            "application/json",
+            "Application/JSON; charset=utf-8",
+            "application/problem+json",
+            "application/VND.servopath+JSON",
+        ] {
+            assert!(is(yes), "{yes}");
+        }
+        for no in [
+            "text/json",
+            "application/jsonx",
+            "application/json+x",
+            "application",
+            "json",
+            "",
+        ] {
+            assert!(!is(no), "{no}");
+        }
+        assert!(!is_json(None));
     }
 }

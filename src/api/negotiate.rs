@@ -100,13 +100,13 @@ fn q_for(range: &str, media: &str) -> Option<f32> {
 /// The representation of `offered` that `accept` prefers (the first offered when there
 /// is no `Accept`), without allocating.
 fn choose_from(accept: &Accept, offered: &[Representation]) -> Result<Representation, ApiError> {
-    let ranges = || accept.ranges();
-    if ranges().next().is_none() {
+    if accept.ranges().next().is_none() {
         return Ok(offered[0]);
     }
     let mut best: Option<(f32, Representation)> = None;
     for &r in offered {
-        let q = ranges()
+        let q = accept
+            .ranges()
             .filter_map(|range| q_for(range, r.media()))
             .fold(None, |a: Option<f32>, q| Some(a.map_or(q, |a| a.max(q))));
         if let Some(q) = q.filter(|q| *q > 0.0) {
