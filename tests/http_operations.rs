@@ -241,6 +241,16 @@ async fn every_row_of_the_error_table() {
         .await
         .unwrap();
     assert_eq!(problem(r).await.0, 406);
+    // /validate answers JSON only.
+    let r = c
+        .post(server.url("/validate"))
+        .header("content-type", "application/json")
+        .header("accept", "text/csv")
+        .body(json!({"g0": g0, "k_hat": [[800, 0, 320], [0, 800, 240], [0, 0, 1]]}).to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(problem(r).await.0, 406);
     server.stop().await;
 }
 
@@ -470,6 +480,16 @@ async fn request_ids_metrics_docs_and_spec() {
             ["image/svg+xml"]
             .is_object()
     );
+    // Every planning operation documents every problem status it can answer.
+    for path in ["/collineation-path", "/feature-trajectories", "/validate"] {
+        let responses = &served["paths"][path]["post"]["responses"];
+        for status in ["400", "401", "406", "413", "415", "422", "503"] {
+            assert!(
+                responses[status]["content"]["application/problem+json"].is_object(),
+                "{path} does not document {status}"
+            );
+        }
+    }
     server.stop().await;
 }
 

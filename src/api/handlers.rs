@@ -439,13 +439,8 @@ async fn compute<T: Send + 'static>(
         (status = 200, description = "The path G(t), sampled: JSON, or with `Accept` an SVG of the camera \
             trajectory in F* (needs `k`) or a CSV with one row per sample",
             content((CollineationPathResponse = "application/json"), (String = "image/svg+xml"), (String = "text/csv"))),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
-        (status = 406, description = "Unacceptable `Accept`", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid or degenerate input", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or timed out (see Retry-After)", body = Problem, content_type = "application/problem+json"),
+        PlanningProblems,
     ),
     security((), ("bearer" = []))
 )]
@@ -471,13 +466,8 @@ pub async fn post_collineation_path(
         (status = 200, description = "Trajectories, velocities, β: JSON, or with `Accept` an SVG of the image \
             plane or a CSV with one row per sample and point",
             content((FeatureTrajectoriesResponse = "application/json"), (String = "image/svg+xml"), (String = "text/csv"))),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
-        (status = 406, description = "Unacceptable `Accept`", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid or degenerate input, or output over the limit", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or timed out (see Retry-After)", body = Problem, content_type = "application/problem+json"),
+        PlanningProblems,
     ),
     security((), ("bearer" = []))
 )]
@@ -502,12 +492,8 @@ pub async fn post_feature_trajectories(
     request_body = ValidateRequest,
     responses(
         (status = 200, description = "Deviations per reference calibration and checks", body = ValidateResponse),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid or degenerate input", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or timed out (see Retry-After)", body = Problem, content_type = "application/problem+json"),
+        PlanningProblems,
     ),
     security((), ("bearer" = []))
 )]

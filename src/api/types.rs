@@ -412,6 +412,49 @@ pub struct Problem {
     pub errors: Vec<FieldError>,
 }
 
+/// The problem+json answers every planning endpoint can give besides its own 422, for
+/// the OpenAPI document (one list instead of one per handler).
+#[derive(utoipa::IntoResponses)]
+#[allow(dead_code)] // a documentation type: never built, only its `responses()` is read
+pub enum PlanningProblems {
+    #[response(
+        status = 400,
+        description = "Malformed JSON",
+        content_type = "application/problem+json"
+    )]
+    Malformed(Problem),
+    #[response(
+        status = 401,
+        description = "Missing or wrong bearer token",
+        content_type = "application/problem+json"
+    )]
+    Unauthorized(Problem),
+    #[response(
+        status = 406,
+        description = "Unacceptable `Accept`",
+        content_type = "application/problem+json"
+    )]
+    NotAcceptable(Problem),
+    #[response(
+        status = 413,
+        description = "Body too large",
+        content_type = "application/problem+json"
+    )]
+    TooLarge(Problem),
+    #[response(
+        status = 415,
+        description = "Not JSON",
+        content_type = "application/problem+json"
+    )]
+    NotJson(Problem),
+    #[response(
+        status = 503,
+        description = "Overloaded or timed out (see Retry-After)",
+        content_type = "application/problem+json"
+    )]
+    Unavailable(Problem),
+}
+
 /// GET /healthz, /readyz.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct Health {
