@@ -31,6 +31,24 @@ fn input<'a>(
     }
 }
 
+/// Image points, one per 3-D point.
+type Points = Vec<Vector2<f64>>;
+
+/// One ground-truth case: a visible scene of `class`, `coplanar` points on its plane and
+/// `off_plane` off it, their projections in the initial and desired images, and K.
+fn case(
+    rng: &mut Rng,
+    class: Class,
+    coplanar: usize,
+    off_plane: usize,
+) -> (Scene, Vec<V3>, Points, Points, Intrinsics) {
+    let scene = Scene::visible(rng, class);
+    let xs = scene.points(rng, coplanar, off_plane);
+    let (initial, desired) = matches(&scene, &xs);
+    let k = Intrinsics::new(scene.k, "k").unwrap();
+    (scene, xs, initial, desired, k)
+}
+
 /// s*(t) within `px` of the projected truth at 11 samples, velocities within 1e-4 relative.
 fn check_against_truth(
     scene: &Scene,
@@ -79,10 +97,7 @@ fn check_beta(scene: &Scene, xs: &[V3], plan: &features::FeaturePlan, plane: (V3
 fn coplanar_general_motion_with_g0_estimated() {
     let mut rng = Rng::new(21);
     for _ in 0..SCENES {
-        let scene = Scene::visible(&mut rng, Class::General);
-        let xs = scene.points(&mut rng, 12, 0);
-        let (initial, desired) = matches(&scene, &xs);
-        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let (scene, xs, initial, desired, k) = case(&mut rng, Class::General, 12, 0);
         let mut inp = input(&initial, &desired, Some(&k));
         inp.normal_hint = Some(scene.normal + V3::new(0.01, 0.0, -0.005));
         let plan = features::plan(&inp).unwrap();
@@ -100,10 +115,7 @@ fn coplanar_general_motion_with_g0_estimated() {
 fn non_coplanar_with_g0_and_epipole_given() {
     let mut rng = Rng::new(22);
     for _ in 0..SCENES {
-        let scene = Scene::visible(&mut rng, Class::General);
-        let xs = scene.points(&mut rng, 4, 8);
-        let (initial, desired) = matches(&scene, &xs);
-        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let (scene, xs, initial, desired, k) = case(&mut rng, Class::General, 4, 8);
         let mut inp = input(&initial, &desired, Some(&k));
         inp.g0 = Some(scene.collineation_at(0.0) * -2.0);
         inp.epipole = Some(scene.epipole() * 0.37);
@@ -123,10 +135,7 @@ fn non_coplanar_with_g0_and_epipole_given() {
 fn non_coplanar_with_neither_given() {
     let mut rng = Rng::new(23);
     for _ in 0..SCENES {
-        let scene = Scene::visible(&mut rng, Class::General);
-        let xs = scene.points(&mut rng, 0, 12);
-        let (initial, desired) = matches(&scene, &xs);
-        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let (scene, xs, initial, desired, k) = case(&mut rng, Class::General, 0, 12);
         let plan = features::plan(&input(&initial, &desired, Some(&k))).unwrap();
         let Plane::Virtual(three) = plan.plane else {
             panic!("expected a virtual plane, got {:?}", plan.plane)
@@ -150,9 +159,7 @@ fn non_coplanar_with_neither_given() {
 fn pure_rotation_without_k() {
     let mut rng = Rng::new(24);
     for _ in 0..SCENES {
-        let scene = Scene::visible(&mut rng, Class::Rotation);
-        let xs = scene.points(&mut rng, 3, 7);
-        let (initial, desired) = matches(&scene, &xs);
+        let (scene, xs, initial, desired, _) = case(&mut rng, Class::Rotation, 3, 7);
         let plan = features::plan(&input(&initial, &desired, None)).unwrap();
         assert_eq!(plan.path.motion(), Motion::Rotation);
         assert_eq!(
@@ -169,9 +176,7 @@ fn pure_rotation_without_k() {
 fn pure_translation_without_k() {
     let mut rng = Rng::new(25);
     for _ in 0..SCENES {
-        let scene = Scene::visible(&mut rng, Class::Translation);
-        let xs = scene.points(&mut rng, 2, 10);
-        let (initial, desired) = matches(&scene, &xs);
+        let (scene, xs, initial, desired, _) = case(&mut rng, Class::Translation, 2, 10);
         let plan = features::plan(&input(&initial, &desired, None)).unwrap();
         assert_eq!(plan.path.motion(), Motion::Translation);
         let Plane::Virtual(three) = plan.plane else {
@@ -249,16 +254,13 @@ fn gaussian_noise_half_a_pixel_on_twenty_points() {
 fn gross_outliers_are_flagged_with_robust_estimation() {
     let mut rng = Rng::new(27);
     for _ in 0..SCENES {
-        let scene = Scene::visible(&mut rng, Class::General);
-        let xs = scene.points(&mut rng, 24, 0);
-        let (mut initial, desired) = matches(&scene, &xs);
+        let (scene, xs, mut initial, desired, k) = case(&mut rng, Class::General, 24, 0);
         let outliers: Vec<usize> = (0..xs.len()).filter(|i| i % 5 == 2).collect();
         assert!(outliers.len() * 5 >= xs.len() - 4, "20 % outliers");
         for &i in &outliers {
             let angle = rng.range(0.0, std::f64::consts::TAU);
             initial[i] += Vector2::new(angle.cos(), angle.sin()) * rng.range(20.0, 100.0);
         }
-        let k = Intrinsics::new(scene.k, "k").unwrap();
         let mut inp = input(&initial, &desired, Some(&k));
         inp.normal_hint = Some(scene.normal);
         inp.robust_threshold_px = Some(2.0);
@@ -311,9 +313,7 @@ fn degenerate_inputs_are_refused_clearly() {
 #[test]
 fn leaving_the_image_is_reported() {
     let mut rng = Rng::new(28);
-    let scene = Scene::visible(&mut rng, Class::Rotation);
-    let xs = scene.points(&mut rng, 8, 0);
-    let (initial, desired) = matches(&scene, &xs);
+    let (scene, xs, initial, desired, _) = case(&mut rng, Class::Rotation, 8, 0);
     let plan = features::plan(&input(&initial, &desired, None)).unwrap();
     let times = Times::evenly(101).unwrap();
     // A small window around the image centre: some points must leave it.
@@ -349,9 +349,7 @@ fn leaving_the_image_is_reported() {
 fn gross_outliers_on_a_non_coplanar_target_are_flagged() {
     let mut rng = Rng::new(29);
     for _ in 0..10 {
-        let scene = Scene::visible(&mut rng, Class::General);
-        let xs = scene.points(&mut rng, 0, 30);
-        let (mut initial, desired) = matches(&scene, &xs);
+        let (scene, xs, mut initial, desired, k) = case(&mut rng, Class::General, 0, 30);
         let outliers: Vec<usize> = (0..xs.len()).filter(|i| i % 5 == 3).collect();
         // Displaced across the point's epipolar line: a point moved along it is consistent
         // with the two-view geometry (β absorbs it as another depth) and no method can flag it.
@@ -363,7 +361,6 @@ fn gross_outliers_on_a_non_coplanar_target_are_flagged() {
             let sign = if rng.unit() < 0.5 { -1.0 } else { 1.0 };
             initial[i] += across * (sign * rng.range(20.0, 100.0));
         }
-        let k = Intrinsics::new(scene.k, "k").unwrap();
         let mut inp = input(&initial, &desired, Some(&k));
         inp.robust_threshold_px = Some(1.0);
         let plan = features::plan(&inp).unwrap();
