@@ -266,6 +266,27 @@ fn points_attr(pts: impl Iterator<Item = (f64, f64)>) -> String {
 }
 
 /// A short horizontal stroke for a legend entry.
+/// The dot that marks where a point (or the camera) starts.
+fn initial_mark(cx: f64, cy: f64, r: f64, fill: &str) -> Circle {
+    Circle::new()
+        .set("cx", cx)
+        .set("cy", cy)
+        .set("r", r)
+        .set("fill", fill)
+}
+
+/// The open square that marks where a point (or the camera) must arrive.
+fn desired_mark(cx: f64, cy: f64, half: f64, stroke: &str) -> Rectangle {
+    Rectangle::new()
+        .set("x", cx - half)
+        .set("y", cy - half)
+        .set("width", 2.0 * half)
+        .set("height", 2.0 * half)
+        .set("fill", "none")
+        .set("stroke", stroke)
+        .set("stroke-width", 2)
+}
+
 fn line_mark(stroke: &str, width: f64, dash: Option<&str>) -> Group {
     let mut line = Line::new()
         .set("x1", -8)
@@ -382,40 +403,14 @@ pub fn trajectories_svg(
         if samples > 0 {
             let [x, y] = s.points[i];
             let (cx, cy) = panel.map(x, y);
-            doc = doc.add(
-                Circle::new()
-                    .set("class", "initial")
-                    .set("cx", cx)
-                    .set("cy", cy)
-                    .set("r", 4)
-                    .set("fill", colour),
-            );
+            doc = doc.add(initial_mark(cx, cy, 4.0, colour).set("class", "initial"));
             let [x, y] = s.points[(samples - 1) * n + i];
             let (cx, cy) = panel.map(x, y);
-            doc = doc.add(
-                Rectangle::new()
-                    .set("class", "desired")
-                    .set("x", cx - 4.0)
-                    .set("y", cy - 4.0)
-                    .set("width", 8)
-                    .set("height", 8)
-                    .set("fill", "none")
-                    .set("stroke", colour)
-                    .set("stroke-width", 2),
-            );
+            doc = doc.add(desired_mark(cx, cy, 4.0, colour).set("class", "desired"));
         }
     }
-    let mark_initial = Group::new().add(Circle::new().set("r", 4).set("fill", "#333"));
-    let mark_desired = Group::new().add(
-        Rectangle::new()
-            .set("x", -4)
-            .set("y", -4)
-            .set("width", 8)
-            .set("height", 8)
-            .set("fill", "none")
-            .set("stroke", "#333")
-            .set("stroke-width", 2),
-    );
+    let mark_initial = Group::new().add(initial_mark(0.0, 0.0, 4.0, "#333"));
+    let mark_desired = Group::new().add(desired_mark(0.0, 0.0, 4.0, "#333"));
     let mark_path = line_mark("#333", 1.5, None);
     let mut items = vec![
         ("initial point", mark_initial),
@@ -538,46 +533,20 @@ pub fn camera_svg(body: &CollineationPathResponse) -> String {
         );
         if let (Some(first), Some(last)) = (centres.first(), centres.last()) {
             let (x, y) = panel.map(first[*a], first[*b]);
-            g = g.add(
-                Circle::new()
-                    .set("class", "initial")
-                    .set("cx", x)
-                    .set("cy", y)
-                    .set("r", 5)
-                    .set("fill", "#d62728"),
-            );
+            g = g.add(initial_mark(x, y, 5.0, "#d62728").set("class", "initial"));
             let (x, y) = panel.map(last[*a], last[*b]);
-            g = g.add(
-                Rectangle::new()
-                    .set("class", "desired")
-                    .set("x", x - 5.0)
-                    .set("y", y - 5.0)
-                    .set("width", 10)
-                    .set("height", 10)
-                    .set("fill", "none")
-                    .set("stroke", "#333")
-                    .set("stroke-width", 2),
-            );
+            g = g.add(desired_mark(x, y, 5.0, "#333").set("class", "desired"));
         }
         doc = doc.add(g);
     }
     let items = [
         (
             "initial camera",
-            Group::new().add(Circle::new().set("r", 5).set("fill", "#d62728")),
+            Group::new().add(initial_mark(0.0, 0.0, 5.0, "#d62728")),
         ),
         (
             "desired camera (origin of F*)",
-            Group::new().add(
-                Rectangle::new()
-                    .set("x", -5)
-                    .set("y", -5)
-                    .set("width", 10)
-                    .set("height", 10)
-                    .set("fill", "none")
-                    .set("stroke", "#333")
-                    .set("stroke-width", 2),
-            ),
+            Group::new().add(desired_mark(0.0, 0.0, 5.0, "#333")),
         ),
         ("camera centre path", line_mark("#1f77b4", 2.0, None)),
         (
