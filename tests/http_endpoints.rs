@@ -2,34 +2,11 @@
 
 mod support;
 
-use support::json::{mat_json, points_json};
+use support::json::{json_mat, json_vec, mat_json, points_json};
 
 use serde_json::{json, Value};
-use support::scene::{Class, Rng, Scene, M3, V3};
+use support::scene::{rel, Class, Rng, Scene, M3};
 use support::server::spawn_default;
-
-fn json_mat(v: &Value) -> M3 {
-    let e = |i: usize, j: usize| v[i][j].as_f64().expect("number");
-    M3::new(
-        e(0, 0),
-        e(0, 1),
-        e(0, 2),
-        e(1, 0),
-        e(1, 1),
-        e(1, 2),
-        e(2, 0),
-        e(2, 1),
-        e(2, 2),
-    )
-}
-
-fn json_vec(v: &Value) -> V3 {
-    V3::new(
-        v[0].as_f64().unwrap(),
-        v[1].as_f64().unwrap(),
-        v[2].as_f64().unwrap(),
-    )
-}
 
 async fn post(client: &reqwest::Client, url: String, body: &Value) -> (u16, Value) {
     let r = client.post(url).json(body).send().await.expect("request");
@@ -46,10 +23,6 @@ async fn post(client: &reqwest::Client, url: String, body: &Value) -> (u16, Valu
         assert_eq!(ct, "application/json");
     }
     (status, v)
-}
-
-fn rel(a: &M3, b: &M3) -> f64 {
-    (a - b).norm() / b.norm()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use serde_json::{json, Value};
 use servopath::config::Config;
-use support::server::{spawn, spawn_binary, spawn_default};
+use support::server::{spawn, spawn_binary, spawn_default, TestServer};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
@@ -38,6 +38,14 @@ async fn post_raw(client: &reqwest::Client, url: String, body: &str) -> reqwest:
         .send()
         .await
         .unwrap()
+}
+
+/// The status of a /collineation-path request.
+async fn plan_status(client: &reqwest::Client, server: &TestServer, body: &str) -> u16 {
+    post_raw(client, server.url("/collineation-path"), body)
+        .await
+        .status()
+        .as_u16()
 }
 
 fn rotation_g0() -> Value {
@@ -297,12 +305,7 @@ async fn concurrency_limit_sheds_with_503_and_retry_after() {
     );
     let answer = finish(held, &rest).await;
     assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
-    assert_eq!(
-        post_raw(&c, server.url("/collineation-path"), &body)
-            .await
-            .status(),
-        200
-    );
+    assert_eq!(plan_status(&c, &server, &body).await, 200);
     server.stop().await;
 }
 
@@ -330,12 +333,7 @@ async fn request_timeout_answers_503() {
     );
     // The timed-out request gave its only slot back.
     let c = reqwest::Client::new();
-    assert_eq!(
-        post_raw(&c, server.url("/collineation-path"), &body)
-            .await
-            .status(),
-        200
-    );
+    assert_eq!(plan_status(&c, &server, &body).await, 200);
     server.stop().await;
 }
 
@@ -381,12 +379,7 @@ async fn bearer_token_guards_the_planning_endpoints_only() {
     server.stop().await;
     // Off: open.
     let server = spawn_default().await;
-    assert_eq!(
-        post_raw(&c, server.url("/collineation-path"), &body)
-            .await
-            .status(),
-        200
-    );
+    assert_eq!(plan_status(&c, &server, &body).await, 200);
     server.stop().await;
 }
 

@@ -2,7 +2,7 @@
 
 use serde_json::{json, Value};
 
-use super::scene::{Scene, M3};
+use super::scene::{Scene, M3, V3};
 
 /// A matrix as `[[…],[…],[…]]`, row-major.
 pub fn mat_json(m: &M3) -> Value {
@@ -21,4 +21,14 @@ pub fn points_json(scene: &Scene, xs: &[super::scene::V3]) -> Vec<Value> {
         .zip(&desired)
         .map(|(a, b)| json!({"initial": [a.x, a.y], "desired": [b.x, b.y]}))
         .collect()
+}
+
+/// A `[[…],[…],[…]]` of the response back into a matrix.
+pub fn json_mat(v: &Value) -> M3 {
+    M3::from_fn(|i, j| v[i][j].as_f64().expect("a number"))
+}
+
+/// A `[x, y, z]` of the response back into a vector.
+pub fn json_vec(v: &Value) -> V3 {
+    V3::from_fn(|i, _| v[i].as_f64().expect("a number"))
 }
