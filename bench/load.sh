@@ -6,7 +6,8 @@
 #
 # Builds the release binary and the `ceiling` example, starts both on loopback, drives
 # each endpoint with real requests (bench/requests/load_*.json) at 1 and 64 connections
-# with oha (installed from crates.io when missing), and prints requests/s, p50, p99,
+# with oha (installed from crates.io when missing), and prints requests/s, mean, p50, p99,
+# the server's CPU time per request (user + system, from /proc: steadier than req/s),
 # peak RSS and the ratio servopath / ceiling. Everything stays on 127.0.0.1 and stops
 # by itself.
 set -euo pipefail
@@ -42,9 +43,14 @@ for case in collineation-path:load_collineation feature-trajectories:load_featur
   echo "response size $path: servopath $a B, ceiling $b B ($(python3 -c "print(f'{$b/$a:.3f}')") of it)"
 done
 
+cpu_ticks() { awk '{print $14 + $15}' "/proc/$1/stat"; } # user + system, in clock ticks
 run() { # name port path body connections round
+  local pid=$SERVO before
+  [ "$2" = "$CEILING_PORT" ] && pid=$CEIL
+  before=$(cpu_ticks "$pid")
   oha -z "$DURATION" -c "$5" -m POST -H 'content-type: application/json' -D "$4" \
     --no-tui --output-format json "http://127.0.0.1:$2$3" > "$OUT/$1-$5-$6.json"
+  echo $(( $(cpu_ticks "$pid") - before )) > "$OUT/$1-$5-$6.cpu"
 }
 
 # The machine's speed drifts over a minute; servopath and the ceiling alternate, ROUNDS
@@ -62,34 +68,40 @@ done
 rss() { awk '/VmHWM/ {printf "%.1f", $2/1024}' "/proc/$1/status"; }
 echo
 echo "peak RSS: servopath $(rss $SERVO) MiB, ceiling $(rss $CEIL) MiB"
-python3 - "$OUT" "$ROUNDS" <<'PY'
+python3 - "$OUT" "$ROUNDS" "$(getconf CLK_TCK)" <<'PY'
 import glob, json, os, statistics, sys
-out, rounds = sys.argv[1], int(sys.argv[2])
+out, rounds, tick = sys.argv[1], int(sys.argv[2]), 1e6 / int(sys.argv[3])
 def load(name):
-    """Median requests/s, p50 and p99 (ms) over the rounds, and the status codes seen."""
-    rps, p50, p99, codes = [], [], [], {}
+    """Medians over the rounds: requests/s, mean, p50 and p99 latency (ms), the server's
+    CPU time per request (µs, user + system), and the status codes seen."""
+    rps, mean, p50, p99, cpu, codes = [], [], [], [], [], {}
     for path in sorted(glob.glob(os.path.join(out, name + "-*.json"))):
         with open(path) as f:
             d = json.load(f)
         lat = d.get("latencyPercentiles", {})
         rps.append(d["summary"]["requestsPerSec"])
+        mean.append(d["summary"].get("average", float("nan")) * 1e3)
         p50.append(lat.get("p50", float("nan")) * 1e3)
         p99.append(lat.get("p99", float("nan")) * 1e3)
+        n = sum(d.get("statusCodeDistribution", {}).values())
+        with open(path[: -len(".json")] + ".cpu") as f:
+            cpu.append(int(f.read()) * tick / n if n else float("nan"))
         for k, v in d.get("statusCodeDistribution", {}).items():
             codes[k] = codes.get(k, 0) + v
     med = statistics.median
-    return med(rps), med(p50), med(p99), codes
-print(f"medians of {rounds} rounds")
-print(f"{'case':<34}{'conns':>6}{'req/s':>11}{'p50 ms':>9}{'p99 ms':>9}  status codes")
+    return med(rps), med(mean), med(p50), med(p99), med(cpu), codes
+print(f"medians of {rounds} rounds; cpu = the server's CPU time per request")
+print(f"{'case':<34}{'conns':>6}{'req/s':>9}{'mean ms':>9}{'p50 ms':>9}{'p99 ms':>9}{'cpu µs':>9}  status codes")
 for c in (1, 64):
     for case in ("collineation", "features", "validate"):
         for who in ("servopath", "ceiling"):
             name = f"{who}-{case}-{c}"
             if not glob.glob(os.path.join(out, name + "-*.json")):
                 continue
-            rps, p50, p99, codes = load(name)
-            print(f"{who + ' /' + case:<34}{c:>6}{rps:>11.0f}{p50:>9.3f}{p99:>9.3f}  {codes}")
+            rps, mean, p50, p99, cpu, codes = load(name)
+            print(f"{who + ' /' + case:<34}{c:>6}{rps:>9.0f}{mean:>9.3f}{p50:>9.3f}{p99:>9.3f}{cpu:>9.1f}  {codes}")
         if glob.glob(os.path.join(out, f"ceiling-{case}-{c}-*.json")):
-            ratio = load(f"servopath-{case}-{c}")[0] / load(f"ceiling-{case}-{c}")[0]
-            print(f"{'  ratio servopath / ceiling':<34}{c:>6}{ratio:>11.2f}")
+            a, b = load(f"servopath-{case}-{c}"), load(f"ceiling-{case}-{c}")
+            print(f"{'  ratio servopath / ceiling':<34}{c:>6}{a[0] / b[0]:>9.2f}"
+                  f"{'':>27}{b[4] / a[4]:>9.2f}  (cpu: ceiling / servopath)")
 PY
