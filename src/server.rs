@@ -1,24 +1,20 @@
 //! The server: routes, layers, limits, metrics, auth, readiness and graceful shutdown.
 
-use std::collections::HashMap;
+mod admission;
+mod metrics;
+
 use std::convert::Infallible;
 use std::future::{Future, IntoFuture};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use axum::body::Body;
 use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
-use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::serve::ListenerExt;
 use axum::{Json, Router, ServiceExt};
-use metrics::{
-    Counter, Histogram, Key, KeyName, Label, Level, Metadata, Recorder, SharedString, Unit,
-};
-use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle, PrometheusRecorder};
-use subtle::ConstantTimeEq;
 use tokio::net::TcpListener;
 use tower::{Service, ServiceBuilder};
 use tower_http::catch_panic::CatchPanicLayer;
@@ -36,6 +32,8 @@ use crate::api::errors::{bare_status, ApiError, PROBLEM_JSON};
 use crate::api::handlers;
 use crate::api::types::Health;
 use crate::config::Config;
+use admission::Admission;
+use metrics::Metrics;
 
 /// Per-request limits the handlers enforce.
 #[derive(Debug, Clone, Copy)]
@@ -44,53 +42,16 @@ pub struct Limits {
     pub max_output: usize,
 }
 
-/// Shared server state: read-only but for the readiness flag and the in-flight count.
+/// Shared server state: read-only but for the readiness flag.
 pub struct AppState {
     pub limits: Limits,
-    pub metrics: Metrics,
+    pub metrics: Arc<Metrics>,
     pub ready: AtomicBool,
-    in_flight: InFlight,
-    token: Option<Vec<u8>>,
-}
-
-/// How many planning requests are being served, against the concurrency limit: an atomic
-/// counter, so that admission takes no lock (a semaphore's release does).
-struct InFlight {
-    count: AtomicUsize,
-    limit: usize,
-}
-
-/// One admitted request; its slot is given back when it is dropped.
-struct Slot<'a>(&'a InFlight);
-
-impl InFlight {
-    fn new(limit: usize) -> Self {
-        Self {
-            count: AtomicUsize::new(0),
-            limit,
-        }
-    }
-
-    /// A slot when fewer than `limit` requests are in flight, else `None` (shed, never queue).
-    fn try_acquire(&self) -> Option<Slot<'_>> {
-        let before = self.count.fetch_add(1, Ordering::AcqRel);
-        if before >= self.limit {
-            self.count.fetch_sub(1, Ordering::AcqRel);
-            return None;
-        }
-        Some(Slot(self))
-    }
-}
-
-impl Drop for Slot<'_> {
-    fn drop(&mut self) {
-        self.0.count.fetch_sub(1, Ordering::AcqRel);
-    }
 }
 
 /// The routes whose metrics are labelled by name; anything else is `other`.
 /// (The planning routes come first.)
-const ROUTES: [&str; 7] = [
+pub(crate) const ROUTES: [&str; 7] = [
     "/collineation-path",
     "/feature-trajectories",
     "/validate",
@@ -99,100 +60,8 @@ const ROUTES: [&str; 7] = [
     "/metrics",
     "/openapi.json",
 ];
-/// The planning routes: authenticated and limited in concurrency (see [`admit`]).
+/// The planning routes: authenticated and limited in concurrency (`server/admission.rs`).
 const PLANNING: &[&str] = ROUTES.split_at(3).0;
-const STATUSES: [u16; 11] = [200, 400, 401, 404, 405, 406, 413, 415, 422, 500, 503];
-const REQUESTS: &str = "servopath_http_requests_total";
-const LATENCY: &str = "servopath_http_request_duration_seconds";
-static METADATA: Metadata<'static> =
-    Metadata::new(module_path!(), Level::INFO, Some(module_path!()));
-
-/// Prometheus metrics: request counter and latency histogram by route and status.
-/// Handles for the known routes and statuses are registered up front, so that the hot
-/// path only touches atomics.
-pub struct Metrics {
-    recorder: PrometheusRecorder,
-    handle: PrometheusHandle,
-    known: HashMap<(&'static str, u16), (Counter, Histogram)>,
-}
-
-impl Metrics {
-    pub fn new() -> Self {
-        let buckets = [
-            0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0,
-            2.5, 5.0, 10.0,
-        ];
-        let recorder = PrometheusBuilder::new()
-            .set_buckets(&buckets)
-            .map(|b| b.build_recorder())
-            .unwrap_or_else(|_| PrometheusBuilder::new().build_recorder());
-        recorder.describe_counter(
-            KeyName::from(REQUESTS),
-            None,
-            SharedString::from("HTTP requests by route and status"),
-        );
-        recorder.describe_histogram(
-            KeyName::from(LATENCY),
-            Some(Unit::Seconds),
-            SharedString::from("HTTP request latency by route and status"),
-        );
-        let handle = recorder.handle();
-        let mut m = Self {
-            recorder,
-            handle,
-            known: HashMap::new(),
-        };
-        for route in ROUTES.iter().chain(["other"].iter()) {
-            for status in STATUSES {
-                let h = m.register(route, status);
-                m.known.insert((route, status), h);
-            }
-        }
-        m
-    }
-
-    fn register(&self, route: &'static str, status: u16) -> (Counter, Histogram) {
-        let labels = vec![
-            Label::new("route", route),
-            Label::new("status", status.to_string()),
-        ];
-        (
-            self.recorder
-                .register_counter(&Key::from_parts(REQUESTS, labels.clone()), &METADATA),
-            self.recorder
-                .register_histogram(&Key::from_parts(LATENCY, labels), &METADATA),
-        )
-    }
-
-    pub fn record(&self, route: &'static str, status: u16, seconds: f64) {
-        match self.known.get(&(route, status)) {
-            Some((c, h)) => {
-                c.increment(1);
-                h.record(seconds);
-            }
-            None => {
-                let (c, h) = self.register(route, status);
-                c.increment(1);
-                h.record(seconds);
-            }
-        }
-    }
-
-    pub fn render(&self) -> String {
-        self.handle.render()
-    }
-
-    pub fn upkeep(&self) {
-        self.handle.run_upkeep();
-    }
-}
-
-impl Default for Metrics {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
 /// Liveness: the process answers.
 #[utoipa::path(get, path = "/healthz", tag = "operations", responses((status = 200, body = Health)))]
 async fn healthz() -> Json<Health> {
@@ -256,57 +125,9 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     planning_routes().merge(ops_routes()).split_for_parts().1
 }
 
-/// Admission to the planning routes: the bearer token when one is configured, then a
-/// slot under the concurrency limit (503 with `Retry-After` beyond it). Other routes
-/// (health, readiness, metrics, docs) are always open.
-async fn admit(State(state): State<Arc<AppState>>, req: Request, next: Next) -> Response {
-    if !PLANNING.contains(&req.uri().path()) {
-        return next.run(req).await;
-    }
-    if let Some(token) = &state.token {
-        let given = req
-            .headers()
-            .get(header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "))
-            .map(str::trim);
-        let ok = given.is_some_and(|g| bool::from(g.as_bytes().ct_eq(token)));
-        if !ok {
-            return ApiError::unauthorized().into_response();
-        }
-    }
-    let Some(_slot) = state.in_flight.try_acquire() else {
-        return ApiError::overloaded(1).into_response();
-    };
-    next.run(req).await
-}
-
-/// The metrics label of a request: its route when it is one of ours, else `other`.
-/// (Every route is a literal path, so the URI path is the matched path.)
-fn route_label(req: &Request) -> &'static str {
-    let path = req.uri().path();
-    ROUTES
-        .iter()
-        .find(|r| **r == path)
-        .copied()
-        .unwrap_or("other")
-}
-
-async fn record_metrics(State(state): State<Arc<AppState>>, req: Request, next: Next) -> Response {
-    let route = route_label(&req);
-    let start = Instant::now();
-    let response = next.run(req).await;
-    state.metrics.record(
-        route,
-        response.status().as_u16(),
-        start.elapsed().as_secs_f64(),
-    );
-    response
-}
-
 /// Turn bare error statuses from axum and tower (unknown route, wrong method, timeout,
 /// caught panic) into problem+json, keeping their other headers.
-async fn problem_for_bare_errors(response: Response) -> Response {
+fn problem_for_bare_errors(response: Response) -> Response {
     let status = response.status();
     let is_problem = response
         .headers()
@@ -336,6 +157,8 @@ async fn problem_for_bare_errors(response: Response) -> Response {
 /// layer, and each box is cloned, allocating, on every request). From the outside in:
 /// request id, tracing, metrics, caught panics, problem+json for bare statuses, the
 /// body limit, admission (auth and concurrency, planning routes only), the timeout.
+/// Metrics and admission are services of ours with futures of their own
+/// (`server/metrics.rs`, `server/admission.rs`); axum's `from_fn` would box two futures per request each.
 pub fn app(
     config: &Config,
 ) -> (
@@ -350,11 +173,14 @@ pub fn app(
             max_samples: config.max_samples,
             max_output: config.max_output,
         },
-        metrics: Metrics::new(),
+        metrics: Arc::new(Metrics::new()),
         ready: AtomicBool::new(true),
-        in_flight: InFlight::new(config.concurrency_limit),
-        token: config.auth_token.as_ref().map(|t| t.as_bytes().to_vec()),
     });
+    let admission = Admission::new(
+        PLANNING,
+        config.auth_token.as_deref(),
+        config.concurrency_limit,
+    );
     let (planning, mut api) = planning_routes().split_for_parts();
     let (ops, ops_api) = ops_routes().split_for_parts();
     api.merge(ops_api);
@@ -373,11 +199,11 @@ pub fn app(
                 tracing::info_span!("request", method = %req.method(), path = %req.uri().path(), request_id = %id)
             }),
         )
-        .layer(middleware::from_fn_with_state(state.clone(), record_metrics))
+        .layer(state.metrics.layer())
         .layer(CatchPanicLayer::new())
-        .layer(middleware::map_response(problem_for_bare_errors))
+        .map_response(problem_for_bare_errors)
         .layer(DefaultBodyLimit::max(config.max_body_bytes))
-        .layer(middleware::from_fn_with_state(state.clone(), admit))
+        .layer(admission.layer())
         .layer(TimeoutLayer::with_status_code(
             StatusCode::SERVICE_UNAVAILABLE,
             config.request_timeout(),
