@@ -158,7 +158,8 @@ fn problem_for_bare_errors(response: Response) -> Response {
 /// request id, tracing, metrics, caught panics, problem+json for bare statuses, the
 /// body limit, admission (auth and concurrency, planning routes only), the timeout.
 /// Metrics and admission are services of ours with futures of their own
-/// (`server/metrics.rs`, `server/admission.rs`); axum's `from_fn` would box two futures per request each.
+/// (`server/metrics.rs`, `server/admission.rs`): axum's `from_fn` would box two futures
+/// per request for each of them.
 pub fn app(
     config: &Config,
 ) -> (
