@@ -127,14 +127,7 @@ fn bench_request(c: &mut Criterion) {
         b.iter(|| collineation_path(black_box(&req), 10_000).unwrap())
     });
     let resp = collineation_path(&req, 10_000).unwrap();
-    let mut out = Vec::with_capacity(1 << 17);
-    group.bench_function("/collineation-path: write JSON", |b| {
-        b.iter(|| {
-            out.clear();
-            serde_json::to_writer(&mut out, black_box(&resp)).unwrap();
-            out.len()
-        })
-    });
+    write_json(&mut group, "/collineation-path: write JSON", &resp);
     let body = read("load_features");
     let req: FeatureTrajectoriesRequest = serde_json::from_slice(&body).unwrap();
     group.bench_function("/feature-trajectories: parse", |b| {
@@ -144,15 +137,25 @@ fn bench_request(c: &mut Criterion) {
         b.iter(|| feature_trajectories(black_box(&req), 10_000, 1_000_000).unwrap())
     });
     let resp = feature_trajectories(&req, 10_000, 1_000_000).unwrap();
-    let mut out = Vec::with_capacity(1 << 20);
-    group.bench_function("/feature-trajectories: write JSON", |b| {
+    write_json(&mut group, "/feature-trajectories: write JSON", &resp);
+    group.finish();
+}
+
+/// Serializing `resp` into a buffer already as large as the response, so that only the
+/// writer is timed.
+fn write_json<T: serde::Serialize>(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    resp: &T,
+) {
+    let mut out = Vec::with_capacity(serde_json::to_vec(resp).unwrap().len());
+    group.bench_function(name, |b| {
         b.iter(|| {
             out.clear();
-            serde_json::to_writer(&mut out, black_box(&resp)).unwrap();
+            serde_json::to_writer(&mut out, black_box(resp)).unwrap();
             out.len()
         })
     });
-    group.finish();
 }
 
 criterion_group!(

@@ -265,7 +265,6 @@ fn points_attr(pts: impl Iterator<Item = (f64, f64)>) -> String {
     s.trim_end().to_string()
 }
 
-/// A short horizontal stroke for a legend entry.
 /// The dot that marks where a point (or the camera) starts.
 fn initial_mark(cx: f64, cy: f64, r: f64, fill: &str) -> Circle {
     Circle::new()
@@ -287,6 +286,7 @@ fn desired_mark(cx: f64, cy: f64, half: f64, stroke: &str) -> Rectangle {
         .set("stroke-width", 2)
 }
 
+/// A short horizontal stroke for a legend entry.
 fn line_mark(stroke: &str, width: f64, dash: Option<&str>) -> Group {
     let mut line = Line::new()
         .set("x1", -8)

@@ -2,7 +2,7 @@
 
 use serde_json::{json, Value};
 
-use super::scene::{Scene, M3, V3};
+use super::scene::{matches, Scene, M3, V3};
 
 /// A matrix as `[[…],[…],[…]]`, row-major.
 pub fn mat_json(m: &M3) -> Value {
@@ -14,8 +14,8 @@ pub fn mat_json(m: &M3) -> Value {
 }
 
 /// Matched points `[{"initial": [x, y], "desired": [x, y]}, …]` of a scene's 3-D points.
-pub fn points_json(scene: &Scene, xs: &[super::scene::V3]) -> Vec<Value> {
-    let (initial, desired) = super::scene::matches(scene, xs);
+pub fn points_json(scene: &Scene, xs: &[V3]) -> Vec<Value> {
+    let (initial, desired) = matches(scene, xs);
     initial
         .iter()
         .zip(&desired)
