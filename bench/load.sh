@@ -8,7 +8,8 @@
 # each endpoint with real requests (bench/requests/load_*.json) at 1 and 64 connections
 # with oha (installed from crates.io when missing), and prints requests/s, mean, p50, p99,
 # the server's CPU time per request (user + system, from /proc: steadier than req/s),
-# peak RSS and the ratio servopath / ceiling. Everything stays on 127.0.0.1 and stops
+# the share of the machine's time the hypervisor stole during each run (from /proc/stat:
+# what makes req/s and p99 drift), peak RSS and the ratio servopath / ceiling. Everything stays on 127.0.0.1 and stops
 # by itself.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -44,13 +45,19 @@ for case in collineation-path:load_collineation feature-trajectories:load_featur
 done
 
 cpu_ticks() { awk '{print $14 + $15}' "/proc/$1/stat"; } # user + system, in clock ticks
+# The machine's own counters (first line of /proc/stat): "steal total", in clock ticks.
+# Steal is the time the hypervisor ran something else while this machine had work.
+machine_ticks() { awk '/^cpu / {print $9, $2 + $3 + $4 + $5 + $6 + $7 + $8 + $9}' /proc/stat; }
 run() { # name port path body connections round
   local pid=$SERVO before
   [ "$2" = "$CEILING_PORT" ] && pid=$CEIL
   before=$(cpu_ticks "$pid")
+  read -r steal0 total0 < <(machine_ticks)
   oha -z "$DURATION" -c "$5" -m POST -H 'content-type: application/json' -D "$4" \
     --no-tui --output-format json "http://127.0.0.1:$2$3" > "$OUT/$1-$5-$6.json"
   echo $(( $(cpu_ticks "$pid") - before )) > "$OUT/$1-$5-$6.cpu"
+  read -r steal1 total1 < <(machine_ticks)
+  echo "$(( steal1 - steal0 )) $(( total1 - total0 ))" > "$OUT/$1-$5-$6.steal"
 }
 
 # The machine's speed drifts over a minute; servopath and the ceiling alternate, ROUNDS
@@ -73,8 +80,9 @@ import glob, json, os, statistics, sys
 out, rounds, tick = sys.argv[1], int(sys.argv[2]), 1e6 / int(sys.argv[3])
 def load(name):
     """Medians over the rounds: requests/s, mean, p50 and p99 latency (ms), the server's
-    CPU time per request (µs, user + system), and the status codes seen."""
-    rps, mean, p50, p99, cpu, codes = [], [], [], [], [], {}
+    CPU time per request (µs, user + system), the share of the machine's time stolen by
+    the hypervisor during the run (%), and the status codes seen."""
+    rps, mean, p50, p99, cpu, steal, codes = [], [], [], [], [], [], {}
     for path in sorted(glob.glob(os.path.join(out, name + "-*.json"))):
         with open(path) as f:
             d = json.load(f)
@@ -86,20 +94,26 @@ def load(name):
         n = sum(d.get("statusCodeDistribution", {}).values())
         with open(path[: -len(".json")] + ".cpu") as f:
             cpu.append(int(f.read()) * tick / n if n else float("nan"))
+        with open(path[: -len(".json")] + ".steal") as f:
+            stolen, total = (int(x) for x in f.read().split())
+            steal.append(100 * stolen / total if total else float("nan"))
         for k, v in d.get("statusCodeDistribution", {}).items():
             codes[k] = codes.get(k, 0) + v
     med = statistics.median
-    return med(rps), med(mean), med(p50), med(p99), med(cpu), codes
-print(f"medians of {rounds} rounds; cpu = the server's CPU time per request")
-print(f"{'case':<34}{'conns':>6}{'req/s':>9}{'mean ms':>9}{'p50 ms':>9}{'p99 ms':>9}{'cpu µs':>9}  status codes")
+    return med(rps), med(mean), med(p50), med(p99), med(cpu), med(steal), codes
+print(f"medians of {rounds} rounds; cpu = the server's CPU time per request;"
+      " steal = the machine's time taken by the hypervisor")
+print(f"{'case':<34}{'conns':>6}{'req/s':>9}{'mean ms':>9}{'p50 ms':>9}{'p99 ms':>9}{'cpu µs':>9}"
+      f"{'steal %':>9}  status codes")
 for c in (1, 64):
     for case in ("collineation", "features", "validate"):
         for who in ("servopath", "ceiling"):
             name = f"{who}-{case}-{c}"
             if not glob.glob(os.path.join(out, name + "-*.json")):
                 continue
-            rps, mean, p50, p99, cpu, codes = load(name)
-            print(f"{who + ' /' + case:<34}{c:>6}{rps:>9.0f}{mean:>9.3f}{p50:>9.3f}{p99:>9.3f}{cpu:>9.1f}  {codes}")
+            rps, mean, p50, p99, cpu, steal, codes = load(name)
+            print(f"{who + ' /' + case:<34}{c:>6}{rps:>9.0f}{mean:>9.3f}{p50:>9.3f}{p99:>9.3f}"
+                  f"{cpu:>9.1f}{steal:>9.1f}  {codes}")
         if glob.glob(os.path.join(out, f"ceiling-{case}-{c}-*.json")):
             a, b = load(f"servopath-{case}-{c}"), load(f"ceiling-{case}-{c}")
             print(f"{'  ratio servopath / ceiling':<34}{c:>6}{a[0] / b[0]:>9.2f}"
