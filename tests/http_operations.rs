@@ -262,6 +262,98 @@ async fn every_row_of_the_error_table() {
     server.stop().await;
 }
 
+/// An array longer than its type (a point with three coordinates, a matrix with four
+/// rows) is valid JSON of the wrong shape: 422 naming the field and the length found,
+/// like an array that is too short, never 400 "not valid JSON".
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_array_too_long_is_a_schema_error_naming_the_field() {
+    let server = spawn_default().await;
+    let c = reqwest::Client::new();
+    let g0 = rotation_g0();
+    let k = json!([[800, 0, 320], [0, 800, 240], [0, 0, 1]]);
+    let p = |a: Value, b: Value| json!({"initial": a, "desired": b});
+    let square: Vec<Value> = [[0., 0.], [100., 0.], [0., 100.], [100., 100.], [50., 20.]]
+        .iter()
+        .map(|&a| p(json!(a), json!(a)))
+        .collect();
+    let mut long_point = square.clone();
+    long_point[1] = p(json!([100, 0, 1]), json!([100, 0]));
+    let cases: Vec<(&str, Value, &str, usize)> = vec![
+        (
+            "/collineation-path",
+            json!({"g0": [[1, 0, 0, 0], [0, 1, 0], [0, 0, 1]]}),
+            "g0[0]",
+            4,
+        ),
+        (
+            "/collineation-path",
+            json!({"g0": [[1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 1]]}),
+            "g0",
+            4,
+        ),
+        (
+            "/collineation-path",
+            json!({"g0": g0, "normal_hint": [0, 0, 1, 0, 0]}),
+            "normal_hint",
+            5,
+        ),
+        (
+            "/feature-trajectories",
+            json!({"points": long_point}),
+            "points[1].initial",
+            3,
+        ),
+        (
+            "/feature-trajectories",
+            json!({"points": square, "image_size": [640, 480, 3]}),
+            "image_size",
+            3,
+        ),
+        (
+            "/feature-trajectories",
+            json!({"points": square, "plane_points": [0, 1, 2, 3]}),
+            "plane_points",
+            4,
+        ),
+        (
+            "/feature-trajectories",
+            json!({"points": square, "epipole": [1, 2, 1, 1]}),
+            "epipole",
+            4,
+        ),
+        (
+            "/validate",
+            json!({"g0": g0, "k_hat": k, "references": [[[800, 0, 320, 0], [0, 800, 240], [0, 0, 1]]]}),
+            "references[0][0]",
+            4,
+        ),
+    ];
+    for (path, body, expected_field, len) in cases {
+        let (s, v) = problem(post_raw(&c, server.url(path), &body.to_string()).await).await;
+        assert_eq!(
+            (s, field(&v).as_str()),
+            (422, expected_field),
+            "{body}: {v}"
+        );
+        let detail = v["detail"].as_str().unwrap();
+        assert!(
+            detail.contains(&format!(
+                "invalid length {len}, expected an array of length"
+            )),
+            "{body}: {v}"
+        );
+    }
+    // The right lengths still plan.
+    let r = post_raw(
+        &c,
+        server.url("/feature-trajectories"),
+        &json!({"points": square, "image_size": [640, 480]}).to_string(),
+    )
+    .await;
+    assert_eq!(r.status(), 200);
+    server.stop().await;
+}
+
 /// Open a request on a raw connection and send only part of its body.
 async fn half_sent_request(
     addr: std::net::SocketAddr,

@@ -2,8 +2,11 @@
 //! add fields, never rename one. Requests refuse unknown fields.
 
 use std::borrow::Cow;
+use std::fmt;
+use std::marker::PhantomData;
 
-use serde::{Deserialize, Serialize};
+use serde::de::{self, IgnoredAny, SeqAccess, Visitor};
+use serde::{Deserialize, Deserializer, Serialize};
 use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
 use utoipa::openapi::{RefOr, Schema};
 use utoipa::{PartialSchema, ToSchema};
@@ -33,8 +36,77 @@ fn number() -> ObjectBuilder {
     ObjectBuilder::new().schema_type(Type::Number)
 }
 
+/// `[T; N]` from a JSON array of exactly N elements.
+///
+/// serde's own `[T; N]` reads N elements and leaves any further ones to serde_json, which
+/// calls them "trailing characters": a syntax error, so a point with three coordinates
+/// was answered 400 "the body is not valid JSON" with no field. Here an array that is too
+/// long is a schema error like one that is too short (422, naming the field and the
+/// length found).
+fn exact_array<'de, D, T, const N: usize>(deserializer: D) -> Result<[T; N], D::Error>
+where
+    D: Deserializer<'de>,
+    T: Deserialize<'de> + Copy + Default,
+{
+    struct Exact<T, const N: usize>(PhantomData<T>);
+
+    impl<'de, T, const N: usize> Visitor<'de> for Exact<T, N>
+    where
+        T: Deserialize<'de> + Copy + Default,
+    {
+        type Value = [T; N];
+
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            write!(f, "an array of length {N}")
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<[T; N], A::Error> {
+            let mut out = [T::default(); N];
+            for (i, slot) in out.iter_mut().enumerate() {
+                *slot = seq
+                    .next_element()?
+                    .ok_or_else(|| de::Error::invalid_length(i, &self))?;
+            }
+            // The rest is counted for the message (the body limit bounds it).
+            let mut len = N;
+            while seq.next_element::<IgnoredAny>()?.is_some() {
+                len += 1;
+            }
+            if len > N {
+                return Err(de::Error::invalid_length(len, &self));
+            }
+            Ok(out)
+        }
+    }
+
+    deserializer.deserialize_tuple(N, Exact::<T, N>(PhantomData))
+}
+
+/// `Deserialize` for a newtype around `[T; N]`, through [`exact_array`].
+macro_rules! exact_array_deserialize {
+    ($ty:ident) => {
+        impl<'de> Deserialize<'de> for $ty {
+            fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                exact_array(deserializer).map($ty)
+            }
+        }
+    };
+}
+
+/// One row of a [`Matrix3`], three numbers exactly.
+#[derive(Clone, Copy, Default)]
+struct Row([f64; 3]);
+
+exact_array_deserialize!(Row);
+
+impl<'de> Deserialize<'de> for Matrix3 {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        exact_array::<D, Row, 3>(deserializer).map(|rows| Matrix3(rows.map(|r| r.0)))
+    }
+}
+
 /// A 3 × 3 matrix, row-major: `[[a,b,c],[d,e,f],[g,h,i]]`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(transparent)]
 pub struct Matrix3(pub [[f64; 3]; 3]);
 
@@ -50,23 +122,29 @@ fixed_array_schema!(
 );
 
 /// A 3-vector: a homogeneous pixel point (epipole) or a direction.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(transparent)]
 pub struct Vector3(pub [f64; 3]);
+
+exact_array_deserialize!(Vector3);
 
 fixed_array_schema!(Vector3, 3, number(), "3-vector [x, y, z]", [0.0, 0.0, 1.0]);
 
 /// A pixel position `[x, y]`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(transparent)]
 pub struct Point2(pub [f64; 2]);
+
+exact_array_deserialize!(Point2);
 
 fixed_array_schema!(Point2, 2, number(), "pixel position [x, y]", [320.0, 240.0]);
 
 /// Three point indices.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(transparent)]
 pub struct Triple(pub [usize; 3]);
+
+exact_array_deserialize!(Triple);
 
 fixed_array_schema!(
     Triple,
@@ -79,9 +157,11 @@ fixed_array_schema!(
 );
 
 /// An image size `[width, height]` in pixels.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(transparent)]
 pub struct ImageSize(pub [f64; 2]);
+
+exact_array_deserialize!(ImageSize);
 
 fixed_array_schema!(
     ImageSize,
