@@ -262,11 +262,12 @@ async fn every_row_of_the_error_table() {
     server.stop().await;
 }
 
-/// An array longer than its type (a point with three coordinates, a matrix with four
-/// rows) is valid JSON of the wrong shape: 422 naming the field and the length found,
-/// like an array that is too short, never 400 "not valid JSON".
+/// Valid JSON of the wrong shape is a 422 naming the field, never a 400 "not valid JSON":
+/// an array longer than its type (a point with three coordinates, a matrix with four
+/// rows), with the length found, like an array that is too short; and a motion that is
+/// not a string.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_array_too_long_is_a_schema_error_naming_the_field() {
+async fn valid_json_of_the_wrong_shape_is_a_schema_error_naming_the_field() {
     let server = spawn_default().await;
     let c = reqwest::Client::new();
     let g0 = rotation_g0();
@@ -343,6 +344,26 @@ async fn an_array_too_long_is_a_schema_error_naming_the_field() {
             "{body}: {v}"
         );
     }
+    // A motion of the wrong type is a schema error too; null is "not given".
+    let url = server.url("/collineation-path");
+    for motion in [json!(1), json!(true), json!([]), json!({})] {
+        let body = json!({"g0": g0, "motion": motion});
+        let (s, v) = problem(post_raw(&c, url.clone(), &body.to_string()).await).await;
+        assert_eq!((s, field(&v).as_str()), (422, "motion"), "{body}: {v}");
+        let detail = v["detail"].as_str().unwrap();
+        assert!(detail.contains("invalid type"), "{body}: {v}");
+        assert!(
+            detail.contains("`auto`, `rotation`, `translation`, `general`"),
+            "{body}: {v}"
+        );
+    }
+    let r = post_raw(&c, url, &json!({"g0": g0, "motion": null}).to_string()).await;
+    assert_eq!(r.status(), 200);
+    let v: Value = r.json().await.unwrap();
+    assert_eq!(
+        v["motion"], "rotation",
+        "null asks for auto, which finds the rotation"
+    );
     // The right lengths still plan.
     let r = post_raw(
         &c,

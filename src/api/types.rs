@@ -172,7 +172,7 @@ fixed_array_schema!(
 );
 
 /// The motion class asked for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum MotionRequest {
     #[default]
@@ -180,6 +180,42 @@ pub enum MotionRequest {
     Rotation,
     Translation,
     General,
+}
+
+/// A motion class from its name, by hand rather than derived: serde_json refuses a value
+/// of the wrong type for a derived enum (`"motion": 1`, `true`, `[]`) with a syntax error
+/// ("expected value", so a 400 "not valid JSON" without a field). Here it is a schema
+/// error naming the field (422), and `null` means "not given", as it does for every other
+/// optional field.
+impl<'de> Deserialize<'de> for MotionRequest {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        const NAMES: &[&str] = &["auto", "rotation", "translation", "general"];
+        struct Name;
+
+        impl Visitor<'_> for Name {
+            type Value = MotionRequest;
+
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("one of `auto`, `rotation`, `translation`, `general`")
+            }
+
+            fn visit_str<E: de::Error>(self, name: &str) -> Result<MotionRequest, E> {
+                match name {
+                    "auto" => Ok(MotionRequest::Auto),
+                    "rotation" => Ok(MotionRequest::Rotation),
+                    "translation" => Ok(MotionRequest::Translation),
+                    "general" => Ok(MotionRequest::General),
+                    other => Err(E::unknown_variant(other, NAMES)),
+                }
+            }
+
+            fn visit_unit<E: de::Error>(self) -> Result<MotionRequest, E> {
+                Ok(MotionRequest::default())
+            }
+        }
+
+        deserializer.deserialize_any(Name)
+    }
 }
 
 /// The motion class resolved.
