@@ -10,7 +10,9 @@ use servopath::geometry::{
 use support::scene::{rel, Class, Rng, Scene, M3, V3};
 
 const SCENES: usize = 100;
-const SCALES: [f64; 5] = [1.0, -1.0, 3.7, -0.0042, -650.0];
+/// λ of G0 = λ G(0): any scale and sign, 1e250 and 1e-250 included, whose λ³ det G(0)
+/// is beyond the range of a double (such a G0 was refused as singular before).
+const SCALES: [f64; 7] = [1.0, -1.0, 3.7, -0.0042, -650.0, 1e250, -1e-250];
 
 fn times() -> Vec<f64> {
     (0..=20).map(|i| i as f64 / 20.0).collect()

@@ -83,8 +83,24 @@ impl Intrinsics {
 }
 
 /// A finite, invertible initial collineation G0 (any scale and sign).
+///
+/// G0 is kept divided by the power of two (`2^unit_exponent`) that brings its largest
+/// entry into [1, 2). Dividing by a power of two is exact, so the plan of an ordinary G0
+/// is the same to the last digit; but a G0 given as 10³⁰⁰ · H or 10⁻³⁰⁰ · H (API.md:
+/// "any scale") would otherwise overflow or underflow its determinant and singular
+/// values, and be refused as singular. The power of two goes back into λ
+/// ([`CollineationPath::scale`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct InitialCollineation(Mat3);
+pub struct InitialCollineation {
+    matrix: Mat3,
+    unit_exponent: i32,
+}
+
+/// x · 2^e, in two steps so that neither power of two leaves the range of a double.
+fn times_power_of_two(x: f64, e: i32) -> f64 {
+    let half = e / 2;
+    x * 2f64.powi(half) * 2f64.powi(e - half)
+}
 
 impl InitialCollineation {
     pub fn new(g0: Mat3) -> Result<Self> {
@@ -94,6 +110,13 @@ impl InitialCollineation {
                 "every entry must be a finite number",
             ));
         }
+        let largest = g0.amax();
+        let unit_exponent = if largest > 0.0 {
+            largest.log2().floor() as i32
+        } else {
+            0
+        };
+        let g0 = g0.map(|x| times_power_of_two(x, -unit_exponent));
         let s = g0.singular_values();
         let (max, min) = (s.max(), s.min());
         // Entries are finite, so are the singular values; a zero matrix has max = 0.
@@ -108,11 +131,20 @@ impl InitialCollineation {
                 ),
             ));
         }
-        Ok(Self(g0))
+        Ok(Self {
+            matrix: g0,
+            unit_exponent,
+        })
     }
 
+    /// G0 / unit, with its largest entry in [1, 2).
     pub fn matrix(&self) -> &Mat3 {
-        &self.0
+        &self.matrix
+    }
+
+    /// λ of [`Self::matrix`] turned into λ of G0 as given.
+    fn in_given_scale(&self, scale: f64) -> f64 {
+        times_power_of_two(scale, self.unit_exponent)
     }
 }
 
@@ -433,10 +465,10 @@ impl CollineationPath {
                 }
             },
         };
-        match motion {
-            Motion::None => Ok(Self::identity_like(g0)),
-            Motion::Rotation => Self::rotation(g0, k),
-            Motion::Translation => Self::translation(g0, k, hints),
+        let mut path = match motion {
+            Motion::None => Self::identity_like(g0),
+            Motion::Rotation => Self::rotation(g0, k)?,
+            Motion::Translation => Self::translation(g0, k, hints)?,
             Motion::General => {
                 let k = k.ok_or_else(|| {
                     GeometryError::NeedsIntrinsics(
@@ -444,9 +476,11 @@ impl CollineationPath {
                             .into(),
                     )
                 })?;
-                Self::general(g0, k, hints)
+                Self::general(g0, k, hints)?
             }
-        }
+        };
+        path.scale = g0.in_given_scale(path.scale);
+        Ok(path)
     }
 
     fn assemble(
