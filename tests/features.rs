@@ -116,18 +116,27 @@ fn non_coplanar_with_g0_and_epipole_given() {
     let mut rng = Rng::new(22);
     for _ in 0..SCENES {
         let (scene, xs, initial, desired, k) = case(&mut rng, Class::General, 4, 8);
+        // G0 and the epipole at any scale and sign: β follows the epipole's.
+        for (g0_scale, e_scale) in [(-2.0, 0.37), (1e250, -1e80), (-1e-250, 1e-80)] {
+            let mut inp = input(&initial, &desired, Some(&k));
+            inp.g0 = Some(scene.collineation_at(0.0) * g0_scale);
+            inp.epipole = Some(scene.epipole() * e_scale);
+            let plan = features::plan(&inp).unwrap();
+            assert_eq!(plan.plane, Plane::Given);
+            assert_eq!(plan.epipole_source, Some(Source::Given));
+            assert!(matches!(
+                plan.path.decomposition().unwrap().reason.as_str(),
+                "epipole" | "unique"
+            ));
+            check_against_truth(&scene, &xs, &plan, None, 1e-6);
+            check_beta(&scene, &xs, &plan, (scene.normal, scene.distance));
+        }
+        // An epipole too far from 1 to square is refused, saying so (not "zero").
         let mut inp = input(&initial, &desired, Some(&k));
-        inp.g0 = Some(scene.collineation_at(0.0) * -2.0);
-        inp.epipole = Some(scene.epipole() * 0.37);
-        let plan = features::plan(&inp).unwrap();
-        assert_eq!(plan.plane, Plane::Given);
-        assert_eq!(plan.epipole_source, Some(Source::Given));
-        assert!(matches!(
-            plan.path.decomposition().unwrap().reason.as_str(),
-            "epipole" | "unique"
-        ));
-        check_against_truth(&scene, &xs, &plan, None, 1e-6);
-        check_beta(&scene, &xs, &plan, (scene.normal, scene.distance));
+        inp.epipole = Some(scene.epipole() * 1e-200);
+        let err = features::plan(&inp).unwrap_err();
+        assert_eq!(err.field(), "epipole");
+        assert!(err.message().contains("another scale"), "{err}");
     }
 }
 

@@ -19,6 +19,10 @@ use super::{timing_q, timing_q_dot, Mat3, Motion, Times, Vec3};
 /// Default pixel tolerance under which a homography "fits every point" (coplanar target).
 pub const DEFAULT_COPLANAR_TOLERANCE_PX: f64 = 1.0;
 
+/// The largest entry of a given epipole must lie in this range (any scale is the same
+/// point; beyond it the squares that give β leave the range of a double).
+pub const EPIPOLE_SCALE_RANGE: (f64, f64) = (1e-100, 1e100);
+
 /// Where a quantity came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Source {
@@ -308,10 +312,22 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         }
     }
     if let Some(e) = input.epipole {
-        if !e.iter().all(|v| v.is_finite()) || e.norm() == 0.0 {
+        let largest = e.amax();
+        if !e.iter().all(|v| v.is_finite()) || largest == 0.0 {
             return Err(GeometryError::invalid(
                 "epipole",
                 "must be a finite, non-zero homogeneous point",
+            ));
+        }
+        // β comes from |e × x0|², which underflows or overflows far from 1 (the
+        // norm of 1e-200 · e is 0), and βᵢ is given in the epipole's own scale.
+        if !(EPIPOLE_SCALE_RANGE.0..=EPIPOLE_SCALE_RANGE.1).contains(&largest) {
+            return Err(GeometryError::invalid(
+                "epipole",
+                format!(
+                    "its largest entry, {largest:e}, is too far from 1 to compute with: give the \
+                     same point at another scale (divided by {largest:e}, say), β follows it"
+                ),
             ));
         }
     }
