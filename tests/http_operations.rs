@@ -120,6 +120,36 @@ async fn every_row_of_the_error_table() {
         .await
         .unwrap();
     assert_eq!(problem(r).await.0, 415);
+    // A compressed body: 415 saying which coding (RFC 7694), rather than "not JSON".
+    let r = c
+        .post(url.clone())
+        .header("content-type", "application/json")
+        .header("content-encoding", "gzip")
+        .body(vec![0x1f, 0x8b, 0x08, 0x00])
+        .send()
+        .await
+        .unwrap();
+    let (s, v) = problem(r).await;
+    assert_eq!(s, 415);
+    assert!(
+        v["detail"]
+            .as_str()
+            .unwrap()
+            .contains("Content-Encoding: gzip"),
+        "{v}"
+    );
+    let r = c
+        .post(url.clone())
+        .header("content-type", "application/json")
+        .header("content-encoding", "identity")
+        .body(json!({"g0": g0}).to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200, "identity is no encoding");
+    // A byte order mark before the JSON text is ignored (RFC 8259 §8.1).
+    let r = post_raw(&c, url.clone(), &format!("\u{feff}{}", json!({"g0": g0}))).await;
+    assert_eq!(r.status(), 200);
     // Larger than the limit: 413.
     let big = json!({"g0": g0, "times": vec![0.5; 2000]}).to_string();
     assert!(big.len() > 4096);

@@ -255,6 +255,17 @@ where
                 "send the body as JSON with `Content-Type: application/json`",
             ));
         }
+        if let Some(coding) = content_coding(req.headers().get(header::CONTENT_ENCODING)) {
+            return Err(ApiError::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported-content-encoding",
+                "Unsupported content encoding",
+                format!(
+                    "the body is sent with `Content-Encoding: {coding}`; servopath reads \
+                     uncompressed bodies only: send it without a content encoding"
+                ),
+            ));
+        }
         let bytes = Bytes::from_request(req, state).await.map_err(|rejection| {
             if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
                 ApiError::new(
@@ -272,8 +283,22 @@ where
                 )
             }
         })?;
-        parse_json(&bytes).map(ApiJson)
+        // A byte order mark, as some Windows tools write, is no part of the JSON text
+        // (RFC 8259 §8.1 lets a parser ignore it).
+        let text = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
+        parse_json(text).map(ApiJson)
     }
+}
+
+/// The content coding of a body, when it is one other than `identity` (RFC 9110 §8.4).
+fn content_coding(value: Option<&HeaderValue>) -> Option<String> {
+    let value = value?;
+    let codings = String::from_utf8_lossy(value.as_bytes());
+    codings
+        .split(',')
+        .map(str::trim)
+        .any(|c| !c.is_empty() && !c.eq_ignore_ascii_case("identity"))
+        .then(|| codings.trim().to_string())
 }
 
 /// A generic problem for a bare error status produced outside the handlers (unknown
