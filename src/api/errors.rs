@@ -136,8 +136,9 @@ impl IntoResponse for ApiError {
 }
 
 /// A JSON body extractor whose every rejection is problem+json: 415 for another
-/// Content-Type, 413 past the body limit, 400 for malformed JSON, 422 naming the field
-/// for a schema mismatch (wrong type, missing or unknown field).
+/// Content-Type or for a Content-Encoding, 413 past the body limit, 400 for malformed
+/// JSON, 422 naming the field for a schema mismatch (wrong type, wrong array length,
+/// missing or unknown field).
 #[derive(Debug, Clone)]
 pub struct ApiJson<T>(pub T);
 
