@@ -31,10 +31,27 @@ fn field(v: &Value) -> String {
 }
 
 async fn post_raw(client: &reqwest::Client, url: String, body: &str) -> reqwest::Response {
+    post_with(
+        client,
+        url,
+        ("content-type", "application/json"),
+        body.to_string(),
+    )
+    .await
+}
+
+/// POST a JSON body with one more header (`Content-Encoding`, `Accept`).
+async fn post_with(
+    client: &reqwest::Client,
+    url: String,
+    (name, value): (&str, &str),
+    body: impl Into<reqwest::Body>,
+) -> reqwest::Response {
     client
         .post(url)
         .header("content-type", "application/json")
-        .body(body.to_string())
+        .header(name, value)
+        .body(body)
         .send()
         .await
         .unwrap()
@@ -121,14 +138,13 @@ async fn every_row_of_the_error_table() {
         .unwrap();
     assert_eq!(problem(r).await.0, 415);
     // A compressed body: 415 saying which coding (RFC 7694), rather than "not JSON".
-    let r = c
-        .post(url.clone())
-        .header("content-type", "application/json")
-        .header("content-encoding", "gzip")
-        .body(vec![0x1f, 0x8b, 0x08, 0x00])
-        .send()
-        .await
-        .unwrap();
+    let r = post_with(
+        &c,
+        url.clone(),
+        ("content-encoding", "gzip"),
+        vec![0x1f, 0x8b, 0x08, 0x00],
+    )
+    .await;
     let (s, v) = problem(r).await;
     assert_eq!(s, 415);
     assert!(
@@ -138,14 +154,13 @@ async fn every_row_of_the_error_table() {
             .contains("Content-Encoding: gzip"),
         "{v}"
     );
-    let r = c
-        .post(url.clone())
-        .header("content-type", "application/json")
-        .header("content-encoding", "identity")
-        .body(json!({"g0": g0}).to_string())
-        .send()
-        .await
-        .unwrap();
+    let r = post_with(
+        &c,
+        url.clone(),
+        ("content-encoding", "identity"),
+        json!({"g0": g0}).to_string(),
+    )
+    .await;
     assert_eq!(r.status(), 200, "identity is no encoding");
     // A byte order mark before the JSON text is ignored (RFC 8259 §8.1).
     let r = post_raw(&c, url.clone(), &format!("\u{feff}{}", json!({"g0": g0}))).await;
@@ -270,24 +285,22 @@ async fn every_row_of_the_error_table() {
         problem(c.get(url.clone()).send().await.unwrap()).await.0,
         405
     );
-    let r = c
-        .post(url.clone())
-        .header("content-type", "application/json")
-        .header("accept", "image/png")
-        .body(json!({"g0": g0}).to_string())
-        .send()
-        .await
-        .unwrap();
+    let r = post_with(
+        &c,
+        url.clone(),
+        ("accept", "image/png"),
+        json!({"g0": g0}).to_string(),
+    )
+    .await;
     assert_eq!(problem(r).await.0, 406);
     // /validate answers JSON only.
-    let r = c
-        .post(server.url("/validate"))
-        .header("content-type", "application/json")
-        .header("accept", "text/csv")
-        .body(json!({"g0": g0, "k_hat": [[800, 0, 320], [0, 800, 240], [0, 0, 1]]}).to_string())
-        .send()
-        .await
-        .unwrap();
+    let r = post_with(
+        &c,
+        server.url("/validate"),
+        ("accept", "text/csv"),
+        json!({"g0": g0, "k_hat": [[800, 0, 320], [0, 800, 240], [0, 0, 1]]}).to_string(),
+    )
+    .await;
     assert_eq!(problem(r).await.0, 406);
     server.stop().await;
 }
