@@ -559,7 +559,7 @@ pub enum PlanningProblems {
     TooLarge(Problem),
     #[response(
         status = 415,
-        description = "Not JSON",
+        description = "Not JSON (Content-Type), or compressed (Content-Encoding)",
         content_type = "application/problem+json"
     )]
     NotJson(Problem),
