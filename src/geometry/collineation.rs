@@ -137,7 +137,7 @@ impl InitialCollineation {
         })
     }
 
-    /// G0 / unit, with its largest entry in [1, 2).
+    /// G0 / 2^unit_exponent, with its largest entry in [1, 2).
     pub fn matrix(&self) -> &Mat3 {
         &self.matrix
     }

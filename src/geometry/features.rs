@@ -21,7 +21,7 @@ pub const DEFAULT_COPLANAR_TOLERANCE_PX: f64 = 1.0;
 
 /// The largest entry of a given epipole must lie in this range (any scale is the same
 /// point; beyond it the squares that give β leave the range of a double).
-pub const EPIPOLE_SCALE_RANGE: (f64, f64) = (1e-100, 1e100);
+pub const EPIPOLE_SCALE_RANGE: std::ops::RangeInclusive<f64> = 1e-100..=1e100;
 
 /// Where a quantity came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -321,7 +321,7 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         }
         // β comes from |e × x0|², which underflows or overflows far from 1 (the
         // norm of 1e-200 · e is 0), and βᵢ is given in the epipole's own scale.
-        if !(EPIPOLE_SCALE_RANGE.0..=EPIPOLE_SCALE_RANGE.1).contains(&largest) {
+        if !EPIPOLE_SCALE_RANGE.contains(&largest) {
             return Err(GeometryError::invalid(
                 "epipole",
                 format!(
