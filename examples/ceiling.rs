@@ -1,14 +1,14 @@
 //! The serving ceiling for the load test (issue 6): the same stack (tokio, axum, the
-//! service's own JSON extractor and wire types, serde_json straight to bytes) parsing the
-//! same requests and answering responses of the same shape and size, without computing
-//! any geometry. `bench/load.sh` runs it beside servopath and reports the ratio.
+//! service's connection workers, its own JSON extractor and wire types, serde_json
+//! straight to bytes) parsing the same requests and answering responses of the same
+//! shape and size, without computing any geometry. `bench/load.sh` runs it beside
+//! servopath and reports the ratio.
 //!
 //!     cargo run --release --example ceiling -- 127.0.0.1:8090
 
 use axum::extract::State;
 use axum::response::Response;
 use axum::routing::post;
-use axum::serve::ListenerExt;
 use axum::Router;
 use servopath::api::errors::{ApiError, ApiJson};
 use servopath::api::negotiate::{features_capacity, json_sized, path_capacity};
@@ -182,9 +182,13 @@ async fn main() -> std::io::Result<()> {
         .with_state(());
     let listener = tokio::net::TcpListener::bind(&addr).await?;
     println!("ceiling listening on http://{}", listener.local_addr()?);
-    // As servopath does (src/server.rs).
-    let listener = listener.tap_io(|tcp| {
-        let _ = tcp.set_nodelay(true);
-    });
-    axum::serve(listener, app).await
+    // Served as servopath serves (src/server/connections.rs), with as many workers.
+    let workers = servopath::server::connections::default_workers();
+    servopath::server::connections::serve_connections(
+        listener,
+        app,
+        workers,
+        std::future::pending(),
+    )
+    .await
 }

@@ -71,6 +71,10 @@ pub struct Config {
     /// Longest wait for requests in flight after SIGTERM/SIGINT, in seconds.
     #[arg(long, env = "SERVOPATH_SHUTDOWN_GRACE_S", default_value_t = 30.0)]
     pub shutdown_grace_s: f64,
+    /// Threads that serve connections, each connection whole on one of them (default:
+    /// one per core available to the process)
+    #[arg(long, env = "SERVOPATH_WORKERS")]
+    pub workers: Option<usize>,
 }
 
 impl Default for Config {
@@ -86,6 +90,7 @@ impl Default for Config {
             log_format: LogFormat::Text,
             log: "info".into(),
             shutdown_grace_s: 30.0,
+            workers: None,
         }
     }
 }
@@ -105,6 +110,9 @@ impl Config {
         if self.concurrency_limit == 0 {
             return Err("--concurrency-limit must be at least 1".into());
         }
+        if self.workers == Some(0) {
+            return Err("--workers must be at least 1".into());
+        }
         if self.max_samples < 2 {
             return Err("--max-samples must be at least 2".into());
         }
@@ -120,5 +128,48 @@ impl Config {
 
     pub fn shutdown_grace(&self) -> Duration {
         Duration::from_secs_f64(self.shutdown_grace_s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validate_refuses_what_clap_lets_through() {
+        assert_eq!(Config::default().validate(), Ok(()));
+        let bad = [
+            Config {
+                workers: Some(0),
+                ..Config::default()
+            },
+            Config {
+                concurrency_limit: 0,
+                ..Config::default()
+            },
+            Config {
+                request_timeout_s: f64::NAN,
+                ..Config::default()
+            },
+            Config {
+                max_samples: 1,
+                ..Config::default()
+            },
+        ];
+        let flags = [
+            "--workers",
+            "--concurrency-limit",
+            "--request-timeout-s",
+            "--max-samples",
+        ];
+        for (config, flag) in bad.iter().zip(flags) {
+            let e = config.validate().unwrap_err();
+            assert!(e.starts_with(flag), "{e}");
+        }
+        let one = Config {
+            workers: Some(1),
+            ..Config::default()
+        };
+        assert_eq!(one.validate(), Ok(()));
     }
 }

@@ -1,10 +1,11 @@
 //! The server: routes, layers, limits, metrics, auth, readiness and graceful shutdown.
 
 mod admission;
+pub mod connections;
 mod metrics;
 
 use std::convert::Infallible;
-use std::future::{Future, IntoFuture};
+use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -13,8 +14,7 @@ use axum::body::Body;
 use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
-use axum::serve::ListenerExt;
-use axum::{Json, Router, ServiceExt};
+use axum::{Json, Router};
 use tokio::net::TcpListener;
 use tower::{Service, ServiceBuilder};
 use tower_http::catch_panic::CatchPanicLayer;
@@ -238,15 +238,10 @@ pub async fn serve(
         let _ = tx.send(());
     };
     let grace = config.shutdown_grace();
-    // Responses are written whole; without TCP_NODELAY the tail segment of a large one
-    // waits for the client's ACK of the first (Nagle).
-    let listener = listener.tap_io(|tcp| {
-        let _ = tcp.set_nodelay(true);
-    });
-    let server = axum::serve(listener, ServiceExt::<Request>::into_make_service(app))
-        .with_graceful_shutdown(signal);
+    let workers = config.workers.unwrap_or_else(connections::default_workers);
+    let server = connections::serve_connections(listener, app, workers, signal);
     let result = tokio::select! {
-        r = server.into_future() => r,
+        r = server => r,
         _ = async { let _ = rx.await; tokio::time::sleep(grace).await } => {
             tracing::warn!("grace period over: exiting with requests still in flight");
             Ok(())
