@@ -1,19 +1,25 @@
 //! Connections: accepted on the caller's runtime, each then served whole by one of
-//! `workers` single-threaded runtimes (tokio-util's `LocalPoolHandle`, which hands a new
-//! connection to the worker with the fewest), with graceful shutdown (hyper-util's).
+//! `workers` threads, each running a single-threaded tokio runtime; a new connection goes
+//! to the worker serving the fewest. Graceful shutdown is hyper-util's.
 //!
 //! Why not tokio's work-stealing runtime, which `axum::serve` uses: on two cores shared
 //! with the load generator, 64 connections to it saw a wider spread of latencies. Side by
-//! side at 64 connections (`bench/README.md`, "Connections pinned to workers"), pinning
-//! took the p99 / mean of /collineation-path from 1.86 to 1.77 (medians of 6 runs) and of
-//! /feature-trajectories from 1.79 to 1.59, with as many requests/s or more. A request
-//! too large to compute inline still goes to the blocking pool (`api/handlers.rs`,
-//! `compute`), so that it does not hold up the other connections of its worker.
+//! side at 64 connections (`bench/README.md`, "Connections pinned to workers", medians of
+//! 5 runs), pinning took the p99 / mean of /collineation-path from 1.86 to 1.61 and its
+//! p99 from 16.2 to 14.4 ms, at as many requests/s. A request too large to compute inline
+//! still goes to the blocking pool (`api/handlers.rs`, `compute`), so that it does not
+//! hold up the other connections of its worker.
+//!
+//! Why not tokio-util's `LocalPoolHandle`, which places connections the same way: it
+//! measured no better (p99 14.50 against 14.39 ms, in the same run), and it runs each
+//! connection in a `LocalSet`, one more scheduler between the connection and the runtime.
 
 use std::convert::Infallible;
 use std::future::Future;
 use std::io;
 use std::pin::pin;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 use axum::body::Body;
@@ -25,13 +31,82 @@ use hyper_util::rt::TokioIo;
 use hyper_util::server::graceful::{GracefulShutdown, Watcher};
 use hyper_util::service::TowerToHyperService;
 use tokio::net::{TcpListener, TcpStream};
-use tokio_util::task::LocalPoolHandle;
+use tokio::sync::mpsc;
 use tower::{Service, ServiceExt};
 
 /// The number of connection workers when none is configured: one per core this process
 /// may use (`available_parallelism` follows the container's CPU quota).
 pub fn default_workers() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// A connection on its way to a worker: the socket (a std one: a tokio socket belongs to
+/// the runtime that accepted it), the shutdown watcher, and the worker's count to give
+/// back when the connection ends.
+struct Handover {
+    tcp: std::net::TcpStream,
+    watcher: Watcher,
+    open: Open,
+}
+
+/// One open connection of a worker; dropping it takes it off the worker's count.
+struct Open(Arc<AtomicUsize>);
+
+impl Drop for Open {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
+/// A worker thread as the acceptor sees it: where to send connections, and how many it
+/// is serving.
+struct Worker {
+    connections: mpsc::UnboundedSender<Handover>,
+    open: Arc<AtomicUsize>,
+}
+
+impl Worker {
+    /// Start a thread with a single-threaded runtime that serves `service` to every
+    /// connection it is handed, until the sending side is dropped.
+    fn start<S>(index: usize, service: S) -> io::Result<Self>
+    where
+        S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
+        S::Future: Send,
+    {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()?;
+        let (connections, mut handed) = mpsc::unbounded_channel::<Handover>();
+        std::thread::Builder::new()
+            .name(format!("servopath-worker-{index}"))
+            .spawn(move || {
+                runtime.block_on(async move {
+                    tokio::spawn(keep_timer_armed());
+                    while let Some(h) = handed.recv().await {
+                        tokio::spawn(serve_one(h, service.clone()));
+                    }
+                });
+            })?;
+        Ok(Self {
+            connections,
+            open: Arc::new(AtomicUsize::new(0)),
+        })
+    }
+}
+
+/// A timer that is always pending on this worker, a second ahead at most.
+///
+/// Each request arms its timeout (`TimeoutLayer`) and, being computed within one poll,
+/// disarms it before the worker next waits for I/O. So the worker would wait with no
+/// timer at all, and tokio wakes a waiting worker through its eventfd whenever a timer is
+/// armed earlier than the worker's next wake: one `write` system call per request
+/// (`strace -c`: 4,019 for 4,000 requests). With this tick pending, a request's timeout
+/// (seconds ahead) is never the earliest, and costs no system call.
+async fn keep_timer_armed() {
+    let mut tick = tokio::time::interval(Duration::from_secs(1));
+    loop {
+        tick.tick().await;
+    }
 }
 
 /// Serve `service` to every connection `listener` accepts, on `workers` threads, until
@@ -47,13 +122,15 @@ where
     S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
     S::Future: Send,
 {
-    let pool = LocalPoolHandle::new(workers.max(1));
+    let workers = (0..workers.max(1))
+        .map(|i| Worker::start(i, service.clone()))
+        .collect::<io::Result<Vec<_>>>()?;
     let graceful = GracefulShutdown::new();
     let mut shutdown = pin!(shutdown);
     loop {
         tokio::select! {
             accepted = listener.accept() => match accepted {
-                Ok((tcp, _)) => hand_over(&pool, tcp, service.clone(), graceful.watcher()),
+                Ok((tcp, _)) => hand_over(&workers, tcp, graceful.watcher()),
                 Err(e) => accept_failed(e).await,
             },
             () = &mut shutdown => break,
@@ -61,37 +138,56 @@ where
     }
     drop(listener);
     graceful.shutdown().await;
+    // Dropping the senders ends the workers' loops, and with them their threads.
+    drop(workers);
     Ok(())
 }
 
-/// Move `tcp` to the least busy worker and serve it there.
-fn hand_over<S>(pool: &LocalPoolHandle, tcp: TcpStream, service: S, watcher: Watcher)
-where
-    S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
-    S::Future: Send,
-{
+/// Send `tcp` to the worker with the fewest open connections.
+fn hand_over(workers: &[Worker], tcp: TcpStream, watcher: Watcher) {
     // Responses are written whole; without TCP_NODELAY the tail segment of a large one
     // waits for the client's ACK of the first (Nagle).
     let _ = tcp.set_nodelay(true);
-    // A tokio socket belongs to the runtime that accepted it: it crosses over as a std one.
     let tcp = match tcp.into_std() {
         Ok(tcp) => tcp,
         Err(e) => return tracing::debug!("cannot hand a connection over: {e}"),
     };
-    pool.spawn_pinned(move || async move {
-        let tcp = match TcpStream::from_std(tcp) {
-            Ok(tcp) => tcp,
-            Err(e) => return tracing::debug!("cannot take a connection over: {e}"),
-        };
-        let service = TowerToHyperService::new(
-            service.map_request(|req: Request<Incoming>| req.map(Body::new)),
-        );
-        // HTTP/1.1, as `axum::serve` speaks it without axum's `http2` feature.
-        let connection = http1::Builder::new().serve_connection(TokioIo::new(tcp), service);
-        if let Err(e) = watcher.watch(connection).await {
-            tracing::trace!("connection ended: {e}");
-        }
-    });
+    let Some(worker) = workers
+        .iter()
+        .min_by_key(|w| w.open.load(Ordering::Relaxed))
+    else {
+        return;
+    };
+    worker.open.fetch_add(1, Ordering::Relaxed);
+    let open = Open(worker.open.clone());
+    if worker
+        .connections
+        .send(Handover { tcp, watcher, open })
+        .is_err()
+    {
+        tracing::error!("a connection worker has stopped: connection dropped");
+    }
+}
+
+/// Serve one connection on the current worker, HTTP/1.1 as `axum::serve` speaks it
+/// without axum's `http2` feature.
+async fn serve_one<S>(h: Handover, service: S)
+where
+    S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
+    S::Future: Send,
+{
+    let Handover { tcp, watcher, open } = h;
+    let tcp = match TcpStream::from_std(tcp) {
+        Ok(tcp) => tcp,
+        Err(e) => return tracing::debug!("cannot take a connection over: {e}"),
+    };
+    let service =
+        TowerToHyperService::new(service.map_request(|req: Request<Incoming>| req.map(Body::new)));
+    let connection = http1::Builder::new().serve_connection(TokioIo::new(tcp), service);
+    if let Err(e) = watcher.watch(connection).await {
+        tracing::trace!("connection ended: {e}");
+    }
+    drop(open);
 }
 
 /// A failed accept: the client's problem (it reset before we accepted) is skipped; the

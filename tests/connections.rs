@@ -1,0 +1,79 @@
+//! The connection workers (`src/server/connections.rs`), driven over loopback: every
+//! connection is served whole by one worker thread, a new connection goes to the worker
+//! serving the fewest, and shutdown ends the server.
+
+use std::time::Duration;
+
+use axum::routing::get;
+use axum::Router;
+use servopath::server::connections::serve_connections;
+
+/// The name of the thread that answers: which worker serves the connection.
+async fn worker_name() -> String {
+    std::thread::current()
+        .name()
+        .unwrap_or("unnamed")
+        .to_string()
+}
+
+async fn ask(client: &reqwest::Client, url: &str) -> String {
+    client
+        .get(url)
+        .send()
+        .await
+        .expect("an answer")
+        .text()
+        .await
+        .expect("a body")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn connections_stay_on_one_worker_and_go_to_the_least_busy() {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let url = format!("http://{}/", listener.local_addr().unwrap());
+    let app = Router::new().route("/", get(worker_name));
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(serve_connections(listener, app, 2, async {
+        let _ = stopped.await;
+    }));
+
+    // Each client keeps its one connection open and reuses it. Opened one after another,
+    // they go to the workers in turn: each then has two.
+    let clients: Vec<reqwest::Client> = (0..4).map(|_| reqwest::Client::new()).collect();
+    let mut first = Vec::new();
+    for c in &clients {
+        first.push(ask(c, &url).await);
+    }
+    let expected = ["0", "1", "0", "1"].map(|i| format!("servopath-worker-{i}"));
+    assert_eq!(first, expected);
+    // Every later request of a connection is served by the same worker.
+    for _ in 0..3 {
+        for (c, worker) in clients.iter().zip(&first) {
+            assert_eq!(&ask(c, &url).await, worker);
+        }
+    }
+
+    // Close both connections of worker 0: the next two new connections go there, since
+    // worker 1 still serves two.
+    let mut clients = clients.into_iter();
+    let (a, b, c, d) = (
+        clients.next().unwrap(),
+        clients.next().unwrap(),
+        clients.next().unwrap(),
+        clients.next().unwrap(),
+    );
+    drop((a, c));
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let (e, f) = (reqwest::Client::new(), reqwest::Client::new());
+    assert_eq!(ask(&e, &url).await, expected[0]);
+    assert_eq!(ask(&f, &url).await, expected[0]);
+    assert_eq!(ask(&b, &url).await, expected[1]);
+    assert_eq!(ask(&d, &url).await, expected[1]);
+
+    drop((b, d, e, f));
+    stop.send(()).unwrap();
+    let result = tokio::time::timeout(Duration::from_secs(10), server)
+        .await
+        .expect("the server stops within 10 s of the signal");
+    result.expect("server task").expect("a clean stop");
+}
