@@ -71,7 +71,12 @@ fn main() -> ExitCode {
                 return ExitCode::from(2);
             }
             init_logging(&config);
-            let runtime = match tokio::runtime::Runtime::new() {
+            // One thread accepts, handles signals and the metrics upkeep; the connections
+            // are served by the workers (`server/connections.rs`), each its own runtime.
+            let runtime = match tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+            {
                 Ok(r) => r,
                 Err(e) => {
                     eprintln!("servopath: cannot start the runtime: {e}");
