@@ -182,8 +182,12 @@ async fn main() -> std::io::Result<()> {
         .with_state(());
     let listener = tokio::net::TcpListener::bind(&addr).await?;
     println!("ceiling listening on http://{}", listener.local_addr()?);
-    // Served as servopath serves (src/server/connections.rs), with as many workers.
-    let workers = servopath::server::connections::default_workers();
+    // Served as servopath serves (src/server/connections.rs), with as many workers
+    // (SERVOPATH_WORKERS, as servopath reads it, or one per core).
+    let workers = std::env::var("SERVOPATH_WORKERS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(servopath::server::connections::default_workers);
     servopath::server::connections::serve_connections(
         listener,
         app,
