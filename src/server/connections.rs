@@ -101,7 +101,9 @@ impl Worker {
 /// timer at all, and tokio wakes a waiting worker through its eventfd whenever a timer is
 /// armed earlier than the worker's next wake: one `write` system call per request
 /// (`strace -c`: 4,019 for 4,000 requests). With this tick pending, a request's timeout
-/// (seconds ahead) is never the earliest, and costs no system call.
+/// (10 s ahead by default) is never the earliest, and costs no system call. (With
+/// `--request-timeout-s` under 1 s it would be, and each request would cost the `write`
+/// again: slower, not wrong.)
 async fn keep_timer_armed() {
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     loop {
@@ -143,7 +145,11 @@ where
     Ok(())
 }
 
-/// Send `tcp` to the worker with the fewest open connections.
+/// Count a stopped worker's connections as this many, so that it is never chosen again.
+const STOPPED: usize = usize::MAX / 2;
+
+/// Send `tcp` to the worker with the fewest open connections (passing over a worker whose
+/// thread has stopped, which should not happen: its loop only spawns tasks).
 fn hand_over(workers: &[Worker], tcp: TcpStream, watcher: Watcher) {
     // Responses are written whole; without TCP_NODELAY the tail segment of a large one
     // waits for the client's ACK of the first (Nagle).
@@ -152,21 +158,30 @@ fn hand_over(workers: &[Worker], tcp: TcpStream, watcher: Watcher) {
         Ok(tcp) => tcp,
         Err(e) => return tracing::debug!("cannot hand a connection over: {e}"),
     };
-    let Some(worker) = workers
-        .iter()
-        .min_by_key(|w| w.open.load(Ordering::Relaxed))
-    else {
-        return;
-    };
-    worker.open.fetch_add(1, Ordering::Relaxed);
-    let open = Open(worker.open.clone());
-    if worker
-        .connections
-        .send(Handover { tcp, watcher, open })
-        .is_err()
-    {
-        tracing::error!("a connection worker has stopped: connection dropped");
+    let mut parcel = (tcp, watcher);
+    for _ in 0..workers.len() {
+        let Some(worker) = workers
+            .iter()
+            .min_by_key(|w| w.open.load(Ordering::Relaxed))
+            .filter(|w| w.open.load(Ordering::Relaxed) < STOPPED)
+        else {
+            break;
+        };
+        worker.open.fetch_add(1, Ordering::Relaxed);
+        let (tcp, watcher) = parcel;
+        let open = Open(worker.open.clone());
+        match worker.connections.send(Handover { tcp, watcher, open }) {
+            Ok(()) => return,
+            Err(mpsc::error::SendError(back)) => {
+                tracing::error!("a connection worker has stopped");
+                let Handover { tcp, watcher, open } = back;
+                drop(open);
+                worker.open.store(STOPPED, Ordering::Relaxed);
+                parcel = (tcp, watcher);
+            }
+        }
     }
+    tracing::error!("no connection worker is running: connection dropped");
 }
 
 /// Serve one connection on the current worker, HTTP/1.1 as `axum::serve` speaks it
@@ -202,4 +217,44 @@ async fn accept_failed(e: io::Error) {
     }
     tracing::error!("accept failed: {e}; retrying in 1 s");
     tokio::time::sleep(Duration::from_secs(1)).await;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn worker() -> (Worker, mpsc::UnboundedReceiver<Handover>) {
+        let (connections, handed) = mpsc::unbounded_channel();
+        let open = Arc::new(AtomicUsize::new(0));
+        (Worker { connections, open }, handed)
+    }
+
+    /// A connected socket, as `accept` returns it.
+    async fn accepted(listener: &TcpListener) -> TcpStream {
+        let _client = std::net::TcpStream::connect(listener.local_addr().unwrap()).unwrap();
+        listener.accept().await.unwrap().0
+    }
+
+    #[tokio::test]
+    async fn a_stopped_worker_is_passed_over() {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let graceful = GracefulShutdown::new();
+        let (stopped, gone) = worker();
+        drop(gone);
+        let (running, mut handed) = worker();
+        let workers = [stopped, running];
+
+        hand_over(&workers, accepted(&listener).await, graceful.watcher());
+        let first = handed.try_recv().expect("the running worker has it");
+        assert_eq!(workers[0].open.load(Ordering::Relaxed), STOPPED);
+        assert_eq!(workers[1].open.load(Ordering::Relaxed), 1);
+
+        // The stopped worker is not tried again, though it counts no connection.
+        hand_over(&workers, accepted(&listener).await, graceful.watcher());
+        let second = handed.try_recv().expect("the running worker has it too");
+        assert_eq!(workers[1].open.load(Ordering::Relaxed), 2);
+        // A connection's end (its hand-over dropped) takes it off the count.
+        drop((first, second));
+        assert_eq!(workers[1].open.load(Ordering::Relaxed), 0);
+    }
 }
