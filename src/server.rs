@@ -3,6 +3,7 @@
 mod admission;
 pub mod connections;
 mod metrics;
+mod observe;
 
 use std::convert::Infallible;
 use std::future::Future;
@@ -10,18 +11,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use axum::body::Body;
 use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::{Json, Router};
 use tokio::net::TcpListener;
 use tower::{Service, ServiceBuilder};
-use tower_http::catch_panic::CatchPanicLayer;
-use tower_http::map_response_body::MapResponseBodyLayer;
-use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::timeout::TimeoutLayer;
-use tower_http::trace::TraceLayer;
 use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -125,8 +121,8 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     planning_routes().merge(ops_routes()).split_for_parts().1
 }
 
-/// Turn bare error statuses from axum and tower (unknown route, wrong method, timeout,
-/// caught panic) into problem+json, keeping their other headers.
+/// Turn bare error statuses from axum and tower (unknown route, wrong method, timeout)
+/// into problem+json, keeping their other headers.
 fn problem_for_bare_errors(response: Response) -> Response {
     let status = response.status();
     let is_problem = response
@@ -155,11 +151,12 @@ fn problem_for_bare_errors(response: Response) -> Response {
 /// The layers wrap the router as a whole (a `ServiceBuilder` stack, cloned per request
 /// without allocating) rather than each route (`Router::layer` boxes every route once per
 /// layer, and each box is cloned, allocating, on every request). From the outside in:
-/// request id, tracing, metrics, caught panics, problem+json for bare statuses, the
-/// body limit, admission (auth and concurrency, planning routes only), the timeout.
-/// Metrics and admission are services of ours with futures of their own
-/// (`server/metrics.rs`, `server/admission.rs`): axum's `from_fn` would box two futures
-/// per request for each of them.
+/// request id, metrics, logs and caught panics (`server/observe.rs`), problem+json for
+/// bare statuses, the body limit, admission (auth and concurrency, planning routes only,
+/// `server/admission.rs`), the timeout. Observation and admission are services of ours
+/// with futures of their own: axum's `from_fn` would box two futures per request for
+/// each, and tower-http's request-id, trace and catch-panic layers allocated about 15
+/// times per request between them.
 pub fn app(
     config: &Config,
 ) -> (
@@ -191,17 +188,7 @@ pub fn app(
         .merge(ops.with_state(state.clone()))
         .merge(docs);
     let app = ServiceBuilder::new()
-        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
-        .layer(PropagateRequestIdLayer::x_request_id())
-        .layer(MapResponseBodyLayer::new(Body::new))
-        .layer(
-            TraceLayer::new_for_http().make_span_with(|req: &Request| {
-                let id = req.headers().get("x-request-id").and_then(|v| v.to_str().ok()).unwrap_or("-");
-                tracing::info_span!("request", method = %req.method(), path = %req.uri().path(), request_id = %id)
-            }),
-        )
-        .layer(state.metrics.layer())
-        .layer(CatchPanicLayer::new())
+        .layer(observe::layer(&state.metrics))
         .map_response(problem_for_bare_errors)
         .layer(DefaultBodyLimit::max(config.max_body_bytes))
         .layer(admission.layer())

@@ -303,7 +303,7 @@ fn content_coding(value: Option<&HeaderValue>) -> Option<String> {
 }
 
 /// A generic problem for a bare error status produced outside the handlers (unknown
-/// route, wrong method, timeout, caught panic).
+/// route, wrong method, timeout) and for a caught panic (`server/observe.rs`).
 pub fn bare_status(status: StatusCode) -> ApiError {
     match status {
         StatusCode::NOT_FOUND => ApiError::new(

@@ -127,7 +127,7 @@ fn decomposition_wire(d: &Decomposition) -> DecompositionWire {
         normal: wire_vec(&c.normal),
         ambiguous: d.ambiguous,
         selected: d.selected,
-        reason: d.reason.as_str().to_string(),
+        reason: d.reason.as_str().into(),
         candidates: d
             .candidates
             .iter()
@@ -295,15 +295,15 @@ pub fn feature_trajectories(
     Ok(FeatureTrajectoriesResponse {
         motion: wire_motion(plan.path.motion()),
         g0: wire_mat(plan.path.initial()),
-        g0_source: plan.g0_source.as_str().to_string(),
-        plane: plan.plane.as_str().to_string(),
+        g0_source: plan.g0_source.as_str(),
+        plane: plan.plane.as_str(),
         plane_points: match plan.plane {
             features::Plane::Virtual(p) => Some(Triple(p)),
             _ => None,
         },
         scale: plan.path.scale(),
         epipole: plan.epipole.as_ref().map(wire_vec),
-        epipole_source: plan.epipole_source.map(|s| s.as_str().to_string()),
+        epipole_source: plan.epipole_source.map(|s| s.as_str()),
         beta: plan.beta.clone(),
         residual_px: plan.residual_px.clone(),
         inliers: plan.inliers.clone(),

@@ -279,7 +279,8 @@ pub struct DecompositionWire {
     /// Index of the chosen candidate.
     pub selected: usize,
     /// `unique`, `normal_hint`, `epipole` or `closest_to_optical_axis`.
-    pub reason: String,
+    #[schema(value_type = String)]
+    pub reason: Cow<'static, str>,
     /// All physically valid candidates.
     pub candidates: Vec<CandidateWire>,
 }
@@ -429,9 +430,11 @@ pub struct FeatureTrajectoriesResponse {
     /// The collineation used, in the scale where G(1) = I.
     pub g0: Matrix3,
     /// `given` or `estimated`.
-    pub g0_source: String,
+    #[schema(value_type = String)]
+    pub g0_source: &'static str,
     /// `given`, `coplanar` or `virtual`.
-    pub plane: String,
+    #[schema(value_type = String)]
+    pub plane: &'static str,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plane_points: Option<Triple>,
     /// λ with G0 = λ G(0), G0 the given or estimated collineation (an estimate has an arbitrary scale).
@@ -439,7 +442,8 @@ pub struct FeatureTrajectoriesResponse {
     /// e0 (null for pure rotation).
     pub epipole: Option<Vector3>,
     /// `given`, `estimated` or `decomposition` (null without an epipole).
-    pub epipole_source: Option<String>,
+    #[schema(value_type = Option<String>)]
+    pub epipole_source: Option<&'static str>,
     pub beta: Vec<f64>,
     pub residual_px: Vec<f64>,
     pub inliers: Vec<bool>,

@@ -187,37 +187,47 @@ pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
             ambiguous: false,
         });
     }
-    let (scores, reason): (Vec<f64>, SelectionReason) =
-        if let Some(hint) = evidence.normal_hint.filter(|h| h.norm() > 0.0) {
-            let hint = hint.normalize();
-            (
-                candidates.iter().map(|c| c.normal.dot(&hint)).collect(),
-                SelectionReason::NormalHint,
-            )
-        } else if let Some(e) = evidence.epipole_direction.filter(|e| e.norm() > 0.0) {
-            let e = e.normalize();
-            let score = |c: &Candidate| {
-                let t = c.translation.norm();
-                if t == 0.0 {
-                    0.0
-                } else {
-                    c.translation.dot(&e).abs() / t
-                }
-            };
-            (
-                candidates.iter().map(score).collect(),
-                SelectionReason::Epipole,
-            )
-        } else {
-            (
-                candidates.iter().map(|c| c.normal.z).collect(),
-                SelectionReason::ClosestToOpticalAxis,
-            )
-        };
-    let mut order: Vec<usize> = (0..candidates.len()).collect();
-    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]));
-    let selected = order[0];
-    let tie = scores[order[0]] - scores[order[1]] <= TIE;
+    let hint = evidence
+        .normal_hint
+        .filter(|h| h.norm() > 0.0)
+        .map(|h| h.normalize());
+    let epipole = evidence
+        .epipole_direction
+        .filter(|e| e.norm() > 0.0)
+        .map(|e| e.normalize());
+    let reason = match (hint, epipole) {
+        (Some(_), _) => SelectionReason::NormalHint,
+        (None, Some(_)) => SelectionReason::Epipole,
+        (None, None) => SelectionReason::ClosestToOpticalAxis,
+    };
+    // How well a candidate fits the evidence (larger is better): its normal against
+    // the hint, its translation's direction against the epipole's, else its normal's
+    // z (the closest to the optical axis).
+    let score = |c: &Candidate| match (hint, epipole) {
+        (Some(hint), _) => c.normal.dot(&hint),
+        (None, Some(e)) => {
+            let t = c.translation.norm();
+            if t == 0.0 {
+                0.0
+            } else {
+                c.translation.dot(&e).abs() / t
+            }
+        }
+        (None, None) => c.normal.z,
+    };
+    // The best, the first of equals; then the best of the others, for the tie test
+    // (`candidates` holds two to four).
+    let scores = candidates.iter().map(score).enumerate();
+    let first_best = |best: Option<(usize, f64)>, (j, s): (usize, f64)| match best {
+        Some((_, b)) if s.total_cmp(&b).is_le() => best,
+        _ => Some((j, s)),
+    };
+    let (selected, best) = scores.clone().fold(None, first_best).unwrap_or((0, 0.0));
+    let (_, runner_up) = scores
+        .filter(|&(j, _)| j != selected)
+        .fold(None, first_best)
+        .unwrap_or((0, f64::NEG_INFINITY));
+    let tie = best - runner_up <= TIE;
     let ambiguous = reason == SelectionReason::ClosestToOpticalAxis || tie;
     Ok(Decomposition {
         candidates,

@@ -1,23 +1,12 @@
-//! Prometheus metrics: a request counter and a latency histogram by route and status, and
-//! the tower service that records them.
+//! Prometheus metrics: a request counter and a latency histogram by route and status
+//! (recorded by the `Observe` service, `server/observe.rs`).
 
 use std::collections::HashMap;
-use std::convert::Infallible;
-use std::future::Future;
-use std::pin::Pin;
-use std::sync::Arc;
-use std::task::{Context, Poll};
-use std::time::Instant;
 
-use axum::extract::Request;
-use axum::http::Response;
 use metrics::{
     Counter, Histogram, Key, KeyName, Label, Level, Metadata, Recorder, SharedString, Unit,
 };
 use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle, PrometheusRecorder};
-use pin_project_lite::pin_project;
-use tower::layer::{layer_fn, Layer};
-use tower::Service;
 
 use super::ROUTES;
 
@@ -104,15 +93,6 @@ impl Metrics {
     pub fn upkeep(&self) {
         self.handle.run_upkeep();
     }
-
-    /// The layer that records every request's route, status and latency here.
-    pub fn layer<S>(self: &Arc<Self>) -> impl Layer<S, Service = RecordMetrics<S>> + Clone {
-        let metrics = self.clone();
-        layer_fn(move |inner| RecordMetrics {
-            inner,
-            metrics: metrics.clone(),
-        })
-    }
 }
 
 impl Default for Metrics {
@@ -123,70 +103,10 @@ impl Default for Metrics {
 
 /// The metrics label of a request path: its route when it is one of ours, else `other`.
 /// (Every route is a literal path, so the URI path is the matched path.)
-fn route_label(path: &str) -> &'static str {
+pub(super) fn route_label(path: &str) -> &'static str {
     ROUTES
         .iter()
         .find(|r| **r == path)
         .copied()
         .unwrap_or("other")
-}
-
-/// The service that records the metrics of each request to `S`.
-#[derive(Clone)]
-pub struct RecordMetrics<S> {
-    inner: S,
-    metrics: Arc<Metrics>,
-}
-
-impl<S, B> Service<Request> for RecordMetrics<S>
-where
-    S: Service<Request, Response = Response<B>, Error = Infallible>,
-{
-    type Response = Response<B>;
-    type Error = Infallible;
-    type Future = Recorded<S::Future>;
-
-    fn poll_ready(&mut self, cx: &mut Context<'_>) -> Poll<Result<(), Infallible>> {
-        self.inner.poll_ready(cx)
-    }
-
-    fn call(&mut self, req: Request) -> Self::Future {
-        Recorded {
-            route: route_label(req.uri().path()),
-            start: Instant::now(),
-            metrics: self.metrics.clone(),
-            inner: self.inner.call(req),
-        }
-    }
-}
-
-pin_project! {
-    /// The inner answer; its status and latency are recorded when it is ready.
-    pub struct Recorded<F> {
-        #[pin]
-        inner: F,
-        route: &'static str,
-        start: Instant,
-        metrics: Arc<Metrics>,
-    }
-}
-
-impl<F, B> Future for Recorded<F>
-where
-    F: Future<Output = Result<Response<B>, Infallible>>,
-{
-    type Output = Result<Response<B>, Infallible>;
-
-    fn poll(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Self::Output> {
-        let this = self.project();
-        let answer = std::task::ready!(this.inner.poll(cx));
-        if let Ok(response) = &answer {
-            this.metrics.record(
-                this.route,
-                response.status().as_u16(),
-                this.start.elapsed().as_secs_f64(),
-            );
-        }
-        Poll::Ready(answer)
-    }
 }
