@@ -191,7 +191,7 @@ async fn main() -> std::io::Result<()> {
     servopath::server::connections::serve_connections(
         listener,
         app,
-        workers,
+        servopath::server::connections::Serving::with_workers(workers),
         std::future::pending(),
     )
     .await

@@ -68,6 +68,12 @@ pub struct Config {
     /// Log filter (tracing EnvFilter syntax).
     #[arg(long, env = "SERVOPATH_LOG", default_value = "info")]
     pub log: String,
+    /// Longest wait for a request's head (request line and headers), in seconds: a
+    /// connection that sends none complete for this long is closed. The wait starts when
+    /// a connection is ready for its next request, so it also closes kept-alive
+    /// connections idle for this long.
+    #[arg(long, env = "SERVOPATH_HEADER_TIMEOUT_S", default_value_t = 30.0)]
+    pub header_timeout_s: f64,
     /// Longest wait for requests in flight after SIGTERM/SIGINT, in seconds.
     #[arg(long, env = "SERVOPATH_SHUTDOWN_GRACE_S", default_value_t = 30.0)]
     pub shutdown_grace_s: f64,
@@ -89,6 +95,7 @@ impl Default for Config {
             auth_token: None,
             log_format: LogFormat::Text,
             log: "info".into(),
+            header_timeout_s: 30.0,
             shutdown_grace_s: 30.0,
             workers: None,
         }
@@ -99,14 +106,16 @@ impl Config {
     /// Check values clap cannot.
     pub fn validate(&self) -> Result<(), String> {
         let positive = |v: f64, name: &str| {
-            if v.is_finite() && v > 0.0 {
+            // `Duration::from_secs_f64` would panic on a value too large for a Duration.
+            if v.is_finite() && v > 0.0 && Duration::try_from_secs_f64(v).is_ok() {
                 Ok(())
             } else {
-                Err(format!("--{name} must be a number > 0"))
+                Err(format!("--{name} must be a number of seconds > 0"))
             }
         };
         positive(self.request_timeout_s, "request-timeout-s")?;
         positive(self.shutdown_grace_s, "shutdown-grace-s")?;
+        positive(self.header_timeout_s, "header-timeout-s")?;
         if self.concurrency_limit == 0 {
             return Err("--concurrency-limit must be at least 1".into());
         }
@@ -124,6 +133,10 @@ impl Config {
 
     pub fn request_timeout(&self) -> Duration {
         Duration::from_secs_f64(self.request_timeout_s)
+    }
+
+    pub fn header_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.header_timeout_s)
     }
 
     pub fn shutdown_grace(&self) -> Duration {
@@ -155,12 +168,22 @@ mod tests {
                 max_samples: 1,
                 ..Config::default()
             },
+            Config {
+                header_timeout_s: 0.0,
+                ..Config::default()
+            },
+            Config {
+                shutdown_grace_s: 1e300,
+                ..Config::default()
+            },
         ];
         let flags = [
             "--workers",
             "--concurrency-limit",
             "--request-timeout-s",
             "--max-samples",
+            "--header-timeout-s",
+            "--shutdown-grace-s",
         ];
         for (config, flag) in bad.iter().zip(flags) {
             let e = config.validate().unwrap_err();

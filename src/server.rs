@@ -225,8 +225,11 @@ pub async fn serve(
         let _ = tx.send(());
     };
     let grace = config.shutdown_grace();
-    let workers = config.workers.unwrap_or_else(connections::default_workers);
-    let server = connections::serve_connections(listener, app, workers, signal);
+    let serving = connections::Serving {
+        workers: config.workers.unwrap_or_else(connections::default_workers),
+        header_timeout: config.header_timeout(),
+    };
+    let server = connections::serve_connections(listener, app, serving, signal);
     let result = tokio::select! {
         r = server => r,
         _ = async { let _ = rx.await; tokio::time::sleep(grace).await } => {

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use axum::routing::get;
 use axum::Router;
-use servopath::server::connections::serve_connections;
+use servopath::server::connections::{serve_connections, Serving};
 
 /// The name of the thread that answers: which worker serves the connection.
 async fn worker_name() -> String {
@@ -33,9 +33,14 @@ async fn connections_stay_on_one_worker_and_go_to_the_least_busy() {
     let url = format!("http://{}/", listener.local_addr().unwrap());
     let app = Router::new().route("/", get(worker_name));
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(serve_connections(listener, app, 2, async {
-        let _ = stopped.await;
-    }));
+    let server = tokio::spawn(serve_connections(
+        listener,
+        app,
+        Serving::with_workers(2),
+        async {
+            let _ = stopped.await;
+        },
+    ));
 
     // Each client keeps its one connection open and reuses it. Opened one after another,
     // they go to the workers in turn: each then has two.
@@ -71,6 +76,72 @@ async fn connections_stay_on_one_worker_and_go_to_the_least_busy() {
     assert_eq!(ask(&d, &url).await, expected[1]);
 
     drop((b, d, e, f));
+    stop.send(()).unwrap();
+    let result = tokio::time::timeout(Duration::from_secs(10), server)
+        .await
+        .expect("the server stops within 10 s of the signal");
+    result.expect("server task").expect("a clean stop");
+}
+
+/// Read what the server sends until it closes the connection (at most 10 s), and how
+/// long that took.
+async fn until_closed(tcp: &mut tokio::net::TcpStream) -> (String, Duration) {
+    use tokio::io::AsyncReadExt;
+    let start = std::time::Instant::now();
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    loop {
+        match tokio::time::timeout(Duration::from_secs(10), tcp.read(&mut buf)).await {
+            Ok(Ok(0)) | Ok(Err(_)) => break,
+            Ok(Ok(n)) => got.extend_from_slice(&buf[..n]),
+            Err(_) => panic!("the connection is still open after 10 s"),
+        }
+    }
+    (String::from_utf8_lossy(&got).into_owned(), start.elapsed())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_connection_without_a_complete_head_is_closed_after_the_header_timeout() {
+    use tokio::io::AsyncWriteExt;
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let app = Router::new().route("/", get(worker_name));
+    let serving = Serving {
+        workers: 1,
+        header_timeout: Duration::from_millis(600),
+    };
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(serve_connections(listener, app, serving, async {
+        let _ = stopped.await;
+    }));
+    let head = "GET / HTTP/1.1\r\nhost: servopath\r\n\r\n";
+
+    // Half a head, then nothing: closed once the timeout has passed, without an answer.
+    let mut stalled = tokio::net::TcpStream::connect(addr).await.unwrap();
+    stalled.write_all(&head.as_bytes()[..20]).await.unwrap();
+    let (answer, waited) = until_closed(&mut stalled).await;
+    assert!(!answer.contains("200 OK"), "{answer}");
+    assert!(
+        waited >= Duration::from_millis(500),
+        "closed after {waited:?}"
+    );
+
+    // A head sent slowly, but complete within the timeout, is answered.
+    let mut slow = tokio::net::TcpStream::connect(addr).await.unwrap();
+    for part in head.as_bytes().chunks(8) {
+        slow.write_all(part).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    // Then the connection waits, idle, for a next request that does not come: it is
+    // closed after the timeout too, its one answer given.
+    let (answer, waited) = until_closed(&mut slow).await;
+    assert!(answer.starts_with("HTTP/1.1 200 OK"), "{answer}");
+    assert!(answer.ends_with("servopath-worker-0"), "{answer}");
+    assert!(
+        waited >= Duration::from_millis(500),
+        "closed after {waited:?}"
+    );
+
     stop.send(()).unwrap();
     let result = tokio::time::timeout(Duration::from_secs(10), server)
         .await

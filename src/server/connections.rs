@@ -27,12 +27,34 @@ use axum::extract::Request;
 use axum::response::Response;
 use hyper::body::Incoming;
 use hyper::server::conn::http1;
-use hyper_util::rt::TokioIo;
+use hyper_util::rt::{TokioIo, TokioTimer};
 use hyper_util::server::graceful::{GracefulShutdown, Watcher};
 use hyper_util::service::TowerToHyperService;
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::mpsc;
 use tower::{Service, ServiceExt};
+
+/// How connections are served.
+#[derive(Debug, Clone, Copy)]
+pub struct Serving {
+    /// Worker threads (at least one is started).
+    pub workers: usize,
+    /// Longest wait for a request's head (its request line and headers): a connection
+    /// that sends none complete for this long is closed. The wait starts whenever the
+    /// connection is ready for its next request, so it is also how long a kept-alive
+    /// connection may stay idle (hyper's `header_read_timeout`).
+    pub header_timeout: Duration,
+}
+
+impl Serving {
+    /// `workers` workers, and the header timeout of `Config`'s default (30 s).
+    pub fn with_workers(workers: usize) -> Self {
+        Self {
+            workers,
+            header_timeout: Duration::from_secs(30),
+        }
+    }
+}
 
 /// The number of connection workers when none is configured: one per core this process
 /// may use (`available_parallelism` follows the container's CPU quota).
@@ -68,7 +90,7 @@ struct Worker {
 impl Worker {
     /// Start a thread with a single-threaded runtime that serves `service` to every
     /// connection it is handed, until the sending side is dropped.
-    fn start<S>(index: usize, service: S) -> io::Result<Self>
+    fn start<S>(index: usize, service: S, header_timeout: Duration) -> io::Result<Self>
     where
         S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
         S::Future: Send,
@@ -83,7 +105,7 @@ impl Worker {
                 runtime.block_on(async move {
                     tokio::spawn(keep_timer_armed());
                     while let Some(h) = handed.recv().await {
-                        tokio::spawn(serve_one(h, service.clone()));
+                        tokio::spawn(serve_one(h, service.clone(), header_timeout));
                     }
                 });
             })?;
@@ -111,21 +133,21 @@ async fn keep_timer_armed() {
     }
 }
 
-/// Serve `service` to every connection `listener` accepts, on `workers` threads, until
+/// Serve `service` to every connection `listener` accepts, as `serving` says, until
 /// `shutdown` resolves; then stop accepting and wait for the connections in flight to
 /// finish their current request (the caller bounds that wait).
 pub async fn serve_connections<S>(
     listener: TcpListener,
     service: S,
-    workers: usize,
+    serving: Serving,
     shutdown: impl Future<Output = ()>,
 ) -> io::Result<()>
 where
     S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
     S::Future: Send,
 {
-    let workers = (0..workers.max(1))
-        .map(|i| Worker::start(i, service.clone()))
+    let workers = (0..serving.workers.max(1))
+        .map(|i| Worker::start(i, service.clone(), serving.header_timeout))
         .collect::<io::Result<Vec<_>>>()?;
     let graceful = GracefulShutdown::new();
     let mut shutdown = pin!(shutdown);
@@ -185,8 +207,8 @@ fn hand_over(workers: &[Worker], tcp: TcpStream, watcher: Watcher) {
 }
 
 /// Serve one connection on the current worker, HTTP/1.1 as `axum::serve` speaks it
-/// without axum's `http2` feature.
-async fn serve_one<S>(h: Handover, service: S)
+/// without axum's `http2` feature, but for the header timeout (`axum::serve` has none).
+async fn serve_one<S>(h: Handover, service: S, header_timeout: Duration)
 where
     S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
     S::Future: Send,
@@ -198,7 +220,10 @@ where
     };
     let service =
         TowerToHyperService::new(service.map_request(|req: Request<Incoming>| req.map(Body::new)));
-    let connection = http1::Builder::new().serve_connection(TokioIo::new(tcp), service);
+    let connection = http1::Builder::new()
+        .timer(TokioTimer::new())
+        .header_read_timeout(header_timeout)
+        .serve_connection(TokioIo::new(tcp), service);
     if let Err(e) = watcher.watch(connection).await {
         tracing::trace!("connection ended: {e}");
     }
