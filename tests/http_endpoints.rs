@@ -174,3 +174,34 @@ async fn validate_measures_the_dependence_on_k_hat() {
     assert_eq!(v["invariant"], true);
     server.stop().await;
 }
+
+/// Zeros are written `0.0`, never `-0.0`: no motion at all (Ġ inside (0, 1)) and a pure
+/// rotation's camera centre, where the arithmetic gives negative zeros.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn zeros_are_written_without_a_sign() {
+    let server = spawn_default().await;
+    let client = reqwest::Client::new();
+    let k = json!([[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]);
+    let (c, s) = (0.3f64.cos(), 0.3f64.sin());
+    let rotation = json!([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]);
+    let identity = json!([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+    for (body, motion) in [
+        (json!({"g0": identity, "samples": 5}), "none"),
+        (json!({"g0": rotation, "k": k, "samples": 5}), "rotation"),
+    ] {
+        let r = client
+            .post(server.url("/collineation-path"))
+            .json(&body)
+            .send()
+            .await
+            .expect("request");
+        assert_eq!(r.status(), 200);
+        let text = r.text().await.expect("a body");
+        let v: Value = serde_json::from_str(&text).expect("JSON");
+        assert_eq!(v["motion"], motion);
+        let zeros = text.matches("0.0,").count() + text.matches("0.0]").count();
+        assert!(zeros > 10, "{text}");
+        assert!(!text.contains("-0.0,") && !text.contains("-0.0]"), "{text}");
+    }
+    server.stop().await;
+}

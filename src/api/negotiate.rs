@@ -154,6 +154,22 @@ fn with_type(body: Vec<u8>, media: &'static str) -> Response {
     r
 }
 
+/// serde_json's compact output, but for −0.0, written `0.0`: the same number (JSON does
+/// not tell them apart), and the text a client comparing responses expects. The sign of
+/// a zero is an accident of the arithmetic: Ġ of a motion `none` is −0.0 inside (0, 1).
+struct Compact;
+
+impl serde_json::ser::Formatter for Compact {
+    fn write_f64<W: ?Sized + std::io::Write>(
+        &mut self,
+        writer: &mut W,
+        value: f64,
+    ) -> std::io::Result<()> {
+        // −0.0 + 0.0 is +0.0; every other value is unchanged.
+        serde_json::ser::CompactFormatter.write_f64(writer, value + 0.0)
+    }
+}
+
 /// Serialize straight to bytes (no intermediate `serde_json::Value`).
 pub fn json<T: Serialize>(body: &T) -> Response {
     json_sized(body, 1024)
@@ -163,7 +179,9 @@ pub fn json<T: Serialize>(body: &T) -> Response {
 /// once instead of being reallocated and copied each time the buffer doubles.
 pub fn json_sized<T: Serialize>(body: &T, capacity: usize) -> Response {
     let mut bytes = Vec::with_capacity(capacity);
-    match serde_json::to_writer(&mut bytes, body) {
+    match body.serialize(&mut serde_json::Serializer::with_formatter(
+        &mut bytes, Compact,
+    )) {
         Ok(()) => with_type(bytes, "application/json"),
         Err(e) => ApiError::field("body", format!("the response could not be serialized: {e}"))
             .into_response(),
@@ -261,5 +279,30 @@ mod tests {
         assert_eq!(choose(&accept, true).unwrap(), Representation::Csv);
         assert_eq!(choose(&h("TEXT/CSV"), true).unwrap(), Representation::Csv);
         assert_eq!(choose(&h("Image/*"), true).unwrap(), Representation::Svg);
+    }
+
+    #[tokio::test]
+    async fn json_writes_negative_zero_as_zero_and_every_other_number_as_serde_json_does() {
+        let values = [
+            -0.0,
+            0.0,
+            -2.5e-300,
+            1.0 / 3.0,
+            -7.0,
+            f64::MIN_POSITIVE,
+            f64::NAN,
+        ];
+        let r = json_sized(&values, 16);
+        assert_eq!(r.headers()[header::CONTENT_TYPE], "application/json");
+        let body = axum::body::to_bytes(r.into_body(), 1 << 16).await.unwrap();
+        let plain = serde_json::to_string(&values[1..]).unwrap();
+        assert_eq!(
+            std::str::from_utf8(&body).unwrap(),
+            format!("[0.0,{}", &plain[1..])
+        );
+        assert!(
+            plain.contains("-2.5e-300") && plain.ends_with(",null]"),
+            "{plain}"
+        );
     }
 }
