@@ -175,8 +175,8 @@ async fn validate_measures_the_dependence_on_k_hat() {
     server.stop().await;
 }
 
-/// Zeros are written `0.0`, never `-0.0`: no motion at all (Ġ inside (0, 1)) and a pure
-/// rotation's camera centre, where the arithmetic gives negative zeros.
+/// Zeros are written `0.0` (CSV: `0`), never `-0.0`: no motion at all (Ġ inside (0, 1))
+/// and a pure rotation's camera centre, where the arithmetic gives negative zeros.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn zeros_are_written_without_a_sign() {
     let server = spawn_default().await;
@@ -202,6 +202,20 @@ async fn zeros_are_written_without_a_sign() {
         let zeros = text.matches("0.0,").count() + text.matches("0.0]").count();
         assert!(zeros > 10, "{text}");
         assert!(!text.contains("-0.0,") && !text.contains("-0.0]"), "{text}");
+
+        let csv = client
+            .post(server.url("/collineation-path"))
+            .header("accept", "text/csv")
+            .json(&body)
+            .send()
+            .await
+            .expect("request")
+            .text()
+            .await
+            .expect("a body");
+        let cells: Vec<&str> = csv.lines().skip(1).flat_map(|l| l.split(',')).collect();
+        assert!(cells.iter().filter(|c| **c == "0").count() > 10, "{csv}");
+        assert!(!cells.contains(&"-0"), "{csv}");
     }
     server.stop().await;
 }

@@ -15,6 +15,11 @@ const COLOURS: [&str; 10] = [
     "#bcbd22", "#17becf",
 ];
 
+/// −0.0 as 0.0, as the JSON has it (`negotiate.rs`); every other value unchanged.
+fn unsigned_zero(v: f64) -> f64 {
+    v + 0.0
+}
+
 /// One row per sample: t, [time_s], q, the nine entries of G and of Ġ, and the camera
 /// pose when there is one.
 pub fn path_csv(body: &CollineationPathResponse) -> String {
@@ -49,14 +54,14 @@ pub fn path_csv(body: &CollineationPathResponse) -> String {
         for m in [&s.g, &s.g_dot] {
             for row in &m.0 {
                 for v in row {
-                    let _ = write!(out, ",{v}");
+                    let _ = write!(out, ",{}", unsigned_zero(*v));
                 }
             }
         }
         if let Some(c) = body.camera.as_ref().and_then(|c| c.get(k)) {
             for v in [&c.rotation, &c.translation, &c.centre] {
                 for x in &v.0 {
-                    let _ = write!(out, ",{x}");
+                    let _ = write!(out, ",{}", unsigned_zero(*x));
                 }
             }
         }
@@ -77,8 +82,8 @@ pub fn features_csv(body: &FeatureTrajectoriesResponse) -> String {
     });
     for (k, &t) in s.times.iter().enumerate() {
         for i in 0..n {
-            let [x, y] = s.points[k * n + i];
-            let [vx, vy] = s.velocities[k * n + i];
+            let [x, y] = s.points[k * n + i].map(unsigned_zero);
+            let [vx, vy] = s.velocities[k * n + i].map(unsigned_zero);
             let _ = write!(out, "{t}");
             if let Some(d) = s.duration_s {
                 let _ = write!(out, ",{}", t * d);
@@ -86,7 +91,8 @@ pub fn features_csv(body: &FeatureTrajectoriesResponse) -> String {
             let _ = writeln!(
                 out,
                 ",{i},{x},{y},{vx},{vy},{},{}",
-                body.beta[i], body.inliers[i]
+                unsigned_zero(body.beta[i]),
+                body.inliers[i]
             );
         }
     }
