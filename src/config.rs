@@ -5,6 +5,8 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+use crate::server::connections::DEFAULT_HEADER_TIMEOUT;
+
 /// Log output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum LogFormat {
@@ -71,8 +73,9 @@ pub struct Config {
     /// Longest wait for a request's head (request line and headers), in seconds: a
     /// connection that sends none complete for this long is closed. The wait starts when
     /// a connection is ready for its next request, so it also closes kept-alive
-    /// connections idle for this long.
-    #[arg(long, env = "SERVOPATH_HEADER_TIMEOUT_S", default_value_t = 30.0)]
+    /// connections idle for this long (behind a proxy that keeps connections alive, keep
+    /// it above the proxy's idle timeout).
+    #[arg(long, env = "SERVOPATH_HEADER_TIMEOUT_S", default_value_t = DEFAULT_HEADER_TIMEOUT.as_secs_f64())]
     pub header_timeout_s: f64,
     /// Longest wait for requests in flight after SIGTERM/SIGINT, in seconds.
     #[arg(long, env = "SERVOPATH_SHUTDOWN_GRACE_S", default_value_t = 30.0)]
@@ -95,7 +98,7 @@ impl Default for Config {
             auth_token: None,
             log_format: LogFormat::Text,
             log: "info".into(),
-            header_timeout_s: 30.0,
+            header_timeout_s: DEFAULT_HEADER_TIMEOUT.as_secs_f64(),
             shutdown_grace_s: 30.0,
             workers: None,
         }

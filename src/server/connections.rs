@@ -46,12 +46,19 @@ pub struct Serving {
     pub header_timeout: Duration,
 }
 
+/// The default header timeout (`--header-timeout-s`): longer than the 60 s for which
+/// common reverse proxies (nginx's upstream keep-alive, AWS load balancers) keep an idle
+/// connection to a backend, so that servopath does not close a connection such a proxy is
+/// about to reuse (the proxy would answer 502); short enough that a client sending half a
+/// head holds its socket for about a minute, not for ever.
+pub const DEFAULT_HEADER_TIMEOUT: Duration = Duration::from_secs(75);
+
 impl Serving {
-    /// `workers` workers, and the header timeout of `Config`'s default (30 s).
+    /// `workers` workers, and the default header timeout.
     pub fn with_workers(workers: usize) -> Self {
         Self {
             workers,
-            header_timeout: Duration::from_secs(30),
+            header_timeout: DEFAULT_HEADER_TIMEOUT,
         }
     }
 }
