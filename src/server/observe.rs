@@ -71,6 +71,7 @@ where
     }
 
     fn call(&mut self, req: Request) -> Self::Future {
+        let start = Instant::now();
         // A header value read by hyper shares the connection's buffer: cloning it
         // counts a reference, it does not allocate.
         let request_id = match req.headers().get(&X_REQUEST_ID) {
@@ -105,7 +106,7 @@ where
                 method,
                 uri,
                 route,
-                start: Instant::now(),
+                start,
             }),
             span,
             metrics: self.metrics.clone(),
