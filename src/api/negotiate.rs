@@ -154,9 +154,15 @@ fn with_type(body: Vec<u8>, media: &'static str) -> Response {
     r
 }
 
-/// serde_json's compact output, but for −0.0, written `0.0`: the same number (JSON does
-/// not tell them apart), and the text a client comparing responses expects. The sign of
-/// a zero is an accident of the arithmetic: Ġ of a motion `none` is −0.0 inside (0, 1).
+/// −0.0 as 0.0, every other value unchanged (−0.0 + 0.0 is +0.0). The sign of a zero
+/// is an accident of the arithmetic (Ġ of a motion `none` is −0.0 inside (0, 1)); JSON
+/// does not tell the two apart, and a client comparing responses as text expects `0`.
+/// Every representation (JSON here, CSV in `render.rs`) writes its numbers through it.
+pub(crate) fn unsigned_zero(v: f64) -> f64 {
+    v + 0.0
+}
+
+/// serde_json's compact output, but for −0.0, written `0.0` ([`unsigned_zero`]).
 struct Compact;
 
 impl serde_json::ser::Formatter for Compact {
@@ -165,8 +171,7 @@ impl serde_json::ser::Formatter for Compact {
         writer: &mut W,
         value: f64,
     ) -> std::io::Result<()> {
-        // −0.0 + 0.0 is +0.0; every other value is unchanged.
-        serde_json::ser::CompactFormatter.write_f64(writer, value + 0.0)
+        serde_json::ser::CompactFormatter.write_f64(writer, unsigned_zero(value))
     }
 }
 

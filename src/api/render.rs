@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 use svg::node::element::{Circle, Group, Line, Path, Polyline, Rectangle, Text, Title};
 use svg::Document;
 
+use super::negotiate::unsigned_zero;
 use super::types::{CollineationPathResponse, FeatureTrajectoriesResponse};
 use crate::geometry::rotation::exp_so3;
 use crate::geometry::Vec3;
@@ -14,11 +15,6 @@ const COLOURS: [&str; 10] = [
     "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
     "#bcbd22", "#17becf",
 ];
-
-/// −0.0 as 0.0, as the JSON has it (`negotiate.rs`); every other value unchanged.
-fn unsigned_zero(v: f64) -> f64 {
-    v + 0.0
-}
 
 /// One row per sample: t, [time_s], q, the nine entries of G and of Ġ, and the camera
 /// pose when there is one.

@@ -204,14 +204,18 @@ where
             .record(noted.route, status.as_u16(), latency.as_secs_f64());
         let latency_ms = latency.as_secs_f64() * 1e3;
         let (method, path, id) = (&noted.method, noted.uri.path(), Shown(&noted.request_id));
-        if status.is_server_error() {
-            if status == StatusCode::SERVICE_UNAVAILABLE {
-                tracing::warn!(%method, path, request_id = %id, status = status.as_u16(), latency_ms, "answered 503");
-            } else {
-                tracing::error!(%method, path, request_id = %id, status = status.as_u16(), latency_ms, "answered with a server error");
-            }
+        // One line per answer, with the same fields at every level.
+        macro_rules! answered {
+            ($level:ident, $message:literal) => {
+                tracing::$level!(%method, path, request_id = %id, status = status.as_u16(), latency_ms, $message)
+            };
+        }
+        if status == StatusCode::SERVICE_UNAVAILABLE {
+            answered!(warn, "answered 503");
+        } else if status.is_server_error() {
+            answered!(error, "answered with a server error");
         } else {
-            tracing::debug!(%method, path, request_id = %id, status = status.as_u16(), latency_ms, "answered");
+            answered!(debug, "answered");
         }
         response
             .headers_mut()
