@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Load test (issue 6): servopath against a serving ceiling on the same stack, in one run.
 #
-#   bench/load.sh                      # 3 rounds of 5 s per case (about 3 minutes)
+#   bench/load.sh                      # 3 rounds of 5 s per case (about 4 minutes)
 #   DURATION=10s ROUNDS=5 bench/load.sh
 #
 # Builds the release binary and the `ceiling` example, starts both on loopback, drives
@@ -11,25 +11,34 @@
 # the share of the machine's time the hypervisor stole during each run (from /proc/stat:
 # what makes req/s and p99 drift), peak RSS and the ratio servopath / ceiling. Everything stays on 127.0.0.1 and stops
 # by itself.
+#
+# A third server, `prerendered` (examples/prerendered.rs), is the ceiling without its
+# serialization: it parses each request as the ceiling does and answers a body rendered
+# once at startup. Its rows show what the rest of the stack can serve once the JSON is
+# written: the difference to the ceiling is what writing it costs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DURATION=${DURATION:-5s}
 ROUNDS=${ROUNDS:-3}
 PORT=${PORT:-18181}
 CEILING_PORT=${CEILING_PORT:-18182}
+PRERENDERED_PORT=${PRERENDERED_PORT:-18183}
 OUT=$(mktemp -d)
 
 command -v oha >/dev/null || cargo install oha --locked
-cargo build --release --quiet --bin servopath --example ceiling
+cargo build --release --quiet --bin servopath --example ceiling --example prerendered
 
 # The defaults (log level info, concurrency limit 256 > 64 connections), as deployed.
 ./target/release/servopath --bind "127.0.0.1:$PORT" > "$OUT/servopath.log" 2>&1 &
 SERVO=$!
 ./target/release/examples/ceiling "127.0.0.1:$CEILING_PORT" > "$OUT/ceiling.log" 2>&1 &
 CEIL=$!
-trap 'kill $SERVO $CEIL 2>/dev/null || true' EXIT
+./target/release/examples/prerendered "127.0.0.1:$PRERENDERED_PORT" > "$OUT/prerendered.log" 2>&1 &
+PRE=$!
+trap 'kill $SERVO $CEIL $PRE 2>/dev/null || true' EXIT
 for _ in $(seq 50); do
-  curl -sf "127.0.0.1:$PORT/healthz" >/dev/null && curl -s -o /dev/null "127.0.0.1:$CEILING_PORT/" && break
+  curl -sf "127.0.0.1:$PORT/healthz" >/dev/null && curl -s -o /dev/null "127.0.0.1:$CEILING_PORT/" \
+    && curl -s -o /dev/null "127.0.0.1:$PRERENDERED_PORT/" && break
   sleep 0.1
 done
 
@@ -41,7 +50,8 @@ size() { # port path body
 for case in collineation-path:load_collineation feature-trajectories:load_features; do
   path=/${case%%:*}; body=bench/requests/${case#*:}.json
   a=$(size "$PORT" "$path" "$body"); b=$(size "$CEILING_PORT" "$path" "$body")
-  echo "response size $path: servopath $a B, ceiling $b B ($(python3 -c "print(f'{$b/$a:.3f}')") of it)"
+  c=$(size "$PRERENDERED_PORT" "$path" "$body")
+  echo "response size $path: servopath $a B, ceiling $b B ($(python3 -c "print(f'{$b/$a:.3f}')") of it), prerendered $c B"
 done
 
 cpu_ticks() { awk '{print $14 + $15}' "/proc/$1/stat"; } # user + system, in clock ticks
@@ -51,6 +61,7 @@ machine_ticks() { awk '/^cpu / {print $9, $2 + $3 + $4 + $5 + $6 + $7 + $8 + $9}
 run() { # name port path body connections round
   local pid=$SERVO before
   [ "$2" = "$CEILING_PORT" ] && pid=$CEIL
+  [ "$2" = "$PRERENDERED_PORT" ] && pid=$PRE
   before=$(cpu_ticks "$pid")
   read -r steal0 total0 < <(machine_ticks)
   oha -z "$DURATION" -c "$5" -m POST -H 'content-type: application/json' -D "$4" \
@@ -66,15 +77,17 @@ for c in 1 64; do
   for r in $(seq "$ROUNDS"); do
     run servopath-collineation "$PORT" /collineation-path bench/requests/load_collineation.json "$c" "$r"
     run ceiling-collineation "$CEILING_PORT" /collineation-path bench/requests/load_collineation.json "$c" "$r"
+    run prerendered-collineation "$PRERENDERED_PORT" /collineation-path bench/requests/load_collineation.json "$c" "$r"
     run servopath-features "$PORT" /feature-trajectories bench/requests/load_features.json "$c" "$r"
     run ceiling-features "$CEILING_PORT" /feature-trajectories bench/requests/load_features.json "$c" "$r"
+    run prerendered-features "$PRERENDERED_PORT" /feature-trajectories bench/requests/load_features.json "$c" "$r"
     run servopath-validate "$PORT" /validate bench/requests/load_validate.json "$c" "$r"
   done
 done
 
 rss() { awk '/VmHWM/ {printf "%.1f", $2/1024}' "/proc/$1/status"; }
 echo
-echo "peak RSS: servopath $(rss $SERVO) MiB, ceiling $(rss $CEIL) MiB"
+echo "peak RSS: servopath $(rss $SERVO) MiB, ceiling $(rss $CEIL) MiB, prerendered $(rss $PRE) MiB"
 python3 - "$OUT" "$ROUNDS" "$(getconf CLK_TCK)" <<'PY'
 import glob, json, os, statistics, sys
 out, rounds, tick = sys.argv[1], int(sys.argv[2]), 1e6 / int(sys.argv[3])
@@ -107,7 +120,7 @@ print(f"{'case':<34}{'conns':>6}{'req/s':>9}{'mean ms':>9}{'p50 ms':>9}{'p99 ms'
       f"{'steal %':>9}  status codes")
 for c in (1, 64):
     for case in ("collineation", "features", "validate"):
-        for who in ("servopath", "ceiling"):
+        for who in ("servopath", "ceiling", "prerendered"):
             name = f"{who}-{case}-{c}"
             if not glob.glob(os.path.join(out, name + "-*.json")):
                 continue
@@ -118,4 +131,8 @@ for c in (1, 64):
             a, b = load(f"servopath-{case}-{c}"), load(f"ceiling-{case}-{c}")
             print(f"{'  ratio servopath / ceiling':<34}{c:>6}{a[0] / b[0]:>9.2f}"
                   f"{'':>27}{b[4] / a[4]:>9.2f}  (cpu: ceiling / servopath)")
+        if glob.glob(os.path.join(out, f"prerendered-{case}-{c}-*.json")):
+            b, p = load(f"ceiling-{case}-{c}"), load(f"prerendered-{case}-{c}")
+            print(f"{'  ratio prerendered / ceiling':<34}{c:>6}{p[0] / b[0]:>9.2f}"
+                  f"{'':>27}{b[4] / p[4]:>9.2f}  (cpu: ceiling / prerendered)")
 PY

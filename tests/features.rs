@@ -60,7 +60,7 @@ fn check_against_truth(
     let times = Times::evenly(11).unwrap();
     let tr = plan.trajectories(&times, None, None).unwrap();
     let mut worst: f64 = 0.0;
-    for (k, &t) in times.as_slice().iter().enumerate() {
+    for (k, t) in times.iter().enumerate() {
         for (i, x) in xs.iter().enumerate() {
             if only.is_some_and(|m| !m[i]) {
                 continue;
@@ -235,7 +235,7 @@ fn gaussian_noise_half_a_pixel_on_twenty_points() {
                 "last sample is the desired point"
             );
         }
-        for (k, &t) in times.as_slice().iter().enumerate() {
+        for (k, t) in times.iter().enumerate() {
             for (i, x) in xs.iter().enumerate() {
                 let truth = scene.project(x, t);
                 let got = tr.sample_points(k)[i];
@@ -331,11 +331,11 @@ fn leaving_the_image_is_reported() {
     let vis = tr.visibility.clone().unwrap();
     let mut expected = Vec::new();
     for i in 0..xs.len() {
-        let first_out = times.as_slice().iter().enumerate().find(|(k, _)| {
+        let first_out = times.iter().enumerate().find(|(k, _)| {
             let [x, y] = tr.sample_points(*k)[i];
             x < 0.0 || y < 0.0 || x > size[0] || y > size[1]
         });
-        if let Some((_, &t)) = first_out {
+        if let Some((_, t)) = first_out {
             expected.push((i, t));
         }
     }

@@ -449,3 +449,23 @@ fn invalid_inputs_are_typed_errors() {
     assert!(servopath::geometry::Times::from_list(vec![0.0, 1.5]).is_err());
     assert!(servopath::geometry::Times::from_list(vec![f64::NAN]).is_err());
 }
+
+/// Evenly spaced times are computed when read: k / (n − 1), both ends exact; a list is
+/// read back as given.
+#[test]
+fn times_are_read_as_spaced_or_as_given() {
+    use servopath::geometry::Times;
+    let five: Vec<f64> = Times::evenly(5).unwrap().iter().collect();
+    assert_eq!(five, [0.0, 0.25, 0.5, 0.75, 1.0]);
+    let many = Times::evenly(101).unwrap();
+    assert_eq!(many.len(), 101);
+    assert_eq!(many.iter().len(), 101);
+    for (k, t) in many.iter().enumerate() {
+        assert_eq!(t, k as f64 / 100.0);
+    }
+    assert_eq!(many.iter().last(), Some(1.0));
+    let list = vec![0.0, 0.3, 0.31, 1.0];
+    let given = Times::from_list(list.clone()).unwrap();
+    assert_eq!(given.iter().collect::<Vec<_>>(), list);
+    assert_eq!(given.len(), 4);
+}

@@ -184,7 +184,7 @@ pub fn collineation_path(
     let mut samples = Vec::with_capacity(times.len());
     let mut camera = k.map(|_| Vec::with_capacity(times.len()));
     let mut finite = true;
-    for &t in times.as_slice() {
+    for t in times.iter() {
         let s = path.sample(t);
         let g_dot = s.g_dot * per;
         finite &= core::all_finite(&s.g) && core::all_finite(&g_dot);
@@ -281,7 +281,7 @@ pub fn feature_trajectories(
             .coplanar_tolerance_px
             .unwrap_or(DEFAULT_COPLANAR_TOLERANCE_PX),
     };
-    let plan = features::plan(&input)?;
+    let mut plan = features::plan(&input)?;
     let tr = plan.trajectories(&times, duration, image_size)?;
     let finite = plan
         .beta
@@ -304,9 +304,10 @@ pub fn feature_trajectories(
         scale: plan.path.scale(),
         epipole: plan.epipole.as_ref().map(wire_vec),
         epipole_source: plan.epipole_source.map(|s| s.as_str()),
-        beta: plan.beta.clone(),
-        residual_px: plan.residual_px.clone(),
-        inliers: plan.inliers.clone(),
+        // Moved, not copied: the plan is not used after this.
+        beta: std::mem::take(&mut plan.beta),
+        residual_px: std::mem::take(&mut plan.residual_px),
+        inliers: std::mem::take(&mut plan.inliers),
         visibility: tr.visibility.as_ref().map(|v| VisibilityWire {
             inside: v.inside,
             min_margin_px: v.min_margin_px,

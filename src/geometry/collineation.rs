@@ -8,6 +8,8 @@
 //! rank-one part. For an input that is only nearly of its class, Φ0 also carries the fit
 //! residual G(0) − M − e0 m*ᵀ, so that G(0) is reproduced and G(1) = I exactly.
 
+use smallvec::{smallvec, SmallVec};
+
 use super::decomposition::{decompose, Decomposition, Evidence};
 use super::error::{GeometryError, Result};
 use super::rotation::{exp_so3, log_so3, nearest_rotation, SimilarRotation};
@@ -179,9 +181,19 @@ impl Motion {
     }
 }
 
-/// Validated sample times, each in [0, 1].
+/// Validated sample times, each in [0, 1]: N evenly spaced, or a caller's list.
+///
+/// Evenly spaced times are computed when read ([`Times::iter`]), not stored: a request
+/// for `samples` allocates nothing for its times.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Times(Vec<f64>);
+pub struct Times(Spacing);
+
+#[derive(Debug, Clone, PartialEq)]
+enum Spacing {
+    /// `0`, `1 / (n − 1)`, …, `1`, for n ≥ 2.
+    Even(usize),
+    List(Vec<f64>),
+}
 
 impl Times {
     /// N ≥ 2 evenly spaced times on [0, 1], both ends included.
@@ -192,8 +204,7 @@ impl Times {
                 "must be at least 2 (both ends of [0, 1] are included)",
             ));
         }
-        let last = (samples - 1) as f64;
-        Ok(Self((0..samples).map(|i| i as f64 / last).collect()))
+        Ok(Self(Spacing::Even(samples)))
     }
 
     /// Explicit times, each finite and in [0, 1].
@@ -214,19 +225,26 @@ impl Times {
                 format!("{t} is outside [0, 1]"),
             ));
         }
-        Ok(Self(times))
+        Ok(Self(Spacing::List(times)))
     }
 
-    pub fn as_slice(&self) -> &[f64] {
-        &self.0
+    /// The times, in order.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = f64> + Clone + '_ {
+        (0..self.len()).map(move |i| match &self.0 {
+            Spacing::Even(n) => i as f64 / (n - 1) as f64,
+            Spacing::List(times) => times[i],
+        })
     }
 
     pub fn len(&self) -> usize {
-        self.0.len()
+        match &self.0 {
+            Spacing::Even(n) => *n,
+            Spacing::List(times) => times.len(),
+        }
     }
 
     pub fn is_empty(&self) -> bool {
-        self.0.is_empty()
+        self.len() == 0
     }
 }
 
@@ -346,12 +364,12 @@ fn half_turn_like(m: &Mat3, tol: f64) -> bool {
 
 /// Real roots (and real parts of a complex pair) of a x³ + b x² + c x + d, polished by
 /// Newton's method.
-fn cubic_roots(a: f64, b: f64, c: f64, d: f64) -> Vec<f64> {
+fn cubic_roots(a: f64, b: f64, c: f64, d: f64) -> Roots {
     let shift = b / (3.0 * a);
     let p = (3.0 * a * c - b * b) / (3.0 * a * a);
     let q = (2.0 * b * b * b - 9.0 * a * b * c + 27.0 * a * a * d) / (27.0 * a * a * a);
     let disc = q * q / 4.0 + p * p * p / 27.0;
-    let ys: Vec<f64> = if disc <= 0.0 && p < 0.0 {
+    let ys: Roots = if disc <= 0.0 && p < 0.0 {
         let m = 2.0 * (-p / 3.0).sqrt();
         let theta = ((3.0 * q / (p * m)).clamp(-1.0, 1.0)).acos() / 3.0;
         (0..3)
@@ -360,7 +378,7 @@ fn cubic_roots(a: f64, b: f64, c: f64, d: f64) -> Vec<f64> {
     } else {
         let s = disc.max(0.0).sqrt();
         let y = (-q / 2.0 + s).cbrt() + (-q / 2.0 - s).cbrt();
-        vec![y, -y / 2.0]
+        smallvec![y, -y / 2.0]
     };
     ys.into_iter()
         .map(|y| {
@@ -377,8 +395,11 @@ fn cubic_roots(a: f64, b: f64, c: f64, d: f64) -> Vec<f64> {
         .collect()
 }
 
+/// The real roots of a cubic: at most three, kept inline (no allocation).
+pub type Roots = SmallVec<[f64; 3]>;
+
 /// The real roots of eq. (19), 2α³ − T0α² + D0 = 0 (real parts where noise made a pair complex).
-pub fn eq19_roots(g0: &Mat3) -> Vec<f64> {
+pub fn eq19_roots(g0: &Mat3) -> Roots {
     cubic_roots(2.0, -g0.trace(), 0.0, g0.determinant())
 }
 

@@ -3,6 +3,8 @@
 //! Ma, Soatto, Košecká & Sastry, *An Invitation to 3-D Vision*, §5.3.3), with the
 //! visibility test and the selection rules of MATH.md item 4.
 
+use smallvec::{smallvec, SmallVec};
+
 use super::error::{GeometryError, Result};
 use super::rotation::{log_so3, nearest_rotation};
 use super::{Mat3, Vec3};
@@ -19,6 +21,9 @@ pub struct Candidate {
     /// n*, unit.
     pub normal: Vec3,
 }
+
+/// The candidates of one decomposition: at most four, kept inline (no allocation).
+pub type Candidates = SmallVec<[Candidate; 4]>;
 
 /// Why a candidate was chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,7 +52,7 @@ impl SelectionReason {
 /// All physically valid candidates, the choice and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Decomposition {
-    pub candidates: Vec<Candidate>,
+    pub candidates: Candidates,
     pub selected: usize,
     pub reason: SelectionReason,
     /// True when more than one candidate remains and nothing outside H settles it
@@ -65,7 +70,7 @@ impl Decomposition {
 ///
 /// When σ₁ ≈ σ₃ (no translation) a single solution R = H, t = 0, n = (0, 0, 1) is
 /// returned: the normal is then unobservable and does not enter the path.
-pub fn all_solutions(h: &Mat3) -> Result<Vec<Candidate>> {
+pub fn all_solutions(h: &Mat3) -> Result<Candidates> {
     let svd = h.svd(false, true);
     let v_t = svd
         .v_t
@@ -86,13 +91,13 @@ pub fn all_solutions(h: &Mat3) -> Result<Vec<Candidate>> {
         let rotation = nearest_rotation(&hn).ok_or_else(|| {
             GeometryError::degenerate("g0", "the homography has no rotation part")
         })?;
-        return Ok(vec![candidate(
+        return Ok(smallvec![candidate(
             rotation,
             Vec3::zeros(),
             Vec3::new(0.0, 0.0, 1.0),
         )]);
     }
-    let mut out = Vec::with_capacity(4);
+    let mut out = Candidates::new();
     for u in [(v1 * a + v3 * b) / c, (v1 * a - v3 * b) / c] {
         let hv2 = hn * v2;
         let hu = hn * u;
@@ -125,7 +130,7 @@ fn candidate(rotation: Mat3, translation: Vec3, normal: Vec3) -> Candidate {
     }
 }
 
-fn dedupe(c: &mut Vec<Candidate>) {
+fn dedupe(c: &mut Candidates) {
     let mut i = 0;
     while i < c.len() {
         let dup = (0..i).any(|j| {
@@ -168,7 +173,7 @@ pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
     } else {
         evidence.rays
     };
-    let candidates: Vec<Candidate> = all
+    let candidates: Candidates = all
         .into_iter()
         .filter(|c| c.translation == Vec3::zeros() || rays.iter().all(|m| c.normal.dot(m) > 0.0))
         .collect();

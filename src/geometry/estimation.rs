@@ -60,7 +60,7 @@ pub fn transfer_error(g: &Mat3, desired: &Point, initial: &Point) -> f64 {
 /// space: √(λ₂/λ_max), small when the null space has dimension > 1.
 fn null_vector(ata: &Mat9) -> (Vec9, f64) {
     let eig = SymmetricEigen::new(*ata);
-    let mut order: Vec<usize> = (0..9).collect();
+    let mut order: [usize; 9] = std::array::from_fn(|i| i);
     order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
     let max = eig.eigenvalues[order[8]].max(f64::MIN_POSITIVE);
     let second = eig.eigenvalues[order[1]].max(0.0);

@@ -6,6 +6,8 @@
 //! and βᵢ by least squares over all components of (G(0)x*ᵢ + βᵢe0) × x0ᵢ = 0 (MATH.md
 //! item 5, in place of eq. (26)).
 
+use std::borrow::Cow;
+
 use super::collineation::{
     CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
 };
@@ -234,11 +236,16 @@ pub fn largest_triangle(points: &[Point], candidates: &[usize]) -> Option<[usize
     (best.0 > 0.0).then_some(best.1)
 }
 
-/// The points `mask` keeps, and their indices (each vector allocated once).
-fn subset(points: &[Point], mask: &[bool]) -> (Vec<Point>, Vec<usize>) {
-    let mut idx = Vec::with_capacity(mask.iter().filter(|&&m| m).count());
-    idx.extend((0..points.len()).filter(|&i| mask[i]));
-    (idx.iter().map(|&i| points[i]).collect(), idx)
+/// The points `mask` keeps: `points` itself when it keeps all (the usual case, without
+/// `robust`), else a copy of those kept.
+fn kept<'a>(points: &'a [Point], mask: &[bool]) -> Cow<'a, [Point]> {
+    let count = mask.iter().filter(|&&m| m).count();
+    if count == points.len() {
+        return Cow::Borrowed(points);
+    }
+    let mut out = Vec::with_capacity(count);
+    out.extend(points.iter().zip(mask).filter(|(_, &m)| m).map(|(p, _)| *p));
+    Cow::Owned(out)
 }
 
 /// H-MSAC iterations when F-MSAC can take over.
@@ -341,8 +348,7 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         }
         None => vec![true; n],
     };
-    let (d_in, idx_in) = subset(desired, &inliers);
-    let (i_in, _) = subset(initial, &inliers);
+    let (d_in, i_in) = (kept(desired, &inliers), kept(initial, &inliers));
     if d_in.len() < 4 {
         return Err(GeometryError::degenerate(
             "points",
@@ -352,7 +358,7 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
     let tol_px = input.coplanar_tolerance_px;
     let fits_all = |g: &Mat3| {
         d_in.iter()
-            .zip(&i_in)
+            .zip(i_in.iter())
             .all(|(d, i)| transfer_error(g, d, i) <= tol_px)
     };
 
@@ -383,6 +389,7 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
                         e
                     }
                 };
+                let idx_in: Vec<usize> = (0..n).filter(|&i| inliers[i]).collect();
                 let three = match input.plane_points {
                     Some(p) => p,
                     None => largest_triangle(desired, &idx_in).ok_or_else(|| {
@@ -408,18 +415,26 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
     };
     let g0 = InitialCollineation::new(g0)?;
 
-    // The collineation path. Points on Π carry the visibility test of the decomposition.
-    let on_plane: Vec<Vec3> = match plane {
-        Plane::Virtual(p) => p
-            .iter()
-            .map(|&i| Vec3::new(desired[i].x, desired[i].y, 1.0))
-            .collect(),
-        _ => d_in.iter().map(|p| Vec3::new(p.x, p.y, 1.0)).collect(),
+    // The collineation path. Points on Π carry the visibility test of the decomposition:
+    // the three of a virtual plane, else the inliers (all points, without `robust`).
+    let desired_h: Vec<Vec3> = desired.iter().map(|p| Vec3::new(p.x, p.y, 1.0)).collect();
+    let three_on_plane = match plane {
+        Plane::Virtual(p) => Some(p.map(|i| desired_h[i])),
+        _ => None,
+    };
+    let inliers_h: Vec<Vec3>;
+    let on_plane: &[Vec3] = match (&three_on_plane, &d_in) {
+        (Some(three), _) => three,
+        (None, Cow::Borrowed(_)) => &desired_h,
+        (None, Cow::Owned(d_in)) => {
+            inliers_h = d_in.iter().map(|p| Vec3::new(p.x, p.y, 1.0)).collect();
+            &inliers_h
+        }
     };
     let hints = SelectionHints {
         normal: input.normal_hint,
         epipole: data_epipole.map(|(e, _)| e),
-        desired_points: &on_plane,
+        desired_points: on_plane,
     };
     let path = CollineationPath::plan(&g0, input.motion, input.k, &hints, input.tolerance)?;
 
@@ -439,7 +454,6 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
 
     // βᵢ and the residual at t = 0.
     let g_init = *path.initial();
-    let desired_h: Vec<Vec3> = desired.iter().map(|p| Vec3::new(p.x, p.y, 1.0)).collect();
     let coplanar = matches!(plane, Plane::Coplanar);
     let mut beta = Vec::with_capacity(n);
     let mut residual_px = Vec::with_capacity(n);
@@ -499,7 +513,7 @@ impl FeaturePlan {
         let e0 = self.epipole.unwrap_or_else(Vec3::zeros);
         let mut margin = f64::INFINITY;
         let mut exits: Vec<Option<f64>> = vec![None; if image_size.is_some() { n } else { 0 }];
-        for &t in times.as_slice() {
+        for t in times.iter() {
             let s = self.path.sample(t);
             let (q, q_dot) = (timing_q(t), timing_q_dot(t));
             let e = e0 * (1.0 - q);
@@ -554,7 +568,7 @@ impl FeaturePlan {
             }
         });
         Ok(Trajectories {
-            times: times.as_slice().to_vec(),
+            times: times.iter().collect(),
             point_count: n,
             points,
             velocities,

@@ -55,7 +55,7 @@ pub fn proposition2(g0: &Mat3, alpha0: f64, t: f64) -> Mat3 {
 
 /// The three real roots of eq. (19), 2α³ − T0α² + D0 = 0.
 pub fn eq19_roots(g0: &Mat3) -> Vec<f64> {
-    super::collineation::eq19_roots(g0)
+    super::collineation::eq19_roots(g0).into_vec()
 }
 
 /// Proposition 3, eq. (21) with Γ = K e^([r0] q) K⁻¹, [r0] = log R0ᵀ (eq. (22)):

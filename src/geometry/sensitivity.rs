@@ -112,7 +112,7 @@ fn plan_with(
             let path = CollineationPath::plan(&g, motion, Some(k), &hints, tol)?;
             let mut samples = Vec::with_capacity(times.len());
             let mut points = Vec::with_capacity(times.len() * grid_points.len());
-            for &t in times.as_slice() {
+            for t in times.iter() {
                 let s = path.sample(t);
                 samples.push(s.g);
                 for x in grid_points {
@@ -142,11 +142,7 @@ fn plan_with(
             input.tolerance = tol;
             let plan: FeaturePlan = features::plan(&input)?;
             let tr = plan.trajectories(times, None, None)?;
-            let samples = times
-                .as_slice()
-                .iter()
-                .map(|&t| plan.path.sample(t).g)
-                .collect();
+            let samples = times.iter().map(|t| plan.path.sample(t).g).collect();
             let front = plan.path.decomposition().map(|d| {
                 let n = d.chosen().normal;
                 input
@@ -209,7 +205,7 @@ pub fn validate(
                     .map(|(a, b)| relative_distance(b, a))
                     .fold(0.0, f64::max);
                 let (mut max_px, mut at_t) = (0.0, 0.0);
-                for (k, &t) in times.as_slice().iter().enumerate() {
+                for (k, t) in times.iter().enumerate() {
                     for i in 0..per_sample {
                         let (a, b) = (
                             base.points[k * per_sample + i],
