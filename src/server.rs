@@ -2,6 +2,7 @@
 
 mod admission;
 pub mod connections;
+mod deadline;
 mod metrics;
 mod observe;
 
@@ -17,7 +18,6 @@ use axum::response::{IntoResponse, Response};
 use axum::{Json, Router};
 use tokio::net::TcpListener;
 use tower::{Service, ServiceBuilder};
-use tower_http::timeout::TimeoutLayer;
 use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -153,7 +153,8 @@ fn problem_for_bare_errors(response: Response) -> Response {
 /// layer, and each box is cloned, allocating, on every request). From the outside in:
 /// request id, metrics, logs and caught panics (`server/observe.rs`), problem+json for
 /// bare statuses, the body limit, admission (auth and concurrency, planning routes only,
-/// `server/admission.rs`), the timeout. Observation and admission are services of ours
+/// `server/admission.rs`), the request timeout (`server/deadline.rs`). Observation,
+/// admission and the timeout are services of ours
 /// with futures of their own: axum's `from_fn` would box two futures per request for
 /// each, and tower-http's request-id, trace and catch-panic layers allocated about 15
 /// times per request between them.
@@ -192,10 +193,7 @@ pub fn app(
         .map_response(problem_for_bare_errors)
         .layer(DefaultBodyLimit::max(config.max_body_bytes))
         .layer(admission.layer())
-        .layer(TimeoutLayer::with_status_code(
-            StatusCode::SERVICE_UNAVAILABLE,
-            config.request_timeout(),
-        ))
+        .layer(deadline::layer(config.request_timeout()))
         .service(router);
     (app, state)
 }

@@ -148,3 +148,65 @@ async fn a_connection_without_a_complete_head_is_closed_after_the_header_timeout
         .expect("the server stops within 10 s of the signal");
     result.expect("server task").expect("a clean stop");
 }
+
+/// A handler that answers after 400 ms: a request in progress when shutdown comes.
+async fn slow_answer() -> &'static str {
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    "finished"
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_closes_idle_connections_at_once_and_finishes_the_request_in_progress() {
+    use tokio::io::AsyncWriteExt;
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let app = Router::new()
+        .route("/", get(worker_name))
+        .route("/slow", get(slow_answer));
+    // The header timeout (75 s by default) would close idle connections only much later
+    // than this test waits.
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(serve_connections(
+        listener,
+        app,
+        Serving::with_workers(2),
+        async {
+            let _ = stopped.await;
+        },
+    ));
+
+    // Two kept-alive connections, one on each worker, idle after one answer each.
+    let mut idle = Vec::new();
+    for _ in 0..2 {
+        let mut tcp = tokio::net::TcpStream::connect(addr).await.unwrap();
+        tcp.write_all(b"GET / HTTP/1.1\r\nhost: servopath\r\n\r\n")
+            .await
+            .unwrap();
+        let mut buf = [0u8; 1024];
+        let n = tokio::io::AsyncReadExt::read(&mut tcp, &mut buf)
+            .await
+            .unwrap();
+        assert!(String::from_utf8_lossy(&buf[..n]).starts_with("HTTP/1.1 200 OK"));
+        idle.push(tcp);
+    }
+    // A third connection with a request in progress when shutdown is requested.
+    let mut busy = tokio::net::TcpStream::connect(addr).await.unwrap();
+    busy.write_all(b"GET /slow HTTP/1.1\r\nhost: servopath\r\n\r\n")
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+
+    stop.send(()).unwrap();
+    for tcp in &mut idle {
+        let (answer, waited) = until_closed(tcp).await;
+        assert!(answer.is_empty(), "{answer}");
+        assert!(waited < Duration::from_secs(2), "closed after {waited:?}");
+    }
+    let (answer, _) = until_closed(&mut busy).await;
+    assert!(answer.starts_with("HTTP/1.1 200 OK"), "{answer}");
+    assert!(answer.ends_with("finished"), "{answer}");
+    let result = tokio::time::timeout(Duration::from_secs(5), server)
+        .await
+        .expect("the server stops once its connections have closed");
+    result.expect("server task").expect("a clean stop");
+}

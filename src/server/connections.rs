@@ -1,6 +1,7 @@
 //! Connections: accepted on the caller's runtime, each then served whole by one of
 //! `workers` threads, each running a single-threaded tokio runtime; a new connection goes
-//! to the worker serving the fewest. Graceful shutdown is hyper-util's.
+//! to the worker serving the fewest. Graceful shutdown tells every connection to finish
+//! its request and close, and waits until all have (see [`Stop`]).
 //!
 //! Why not tokio's work-stealing runtime, which `axum::serve` uses: on two cores shared
 //! with the load generator, 64 connections to it saw a wider spread of latencies. Side by
@@ -15,20 +16,21 @@
 //! connection in a `LocalSet`, one more scheduler between the connection and the runtime.
 
 use std::convert::Infallible;
-use std::future::Future;
+use std::future::{poll_fn, Future};
 use std::io;
 use std::pin::pin;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Weak};
+use std::task::Context;
 use std::time::Duration;
 
+use atomic_waker::AtomicWaker;
 use axum::body::Body;
 use axum::extract::Request;
 use axum::response::Response;
 use hyper::body::Incoming;
 use hyper::server::conn::http1;
 use hyper_util::rt::{TokioIo, TokioTimer};
-use hyper_util::server::graceful::{GracefulShutdown, Watcher};
 use hyper_util::service::TowerToHyperService;
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::mpsc;
@@ -70,12 +72,43 @@ pub fn default_workers() -> usize {
 }
 
 /// A connection on its way to a worker: the socket (a std one: a tokio socket belongs to
-/// the runtime that accepted it), the shutdown watcher, and the worker's count to give
-/// back when the connection ends.
+/// the runtime that accepted it), and the worker's count to give back when the
+/// connection ends.
 struct Handover {
     tcp: std::net::TcpStream,
-    watcher: Watcher,
     open: Open,
+}
+
+/// What the acceptor sends a worker.
+enum ToWorker {
+    /// Serve this connection.
+    Connection(Handover),
+    /// Shutdown is requested: wake every connection, so that each sees it.
+    Stop,
+}
+
+/// How a connection learns that shutdown is requested: a flag shared by every
+/// connection, and a waker of its own that its worker wakes when the flag is raised.
+///
+/// Why not hyper-util's `GracefulShutdown`: each connection polls a `tokio::sync::watch`
+/// receiver at every wakeup, and its `Notify` takes the waiters' mutex on each poll, a
+/// mutex shared by the connections of every worker (2 polls per request, counted with a
+/// uprobe on tokio's `poll_notified`: 8,018 for 4,000 requests). Here a poll is an atomic
+/// load and an `AtomicWaker` registration (two compare-and-swaps, no lock); each worker
+/// keeps its connections' wakers itself, so no list is shared either.
+struct Stop {
+    requested: Arc<AtomicBool>,
+    waker: Arc<AtomicWaker>,
+}
+
+impl Stop {
+    /// Whether shutdown is requested; until it is, `cx`'s task is woken when it is. (The
+    /// waker is registered before the flag is read, and the flag is raised before the
+    /// wakers are woken: a connection cannot miss it.)
+    fn requested(&self, cx: &Context<'_>) -> bool {
+        self.waker.register(cx.waker());
+        self.requested.load(Ordering::Acquire)
+    }
 }
 
 /// One open connection of a worker; dropping it takes it off the worker's count.
@@ -90,14 +123,20 @@ impl Drop for Open {
 /// A worker thread as the acceptor sees it: where to send connections, and how many it
 /// is serving.
 struct Worker {
-    connections: mpsc::UnboundedSender<Handover>,
+    connections: mpsc::UnboundedSender<ToWorker>,
     open: Arc<AtomicUsize>,
 }
 
 impl Worker {
     /// Start a thread with a single-threaded runtime that serves `service` to every
-    /// connection it is handed, until the sending side is dropped.
-    fn start<S>(index: usize, service: S, header_timeout: Duration) -> io::Result<Self>
+    /// connection it is handed, until the sending side is dropped. `stopping` is the
+    /// shutdown flag, which the acceptor raises before it sends [`ToWorker::Stop`].
+    fn start<S>(
+        index: usize,
+        service: S,
+        header_timeout: Duration,
+        stopping: Arc<AtomicBool>,
+    ) -> io::Result<Self>
     where
         S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
         S::Future: Send,
@@ -105,14 +144,34 @@ impl Worker {
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()?;
-        let (connections, mut handed) = mpsc::unbounded_channel::<Handover>();
+        let (connections, mut handed) = mpsc::unbounded_channel::<ToWorker>();
         std::thread::Builder::new()
             .name(format!("servopath-worker-{index}"))
             .spawn(move || {
                 runtime.block_on(async move {
                     tokio::spawn(keep_timer_armed());
-                    while let Some(h) = handed.recv().await {
-                        tokio::spawn(serve_one(h, service.clone(), header_timeout));
+                    // The wakers of this worker's connections; those of closed ones are
+                    // pruned whenever the list would grow.
+                    let mut wakers: Vec<Weak<AtomicWaker>> = Vec::new();
+                    while let Some(message) = handed.recv().await {
+                        match message {
+                            ToWorker::Connection(h) => {
+                                if wakers.len() == wakers.capacity() {
+                                    wakers.retain(|w| w.strong_count() > 0);
+                                }
+                                let waker = Arc::new(AtomicWaker::new());
+                                wakers.push(Arc::downgrade(&waker));
+                                let stop = Stop {
+                                    requested: stopping.clone(),
+                                    waker,
+                                };
+                                tokio::spawn(serve_one(h, service.clone(), header_timeout, stop));
+                            }
+                            ToWorker::Stop => wakers
+                                .iter()
+                                .filter_map(Weak::upgrade)
+                                .for_each(|w| w.wake()),
+                        }
                     }
                 });
             })?;
@@ -153,33 +212,49 @@ where
     S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
     S::Future: Send,
 {
+    let stopping = Arc::new(AtomicBool::new(false));
     let workers = (0..serving.workers.max(1))
-        .map(|i| Worker::start(i, service.clone(), serving.header_timeout))
+        .map(|i| Worker::start(i, service.clone(), serving.header_timeout, stopping.clone()))
         .collect::<io::Result<Vec<_>>>()?;
-    let graceful = GracefulShutdown::new();
     let mut shutdown = pin!(shutdown);
     loop {
         tokio::select! {
             accepted = listener.accept() => match accepted {
-                Ok((tcp, _)) => hand_over(&workers, tcp, graceful.watcher()),
+                Ok((tcp, _)) => hand_over(&workers, tcp),
                 Err(e) => accept_failed(e).await,
             },
             () = &mut shutdown => break,
         }
     }
     drop(listener);
-    graceful.shutdown().await;
+    stopping.store(true, Ordering::Release);
+    for worker in &workers {
+        // A worker that has stopped has no connection left to tell.
+        let _ = worker.connections.send(ToWorker::Stop);
+    }
+    // Each connection now finishes its request in progress and closes; an idle one
+    // closes at once. Wait until none is open (the caller bounds the wait).
+    let mut tick = tokio::time::interval(SHUTDOWN_POLL);
+    while workers.iter().any(|w| {
+        let open = w.open.load(Ordering::Relaxed);
+        open > 0 && open < STOPPED
+    }) {
+        tick.tick().await;
+    }
     // Dropping the senders ends the workers' loops, and with them their threads.
     drop(workers);
     Ok(())
 }
+
+/// How often shutdown looks whether every connection has closed.
+const SHUTDOWN_POLL: Duration = Duration::from_millis(10);
 
 /// Count a stopped worker's connections as this many, so that it is never chosen again.
 const STOPPED: usize = usize::MAX / 2;
 
 /// Send `tcp` to the worker with the fewest open connections (passing over a worker whose
 /// thread has stopped, which should not happen: its loop only spawns tasks).
-fn hand_over(workers: &[Worker], tcp: TcpStream, watcher: Watcher) {
+fn hand_over(workers: &[Worker], tcp: TcpStream) {
     // Responses are written whole; without TCP_NODELAY the tail segment of a large one
     // waits for the client's ACK of the first (Nagle).
     let _ = tcp.set_nodelay(true);
@@ -187,7 +262,7 @@ fn hand_over(workers: &[Worker], tcp: TcpStream, watcher: Watcher) {
         Ok(tcp) => tcp,
         Err(e) => return tracing::debug!("cannot hand a connection over: {e}"),
     };
-    let mut parcel = (tcp, watcher);
+    let mut parcel = tcp;
     for _ in 0..workers.len() {
         let Some(worker) = workers
             .iter()
@@ -197,16 +272,18 @@ fn hand_over(workers: &[Worker], tcp: TcpStream, watcher: Watcher) {
             break;
         };
         worker.open.fetch_add(1, Ordering::Relaxed);
-        let (tcp, watcher) = parcel;
         let open = Open(worker.open.clone());
-        match worker.connections.send(Handover { tcp, watcher, open }) {
+        let handover = Handover { tcp: parcel, open };
+        match worker.connections.send(ToWorker::Connection(handover)) {
             Ok(()) => return,
             Err(mpsc::error::SendError(back)) => {
                 tracing::error!("a connection worker has stopped");
-                let Handover { tcp, watcher, open } = back;
+                let ToWorker::Connection(Handover { tcp, open }) = back else {
+                    return;
+                };
                 drop(open);
                 worker.open.store(STOPPED, Ordering::Relaxed);
-                parcel = (tcp, watcher);
+                parcel = tcp;
             }
         }
     }
@@ -215,12 +292,12 @@ fn hand_over(workers: &[Worker], tcp: TcpStream, watcher: Watcher) {
 
 /// Serve one connection on the current worker, HTTP/1.1 as `axum::serve` speaks it
 /// without axum's `http2` feature, but for the header timeout (`axum::serve` has none).
-async fn serve_one<S>(h: Handover, service: S, header_timeout: Duration)
+async fn serve_one<S>(h: Handover, service: S, header_timeout: Duration, stop: Stop)
 where
     S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
     S::Future: Send,
 {
-    let Handover { tcp, watcher, open } = h;
+    let Handover { tcp, open } = h;
     let tcp = match TcpStream::from_std(tcp) {
         Ok(tcp) => tcp,
         Err(e) => return tracing::debug!("cannot take a connection over: {e}"),
@@ -231,7 +308,17 @@ where
         .timer(TokioTimer::new())
         .header_read_timeout(header_timeout)
         .serve_connection(TokioIo::new(tcp), service);
-    if let Err(e) = watcher.watch(connection).await {
+    let mut connection = pin!(connection);
+    let mut stopping = false;
+    // Once shutdown is requested: finish the request in progress (or none), then close.
+    let served = poll_fn(|cx| {
+        if !stopping && stop.requested(cx) {
+            stopping = true;
+            connection.as_mut().graceful_shutdown();
+        }
+        connection.as_mut().poll(cx)
+    });
+    if let Err(e) = served.await {
         tracing::trace!("connection ended: {e}");
     }
     drop(open);
@@ -255,7 +342,7 @@ async fn accept_failed(e: io::Error) {
 mod tests {
     use super::*;
 
-    fn worker() -> (Worker, mpsc::UnboundedReceiver<Handover>) {
+    fn worker() -> (Worker, mpsc::UnboundedReceiver<ToWorker>) {
         let (connections, handed) = mpsc::unbounded_channel();
         let open = Arc::new(AtomicUsize::new(0));
         (Worker { connections, open }, handed)
@@ -270,19 +357,18 @@ mod tests {
     #[tokio::test]
     async fn a_stopped_worker_is_passed_over() {
         let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let graceful = GracefulShutdown::new();
         let (stopped, gone) = worker();
         drop(gone);
         let (running, mut handed) = worker();
         let workers = [stopped, running];
 
-        hand_over(&workers, accepted(&listener).await, graceful.watcher());
+        hand_over(&workers, accepted(&listener).await);
         let first = handed.try_recv().expect("the running worker has it");
         assert_eq!(workers[0].open.load(Ordering::Relaxed), STOPPED);
         assert_eq!(workers[1].open.load(Ordering::Relaxed), 1);
 
         // The stopped worker is not tried again, though it counts no connection.
-        hand_over(&workers, accepted(&listener).await, graceful.watcher());
+        hand_over(&workers, accepted(&listener).await);
         let second = handed.try_recv().expect("the running worker has it too");
         assert_eq!(workers[1].open.load(Ordering::Relaxed), 2);
         // A connection's end (its hand-over dropped) takes it off the count.
