@@ -184,14 +184,16 @@ impl Worker {
 
 /// A timer that is always pending on this worker, a second ahead at most.
 ///
-/// Each request arms its timeout (`TimeoutLayer`) and, being computed within one poll,
-/// disarms it before the worker next waits for I/O. So the worker would wait with no
-/// timer at all, and tokio wakes a waiting worker through its eventfd whenever a timer is
-/// armed earlier than the worker's next wake: one `write` system call per request
-/// (`strace -c`: 4,019 for 4,000 requests). With this tick pending, a request's timeout
-/// (10 s ahead by default) is never the earliest, and costs no system call. (With
-/// `--request-timeout-s` under 1 s it would be, and each request would cost the `write`
-/// again: slower, not wrong.)
+/// A request that has to wait (its body not all in yet, or computed on the blocking pool)
+/// arms its timeout (`deadline.rs`), and disarms it when answered. Without another timer
+/// the worker would then wait with none, and tokio wakes a waiting worker through its
+/// eventfd whenever a timer is armed earlier than the worker's next wake: one `write`
+/// system call per such request. When every request armed one (tower-http's timeout),
+/// `strace -c` counted 4,019 for 4,000 requests; with this tick pending, 87. A request's
+/// timeout (10 s ahead by default) is then never the earliest, and costs no system call.
+/// (With `--request-timeout-s` under 1 s it would be: slower, not wrong.) Since
+/// `deadline.rs`, which arms no timer for a request answered in its first poll: 29 for
+/// 4,000 requests at 64 connections.
 async fn keep_timer_armed() {
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     loop {
