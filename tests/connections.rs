@@ -182,11 +182,20 @@ async fn shutdown_closes_idle_connections_at_once_and_finishes_the_request_in_pr
         tcp.write_all(b"GET / HTTP/1.1\r\nhost: servopath\r\n\r\n")
             .await
             .unwrap();
+        // The whole answer (its body is the worker's name), so that nothing of it is
+        // left to read after shutdown.
+        let mut got = String::new();
         let mut buf = [0u8; 1024];
-        let n = tokio::io::AsyncReadExt::read(&mut tcp, &mut buf)
-            .await
-            .unwrap();
-        assert!(String::from_utf8_lossy(&buf[..n]).starts_with("HTTP/1.1 200 OK"));
+        while !(got.contains("\r\n\r\nservopath-worker-")
+            && got.ends_with(|c: char| c.is_ascii_digit()))
+        {
+            let n = tokio::io::AsyncReadExt::read(&mut tcp, &mut buf)
+                .await
+                .unwrap();
+            assert!(n > 0, "closed before its answer: {got}");
+            got.push_str(&String::from_utf8_lossy(&buf[..n]));
+        }
+        assert!(got.starts_with("HTTP/1.1 200 OK"), "{got}");
         idle.push(tcp);
     }
     // A third connection with a request in progress when shutdown is requested.
