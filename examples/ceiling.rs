@@ -6,6 +6,8 @@
 //!
 //!     cargo run --release --example ceiling -- 127.0.0.1:8090
 
+mod support;
+
 use axum::extract::State;
 use axum::response::Response;
 use axum::routing::post;
@@ -180,19 +182,5 @@ async fn main() -> std::io::Result<()> {
         .route("/collineation-path", post(collineation))
         .route("/feature-trajectories", post(features))
         .with_state(());
-    let listener = tokio::net::TcpListener::bind(&addr).await?;
-    println!("ceiling listening on http://{}", listener.local_addr()?);
-    // Served as servopath serves (src/server/connections.rs), with as many workers
-    // (SERVOPATH_WORKERS, as servopath reads it, or one per core).
-    let workers = std::env::var("SERVOPATH_WORKERS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(servopath::server::connections::default_workers);
-    servopath::server::connections::serve_connections(
-        listener,
-        app,
-        servopath::server::connections::Serving::with_workers(workers),
-        std::future::pending(),
-    )
-    .await
+    support::serve("ceiling", &addr, app).await
 }

@@ -6,6 +6,8 @@
 //!
 //!     cargo run --release --example prerendered -- 127.0.0.1:8091
 
+mod support;
+
 use axum::body::{Body, Bytes};
 use axum::extract::State;
 use axum::http::{header, HeaderValue};
@@ -74,19 +76,6 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
         .route("/collineation-path", post(collineation))
         .route("/feature-trajectories", post(features))
         .with_state(bodies);
-    let listener = tokio::net::TcpListener::bind(&addr).await?;
-    println!("prerendered listening on http://{}", listener.local_addr()?);
-    // Served as servopath and the ceiling serve, with as many workers.
-    let workers = std::env::var("SERVOPATH_WORKERS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(servopath::server::connections::default_workers);
-    servopath::server::connections::serve_connections(
-        listener,
-        app,
-        servopath::server::connections::Serving::with_workers(workers),
-        std::future::pending(),
-    )
-    .await?;
+    support::serve("prerendered", &addr, app).await?;
     Ok(())
 }
