@@ -8,6 +8,45 @@ use axum::routing::get;
 use axum::Router;
 use servopath::server::connections::{serve_connections, Serving};
 
+/// `app` served on a loopback port by `serve_connections`, until [`Running::shut_down`].
+struct Running {
+    addr: std::net::SocketAddr,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<std::io::Result<()>>,
+}
+
+impl Running {
+    async fn start(app: Router, serving: Serving) -> Self {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(serve_connections(listener, app, serving, async {
+            let _ = stopped.await;
+        }));
+        Self {
+            addr,
+            stop: Some(stop),
+            task,
+        }
+    }
+
+    /// Request shutdown.
+    fn shut_down(&mut self) {
+        if let Some(stop) = self.stop.take() {
+            stop.send(()).unwrap();
+        }
+    }
+
+    /// Shut down (if not yet asked to) and wait, at most `within`, for a clean stop.
+    async fn join(mut self, within: Duration) {
+        self.shut_down();
+        let result = tokio::time::timeout(within, self.task)
+            .await
+            .unwrap_or_else(|_| panic!("the server stops within {within:?} of the signal"));
+        result.expect("server task").expect("a clean stop");
+    }
+}
+
 /// The name of the thread that answers: which worker serves the connection.
 async fn worker_name() -> String {
     std::thread::current()
@@ -29,18 +68,9 @@ async fn ask(client: &reqwest::Client, url: &str) -> String {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn connections_stay_on_one_worker_and_go_to_the_least_busy() {
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let url = format!("http://{}/", listener.local_addr().unwrap());
     let app = Router::new().route("/", get(worker_name));
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(serve_connections(
-        listener,
-        app,
-        Serving::with_workers(2),
-        async {
-            let _ = stopped.await;
-        },
-    ));
+    let server = Running::start(app, Serving::with_workers(2)).await;
+    let url = format!("http://{}/", server.addr);
 
     // Each client keeps its one connection open and reuses it. Opened one after another,
     // they go to the workers in turn: each then has two.
@@ -76,11 +106,7 @@ async fn connections_stay_on_one_worker_and_go_to_the_least_busy() {
     assert_eq!(ask(&d, &url).await, expected[1]);
 
     drop((b, d, e, f));
-    stop.send(()).unwrap();
-    let result = tokio::time::timeout(Duration::from_secs(10), server)
-        .await
-        .expect("the server stops within 10 s of the signal");
-    result.expect("server task").expect("a clean stop");
+    server.join(Duration::from_secs(10)).await;
 }
 
 /// Read what the server sends until it closes the connection (at most 10 s), and how
@@ -103,17 +129,13 @@ async fn until_closed(tcp: &mut tokio::net::TcpStream) -> (String, Duration) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_connection_without_a_complete_head_is_closed_after_the_header_timeout() {
     use tokio::io::AsyncWriteExt;
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
     let app = Router::new().route("/", get(worker_name));
     let serving = Serving {
         workers: 1,
         header_timeout: Duration::from_millis(600),
     };
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(serve_connections(listener, app, serving, async {
-        let _ = stopped.await;
-    }));
+    let server = Running::start(app, serving).await;
+    let addr = server.addr;
     let head = "GET / HTTP/1.1\r\nhost: servopath\r\n\r\n";
 
     // Half a head, then nothing: closed once the timeout has passed, without an answer.
@@ -142,11 +164,7 @@ async fn a_connection_without_a_complete_head_is_closed_after_the_header_timeout
         "closed after {waited:?}"
     );
 
-    stop.send(()).unwrap();
-    let result = tokio::time::timeout(Duration::from_secs(10), server)
-        .await
-        .expect("the server stops within 10 s of the signal");
-    result.expect("server task").expect("a clean stop");
+    server.join(Duration::from_secs(10)).await;
 }
 
 /// A handler that answers after 400 ms: a request in progress when shutdown comes.
@@ -158,22 +176,13 @@ async fn slow_answer() -> &'static str {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn shutdown_closes_idle_connections_at_once_and_finishes_the_request_in_progress() {
     use tokio::io::AsyncWriteExt;
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
     let app = Router::new()
         .route("/", get(worker_name))
         .route("/slow", get(slow_answer));
     // The header timeout (75 s by default) would close idle connections only much later
     // than this test waits.
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(serve_connections(
-        listener,
-        app,
-        Serving::with_workers(2),
-        async {
-            let _ = stopped.await;
-        },
-    ));
+    let mut server = Running::start(app, Serving::with_workers(2)).await;
+    let addr = server.addr;
 
     // Two kept-alive connections, one on each worker, idle after one answer each.
     let mut idle = Vec::new();
@@ -205,7 +214,7 @@ async fn shutdown_closes_idle_connections_at_once_and_finishes_the_request_in_pr
         .unwrap();
     tokio::time::sleep(Duration::from_millis(100)).await;
 
-    stop.send(()).unwrap();
+    server.shut_down();
     for tcp in &mut idle {
         let (answer, waited) = until_closed(tcp).await;
         assert!(answer.is_empty(), "{answer}");
@@ -214,8 +223,6 @@ async fn shutdown_closes_idle_connections_at_once_and_finishes_the_request_in_pr
     let (answer, _) = until_closed(&mut busy).await;
     assert!(answer.starts_with("HTTP/1.1 200 OK"), "{answer}");
     assert!(answer.ends_with("finished"), "{answer}");
-    let result = tokio::time::timeout(Duration::from_secs(5), server)
-        .await
-        .expect("the server stops once its connections have closed");
-    result.expect("server task").expect("a clean stop");
+    // Once its connections have closed, the server stops.
+    server.join(Duration::from_secs(5)).await;
 }
