@@ -144,41 +144,53 @@ impl Worker {
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()?;
-        let (connections, mut handed) = mpsc::unbounded_channel::<ToWorker>();
+        let (connections, handed) = mpsc::unbounded_channel::<ToWorker>();
         std::thread::Builder::new()
             .name(format!("servopath-worker-{index}"))
             .spawn(move || {
-                runtime.block_on(async move {
-                    tokio::spawn(keep_timer_armed());
-                    // The wakers of this worker's connections; those of closed ones are
-                    // pruned whenever the list would grow.
-                    let mut wakers: Vec<Weak<AtomicWaker>> = Vec::new();
-                    while let Some(message) = handed.recv().await {
-                        match message {
-                            ToWorker::Connection(h) => {
-                                if wakers.len() == wakers.capacity() {
-                                    wakers.retain(|w| w.strong_count() > 0);
-                                }
-                                let waker = Arc::new(AtomicWaker::new());
-                                wakers.push(Arc::downgrade(&waker));
-                                let stop = Stop {
-                                    requested: stopping.clone(),
-                                    waker,
-                                };
-                                tokio::spawn(serve_one(h, service.clone(), header_timeout, stop));
-                            }
-                            ToWorker::Stop => wakers
-                                .iter()
-                                .filter_map(Weak::upgrade)
-                                .for_each(|w| w.wake()),
-                        }
-                    }
-                });
+                runtime.block_on(serve_handed(handed, service, header_timeout, stopping));
             })?;
         Ok(Self {
             connections,
             open: Arc::new(AtomicUsize::new(0)),
         })
+    }
+}
+
+/// A worker's loop: serve each connection it is handed, and wake them all at
+/// [`ToWorker::Stop`], until the acceptor drops its sender.
+async fn serve_handed<S>(
+    mut handed: mpsc::UnboundedReceiver<ToWorker>,
+    service: S,
+    header_timeout: Duration,
+    stopping: Arc<AtomicBool>,
+) where
+    S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
+    S::Future: Send,
+{
+    tokio::spawn(keep_timer_armed());
+    // The wakers of this worker's connections; those of closed ones are pruned whenever
+    // the list would grow.
+    let mut wakers: Vec<Weak<AtomicWaker>> = Vec::new();
+    while let Some(message) = handed.recv().await {
+        match message {
+            ToWorker::Connection(h) => {
+                if wakers.len() == wakers.capacity() {
+                    wakers.retain(|w| w.strong_count() > 0);
+                }
+                let waker = Arc::new(AtomicWaker::new());
+                wakers.push(Arc::downgrade(&waker));
+                let stop = Stop {
+                    requested: stopping.clone(),
+                    waker,
+                };
+                tokio::spawn(serve_one(h, service.clone(), header_timeout, stop));
+            }
+            ToWorker::Stop => wakers
+                .iter()
+                .filter_map(Weak::upgrade)
+                .for_each(|w| w.wake()),
+        }
     }
 }
 
