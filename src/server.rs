@@ -154,10 +154,9 @@ fn problem_for_bare_errors(response: Response) -> Response {
 /// request id, metrics, logs and caught panics (`server/observe.rs`), problem+json for
 /// bare statuses, the body limit, admission (auth and concurrency, planning routes only,
 /// `server/admission.rs`), the request timeout (`server/deadline.rs`). Observation,
-/// admission and the timeout are services of ours
-/// with futures of their own: axum's `from_fn` would box two futures per request for
-/// each, and tower-http's request-id, trace and catch-panic layers allocated about 15
-/// times per request between them.
+/// admission and the timeout are services of ours with futures of their own: axum's
+/// `from_fn` would box two futures per request for each, and tower-http's request-id,
+/// trace and catch-panic layers allocated about 15 times per request between them.
 pub fn app(
     config: &Config,
 ) -> (
