@@ -14,7 +14,7 @@ use axum::http::{header, HeaderValue};
 use axum::response::Response;
 use axum::routing::post;
 use axum::Router;
-use servopath::api::errors::{ApiError, ApiJson};
+use servopath::api::errors::{ApiError, ApiJson, BodyLimit, DEFAULT_MAX_BODY_BYTES};
 use servopath::api::handlers;
 use servopath::api::negotiate::{features_capacity, json_sized, path_capacity};
 use servopath::api::types::{CollineationPathRequest, FeatureTrajectoriesRequest};
@@ -24,6 +24,12 @@ use servopath::api::types::{CollineationPathRequest, FeatureTrajectoriesRequest}
 struct Bodies {
     collineation: Bytes,
     features: Bytes,
+}
+
+impl BodyLimit for Bodies {
+    fn max_body_bytes(&self) -> usize {
+        DEFAULT_MAX_BODY_BYTES
+    }
 }
 
 fn answer(body: &Bytes) -> Response {

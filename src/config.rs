@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+use crate::api::errors::DEFAULT_MAX_BODY_BYTES;
 use crate::server::connections::DEFAULT_HEADER_TIMEOUT;
 
 /// Log output format.
@@ -47,7 +48,7 @@ pub struct Config {
     )]
     pub bind: SocketAddr,
     /// Largest accepted request body, in bytes (413 beyond).
-    #[arg(long, env = "SERVOPATH_MAX_BODY_BYTES", default_value_t = 1 << 20)]
+    #[arg(long, env = "SERVOPATH_MAX_BODY_BYTES", default_value_t = DEFAULT_MAX_BODY_BYTES)]
     pub max_body_bytes: usize,
     /// Largest number of samples per request (422 beyond).
     #[arg(long, env = "SERVOPATH_MAX_SAMPLES", default_value_t = 10_000)]
@@ -90,7 +91,7 @@ impl Default for Config {
     fn default() -> Self {
         Self {
             bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
-            max_body_bytes: 1 << 20,
+            max_body_bytes: DEFAULT_MAX_BODY_BYTES,
             max_samples: 10_000,
             max_output: 1_000_000,
             request_timeout_s: 10.0,

@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::extract::{Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::{Json, Router};
@@ -24,7 +24,7 @@ use utoipa_axum::routes;
 use utoipa_swagger_ui::SwaggerUi;
 
 use crate::api::docs::ApiDoc;
-use crate::api::errors::{bare_status, ApiError, PROBLEM_JSON};
+use crate::api::errors::{bare_status, ApiError, BodyLimit, PROBLEM_JSON};
 use crate::api::handlers;
 use crate::api::types::Health;
 use crate::config::Config;
@@ -34,6 +34,7 @@ use metrics::Metrics;
 /// Per-request limits the handlers enforce.
 #[derive(Debug, Clone, Copy)]
 pub struct Limits {
+    pub max_body_bytes: usize,
     pub max_samples: usize,
     pub max_output: usize,
 }
@@ -43,6 +44,13 @@ pub struct AppState {
     pub limits: Limits,
     pub metrics: Arc<Metrics>,
     pub ready: AtomicBool,
+}
+
+/// `--max-body-bytes`, for the JSON extractor (`api/errors.rs`).
+impl BodyLimit for Arc<AppState> {
+    fn max_body_bytes(&self) -> usize {
+        self.limits.max_body_bytes
+    }
 }
 
 /// The routes whose metrics are labelled by name; anything else is `other`.
@@ -152,7 +160,7 @@ fn problem_for_bare_errors(response: Response) -> Response {
 /// without allocating) rather than each route (`Router::layer` boxes every route once per
 /// layer, and each box is cloned, allocating, on every request). From the outside in:
 /// request id, metrics, logs and caught panics (`server/observe.rs`), problem+json for
-/// bare statuses, the body limit, admission (auth and concurrency, planning routes only,
+/// bare statuses, admission (auth and concurrency, planning routes only,
 /// `server/admission.rs`), the request timeout (`server/deadline.rs`). Observation,
 /// admission and the timeout are services of ours with futures of their own: axum's
 /// `from_fn` would box two futures per request for each, and tower-http's request-id,
@@ -168,6 +176,7 @@ pub fn app(
 ) {
     let state = Arc::new(AppState {
         limits: Limits {
+            max_body_bytes: config.max_body_bytes,
             max_samples: config.max_samples,
             max_output: config.max_output,
         },
@@ -190,7 +199,6 @@ pub fn app(
     let app = ServiceBuilder::new()
         .layer(observe::layer(&state.metrics))
         .map_response(problem_for_bare_errors)
-        .layer(DefaultBodyLimit::max(config.max_body_bytes))
         .layer(admission.layer())
         .layer(deadline::layer(config.request_timeout()))
         .service(router);

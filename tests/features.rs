@@ -6,7 +6,7 @@ use nalgebra::Vector2;
 use servopath::geometry::features::{
     self, FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX,
 };
-use servopath::geometry::{Intrinsics, Motion, MotionRequest, Times};
+use servopath::geometry::{Intrinsics, Motion, MotionRequest, Times, INLINE_POINTS};
 use support::scene::{matches, plane_through, Class, Rng, Scene, V3};
 
 const SCENES: usize = 30;
@@ -160,6 +160,40 @@ fn non_coplanar_with_neither_given() {
             &xs,
             &plan,
             plane_through(&xs[three[0]], &xs[three[1]], &xs[three[2]]),
+        );
+    }
+}
+
+/// The working arrays hold `INLINE_POINTS` points on the stack and spill to the heap past
+/// that: the plan is the truth on either side of the edge, and a duplicate is found
+/// wherever it sits.
+#[test]
+fn as_many_points_as_the_stack_arrays_hold_and_more() {
+    let mut rng = Rng::new(29);
+    for n in [
+        INLINE_POINTS - 1,
+        INLINE_POINTS,
+        INLINE_POINTS + 1,
+        3 * INLINE_POINTS,
+    ] {
+        let (scene, xs, initial, desired, k) = case(&mut rng, Class::General, n, 0);
+        let plan = features::plan(&input(&initial, &desired, Some(&k))).unwrap();
+        assert_eq!(plan.plane, Plane::Coplanar, "{n} points");
+        assert_eq!(plan.beta.len(), n);
+        check_against_truth(&scene, &xs, &plan, None, 1e-6);
+
+        let (scene, xs, initial, desired, k) = case(&mut rng, Class::General, 0, n);
+        let plan = features::plan(&input(&initial, &desired, Some(&k))).unwrap();
+        assert!(matches!(plan.plane, Plane::Virtual(_)), "{n} points");
+        check_against_truth(&scene, &xs, &plan, None, 1e-6);
+
+        let mut twice = desired.clone();
+        twice[n - 1] = twice[n - 2];
+        let err = features::plan(&input(&initial, &twice, Some(&k))).unwrap_err();
+        assert!(
+            err.message()
+                .contains(&format!("points[{}] and points[{}]", n - 2, n - 1)),
+            "{n} points: {err}"
         );
     }
 }

@@ -2,10 +2,10 @@
 //! place: core errors, request parsing, limits, auth, overload and axum's own bare
 //! error responses.
 
-use axum::body::Bytes;
 use axum::extract::{FromRequest, Request};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
+use http_body_util::{BodyExt, LengthLimitError, Limited};
 use serde::de::DeserializeOwned;
 
 use super::types::{FieldError, Problem};
@@ -240,9 +240,29 @@ fn parse_json_tracked<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> 
     Ok(value)
 }
 
+/// The body limit [`ApiJson`] enforces, read from the router's state.
+///
+/// The limit could travel in the request's extensions (axum's `DefaultBodyLimit` layer),
+/// but inserting it there allocates once or twice per request (issue 6); the state is
+/// already at hand.
+pub trait BodyLimit {
+    /// Largest accepted body, in bytes: 413 beyond.
+    fn max_body_bytes(&self) -> usize;
+}
+
+/// Stateless routers (the examples) accept servopath's default limit.
+impl BodyLimit for () {
+    fn max_body_bytes(&self) -> usize {
+        DEFAULT_MAX_BODY_BYTES
+    }
+}
+
+/// The default of `--max-body-bytes`: 1 MiB.
+pub const DEFAULT_MAX_BODY_BYTES: usize = 1 << 20;
+
 impl<S, T> FromRequest<S> for ApiJson<T>
 where
-    S: Send + Sync,
+    S: BodyLimit + Send + Sync,
     T: DeserializeOwned,
 {
     type Rejection = ApiError;
@@ -267,23 +287,26 @@ where
                 ),
             ));
         }
-        let bytes = Bytes::from_request(req, state).await.map_err(|rejection| {
-            if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
-                ApiError::new(
+        let limited = Limited::new(req.into_body(), state.max_body_bytes());
+        let bytes = match limited.collect().await {
+            Ok(body) => body.to_bytes(),
+            Err(e) if e.is::<LengthLimitError>() => {
+                return Err(ApiError::new(
                     StatusCode::PAYLOAD_TOO_LARGE,
                     "body-too-large",
                     "Body too large",
                     "the body is larger than the configured limit (--max-body-bytes)",
-                )
-            } else {
-                ApiError::new(
+                ))
+            }
+            Err(e) => {
+                return Err(ApiError::new(
                     StatusCode::BAD_REQUEST,
                     "unreadable-body",
                     "Unreadable body",
-                    rejection.body_text(),
-                )
+                    format!("failed to read the request body: {e}"),
+                ))
             }
-        })?;
+        };
         // A byte order mark, as some Windows tools write, is no part of the JSON text
         // (RFC 8259 §8.1 lets a parser ignore it).
         let text = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);

@@ -14,8 +14,8 @@ use crate::geometry::decomposition::Decomposition;
 use crate::geometry::features::{self, FeatureInput, DEFAULT_COPLANAR_TOLERANCE_PX};
 use crate::geometry::sensitivity::{self, Probe};
 use crate::geometry::{
-    self as core, CollineationPath, InitialCollineation, Intrinsics, Mat3, SelectionHints, Times,
-    Vec3,
+    self as core, CollineationPath, InitialCollineation, Intrinsics, Mat3, PointArray,
+    SelectionHints, Times, Vec3,
 };
 use crate::server::AppState;
 
@@ -222,7 +222,9 @@ pub fn collineation_path(
     })
 }
 
-fn points_of(points: &[PointPair]) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
+/// The request's points as the core's, initial and desired apart (on the stack for up to
+/// [`INLINE_POINTS`](crate::geometry::INLINE_POINTS) points).
+fn points_of(points: &[PointPair]) -> (PointArray<Vector2<f64>>, PointArray<Vector2<f64>>) {
     let initial = points
         .iter()
         .map(|p| Vector2::new(p.initial.0[0], p.initial.0[1]))

@@ -13,7 +13,7 @@ use smallvec::{smallvec, SmallVec};
 use super::decomposition::{decompose, Decomposition, Evidence};
 use super::error::{GeometryError, Result};
 use super::rotation::{exp_so3, log_so3, nearest_rotation, SimilarRotation};
-use super::{all_finite, timing_q, timing_q_dot, Mat3, Vec3};
+use super::{all_finite, timing_q, timing_q_dot, Mat3, PointArray, Vec3};
 
 /// Smallest accepted σ_min/σ_max of G0.
 pub const MIN_RELATIVE_CONDITION: f64 = 1e-12;
@@ -666,7 +666,7 @@ impl CollineationPath {
         s.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
         let scale = g0.matrix().determinant().signum() * s[1];
         let hn = h / scale;
-        let rays: Vec<Vec3> = hints
+        let rays: PointArray<Vec3> = hints
             .desired_points
             .iter()
             .map(|x| k.inverse() * x)

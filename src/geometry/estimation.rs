@@ -9,7 +9,7 @@
 use nalgebra::{SMatrix, SVector, SymmetricEigen, Vector2};
 
 use super::error::{GeometryError, Result};
-use super::{all_finite, Mat3, Vec3};
+use super::{all_finite, Mat3, PointArray, Vec3};
 
 pub type Point = Vector2<f64>;
 type Mat9 = SMatrix<f64, 9, 9>;
@@ -155,8 +155,8 @@ pub fn refine_homography(
         Normalization::of(desired.iter()),
         Normalization::of(initial.iter()),
     );
-    let xs: Vec<Vec3> = desired.iter().map(|p| nd.apply(p)).collect();
-    let ys: Vec<Vec3> = initial.iter().map(|p| ni.apply(p)).collect();
+    let xs: PointArray<Vec3> = desired.iter().map(|p| nd.apply(p)).collect();
+    let ys: PointArray<Vec3> = initial.iter().map(|p| ni.apply(p)).collect();
     let mut h = ni.t * g * nd.t_inv;
     h /= h.norm();
     let cost = |h: &Mat3| -> f64 {

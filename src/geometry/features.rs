@@ -16,7 +16,7 @@ use super::estimation::{
     self, dehomogenize, estimate_homography, fundamental_8point, plane_homography,
     sampson_distance, transfer_error, Point,
 };
-use super::{timing_q, timing_q_dot, Mat3, Motion, Times, Vec3};
+use super::{timing_q, timing_q_dot, Mat3, Motion, PointArray, Times, Vec3};
 
 /// Default pixel tolerance under which a homography "fits every point" (coplanar target).
 pub const DEFAULT_COPLANAR_TOLERANCE_PX: f64 = 1.0;
@@ -95,7 +95,7 @@ pub struct FeaturePlan {
     pub beta: Vec<f64>,
     pub residual_px: Vec<f64>,
     pub inliers: Vec<bool>,
-    desired_h: Vec<Vec3>,
+    desired_h: PointArray<Vec3>,
 }
 
 /// Whether the points stay in the image.
@@ -152,7 +152,7 @@ fn check_points(initial: &[Point], desired: &[Point]) -> Result<()> {
             ));
         }
     }
-    let mut order: Vec<usize> = (0..desired.len()).collect();
+    let mut order: PointArray<usize> = (0..desired.len()).collect();
     for (set, name) in [(desired, "desired"), (initial, "initial")] {
         order.sort_by(|&a, &b| {
             set[a]
@@ -417,12 +417,12 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
 
     // The collineation path. Points on Π carry the visibility test of the decomposition:
     // the three of a virtual plane, else the inliers (all points, without `robust`).
-    let desired_h: Vec<Vec3> = desired.iter().map(|p| Vec3::new(p.x, p.y, 1.0)).collect();
+    let desired_h: PointArray<Vec3> = desired.iter().map(|p| Vec3::new(p.x, p.y, 1.0)).collect();
     let three_on_plane = match plane {
         Plane::Virtual(p) => Some(p.map(|i| desired_h[i])),
         _ => None,
     };
-    let inliers_h: Vec<Vec3>;
+    let inliers_h: PointArray<Vec3>;
     let on_plane: &[Vec3] = match (&three_on_plane, &d_in) {
         (Some(three), _) => three,
         (None, Cow::Borrowed(_)) => &desired_h,

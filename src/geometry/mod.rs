@@ -28,6 +28,17 @@ pub type Mat3 = nalgebra::Matrix3<f64>;
 /// 3-vector of the core.
 pub type Vec3 = nalgebra::Vector3<f64>;
 
+/// How many points the per-point working arrays of the estimation hold without the heap.
+///
+/// A request's points are copied a few times while G0 and βᵢ are computed (normalized,
+/// made homogeneous, sorted to find duplicates). Up to this many points those copies
+/// live on the stack (issue 6: no per-request allocation beyond the response); past it
+/// they spill to the heap, where they cost nothing next to the response they go with.
+pub const INLINE_POINTS: usize = 64;
+
+/// A per-point working array: on the stack up to [`INLINE_POINTS`] entries.
+pub type PointArray<T> = smallvec::SmallVec<[T; INLINE_POINTS]>;
+
 /// The optimal timing law of the paper, q(t) = 3t² − 2t³ (eq. (15) and its proof).
 #[inline]
 pub fn timing_q(t: f64) -> f64 {
