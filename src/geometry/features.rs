@@ -426,8 +426,12 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
     let on_plane: &[Vec3] = match (&three_on_plane, &d_in) {
         (Some(three), _) => three,
         (None, Cow::Borrowed(_)) => &desired_h,
-        (None, Cow::Owned(d_in)) => {
-            inliers_h = d_in.iter().map(|p| Vec3::new(p.x, p.y, 1.0)).collect();
+        (None, Cow::Owned(_)) => {
+            inliers_h = desired_h
+                .iter()
+                .zip(&inliers)
+                .filter_map(|(x, &kept)| kept.then_some(*x))
+                .collect();
             &inliers_h
         }
     };
