@@ -4,8 +4,9 @@
 #   bench/allocs.sh            # servopath and the ceiling, /collineation-path and /feature-trajectories
 #
 # Counts calls of glibc's malloc/realloc/calloc in the server process with perf uprobes
-# while oha sends N requests over 4 kept-alive connections (so connection setup is
-# amortised away). Needs root and `perf` (Debian: apt-get install linux-perf).
+# while oha sends N, then 3N requests over 4 kept-alive connections; the difference is
+# what the 2N requests cost, without connection setup or periodic work. Needs root and
+# `perf` (Debian: apt-get install linux-perf).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 N=${N:-2000}
@@ -21,20 +22,40 @@ SERVO=$!
 ./target/release/examples/ceiling "127.0.0.1:$CEILING_PORT" >/dev/null 2>&1 &
 CEIL=$!
 trap 'kill $SERVO $CEIL 2>/dev/null || true' EXIT
-sleep 0.5
+# Both must answer, and be the processes started here (not others on the same ports).
+for port in "$PORT" "$CEILING_PORT"; do
+  for _ in $(seq 50); do curl -s -o /dev/null "http://127.0.0.1:$port/" && break; sleep 0.1; done
+done
+sleep 0.3
+for pid in $SERVO $CEIL; do
+  kill -0 "$pid" 2>/dev/null || { echo "allocs.sh: a server did not start (port in use?)" >&2; exit 1; }
+done
 
-count() { # who pid port path body
-  local out
+window() { # pid port path body requests -> "malloc realloc calloc" counted while they are served
+  local out stat
   out=$(mktemp)
-  perf stat -x, -e probe_libc:malloc,probe_libc:realloc,probe_libc:calloc -p "$2" -o "$out" -- sleep 5 &
-  local stat=$!
+  perf stat -x, -e probe_libc:malloc,probe_libc:realloc,probe_libc:calloc -p "$1" -o "$out" &
+  stat=$!
   sleep 0.5
-  oha -n "$N" -c 4 -m POST -H 'content-type: application/json' -D "$5" --no-tui \
-    "http://127.0.0.1:$3$4" >/dev/null
-  wait $stat
-  awk -F, -v n="$N" -v who="$1" -v path="$4" \
-    '/probe_libc/ {split($3, e, ":"); c[e[2]] = $1 / n}
-     END {printf "%-10s %-22s malloc %6.1f  realloc %5.1f  calloc %4.1f  per request\n", who, path, c["malloc"], c["realloc"], c["calloc"]}' "$out"
+  oha -n "$5" -c 4 -m POST -H 'content-type: application/json' -D "$4" --no-tui \
+    "http://127.0.0.1:$2$3" >/dev/null
+  kill -INT $stat
+  wait $stat || true
+  awk -F, '/probe_libc/ {split($3, e, ":"); c[e[2]] = $1}
+     END {print c["malloc"] + 0, c["realloc"] + 0, c["calloc"] + 0}' "$out"
+  rm -f "$out"
+}
+count() { # who pid port path body
+  # Two windows, N and 3N requests: the difference over 2N is what each request costs,
+  # without what a window costs whatever it serves (the 4 connections' setup, about 50
+  # allocations).
+  local one three
+  one=$(window "$2" "$3" "$4" "$5" "$N")
+  three=$(window "$2" "$3" "$4" "$5" $((3 * N)))
+  echo "$one $three" | awk -v n="$N" -v who="$1" -v path="$4" \
+    '{printf "%-10s %-22s malloc %6.2f  realloc %5.2f  calloc %5.2f  per request  (in %d requests: %d + %d + %d)\n",
+      who, path, per($4 - $1), per($5 - $2), per($6 - $3), n, $1, $2, $3}
+     function per(d) { return d < 0 && d > -n / 100 ? 0 : d / (2 * n) }'
 }
 for case in collineation-path:load_collineation feature-trajectories:load_features; do
   path=/${case%%:*}; body=bench/requests/${case#*:}.json

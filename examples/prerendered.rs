@@ -27,8 +27,8 @@ struct Bodies {
 }
 
 impl BodyLimit for Bodies {
-    fn max_body_bytes(&self) -> usize {
-        DEFAULT_MAX_BODY_BYTES
+    fn max_body_bytes(&self) -> Result<usize, ApiError> {
+        Ok(DEFAULT_MAX_BODY_BYTES)
     }
 }
 

@@ -71,7 +71,7 @@ fn main() -> ExitCode {
                 return ExitCode::from(2);
             }
             init_logging(&config);
-            // One thread accepts, handles signals and the metrics upkeep; the connections
+            // One thread accepts and handles signals; the connections
             // are served by the workers (`server/connections.rs`), each its own runtime.
             let runtime = match tokio::runtime::Builder::new_current_thread()
                 .enable_all()

@@ -5,12 +5,12 @@ pub mod connections;
 mod deadline;
 mod metrics;
 mod observe;
+mod scope;
 
 use std::convert::Infallible;
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
 
 use axum::extract::{Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
@@ -24,12 +24,13 @@ use utoipa_axum::routes;
 use utoipa_swagger_ui::SwaggerUi;
 
 use crate::api::docs::ApiDoc;
-use crate::api::errors::{bare_status, ApiError, BodyLimit, PROBLEM_JSON};
+use crate::api::errors::{bare_status, ApiError, PROBLEM_JSON};
 use crate::api::handlers;
 use crate::api::types::Health;
 use crate::config::Config;
 use admission::Admission;
 use metrics::Metrics;
+pub use scope::Current;
 
 /// Per-request limits the handlers enforce.
 #[derive(Debug, Clone, Copy)]
@@ -44,13 +45,6 @@ pub struct AppState {
     pub limits: Limits,
     pub metrics: Arc<Metrics>,
     pub ready: AtomicBool,
-}
-
-/// `--max-body-bytes`, for the JSON extractor (`api/errors.rs`).
-impl BodyLimit for Arc<AppState> {
-    fn max_body_bytes(&self) -> usize {
-        self.limits.max_body_bytes
-    }
 }
 
 /// The routes whose metrics are labelled by name; anything else is `other`.
@@ -79,8 +73,12 @@ async fn healthz() -> Json<Health> {
     (status = 200, body = Health),
     (status = 503, description = "Shutting down", body = crate::api::types::Problem, content_type = "application/problem+json")
 ))]
-async fn readyz(State(state): State<Arc<AppState>>) -> Response {
-    if state.ready.load(Ordering::Relaxed) {
+async fn readyz(State(current): State<Current>) -> Response {
+    let ready = match current.with(|state| state.ready.load(Ordering::Relaxed)) {
+        Ok(ready) => ready,
+        Err(e) => return e.into_response(),
+    };
+    if ready {
         Json(Health {
             status: "ready".into(),
         })
@@ -98,8 +96,11 @@ async fn readyz(State(state): State<Arc<AppState>>) -> Response {
 
 /// Prometheus text exposition.
 #[utoipa::path(get, path = "/metrics", tag = "operations", responses((status = 200, description = "Prometheus text format", body = String, content_type = "text/plain")))]
-async fn metrics_text(State(state): State<Arc<AppState>>) -> Response {
-    let mut r = state.metrics.render().into_response();
+async fn metrics_text(State(current): State<Current>) -> Response {
+    let mut r = match current.with(|state| state.metrics.render()) {
+        Ok(text) => text.into_response(),
+        Err(e) => return e.into_response(),
+    };
     r.headers_mut().insert(
         header::CONTENT_TYPE,
         HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
@@ -109,7 +110,7 @@ async fn metrics_text(State(state): State<Arc<AppState>>) -> Response {
 
 /// The planning endpoints (auth and the concurrency limit apply to these, by path:
 /// [`PLANNING`]).
-fn planning_routes() -> OpenApiRouter<Arc<AppState>> {
+fn planning_routes() -> OpenApiRouter<Current> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(handlers::post_collineation_path))
         .routes(routes!(handlers::post_feature_trajectories))
@@ -117,7 +118,7 @@ fn planning_routes() -> OpenApiRouter<Arc<AppState>> {
 }
 
 /// Health, readiness and metrics: always open.
-fn ops_routes() -> OpenApiRouter<Arc<AppState>> {
+fn ops_routes() -> OpenApiRouter<Current> {
     OpenApiRouter::new()
         .routes(routes!(healthz))
         .routes(routes!(readyz))
@@ -161,7 +162,9 @@ fn problem_for_bare_errors(response: Response) -> Response {
 /// layer, and each box is cloned, allocating, on every request). From the outside in:
 /// request id, metrics, logs and caught panics (`server/observe.rs`), problem+json for
 /// bare statuses, admission (auth and concurrency, planning routes only,
-/// `server/admission.rs`), the request timeout (`server/deadline.rs`). Observation,
+/// `server/admission.rs`), the request timeout (`server/deadline.rs`), and the scope in
+/// which the handlers find this server's state (`server/scope.rs`: the router itself holds
+/// none, because axum clones it with each route for every request). Observation,
 /// admission and the timeout are services of ours with futures of their own: axum's
 /// `from_fn` would box two futures per request for each, and tower-http's request-id,
 /// trace and catch-panic layers allocated about 15 times per request between them.
@@ -193,14 +196,15 @@ pub fn app(
     api.merge(ops_api);
     let docs: Router = SwaggerUi::new("/docs").url("/openapi.json", api).into();
     let router = Router::new()
-        .merge(planning.with_state(state.clone()))
-        .merge(ops.with_state(state.clone()))
+        .merge(planning.with_state(Current))
+        .merge(ops.with_state(Current))
         .merge(docs);
     let app = ServiceBuilder::new()
         .layer(observe::layer(&state.metrics))
         .map_response(problem_for_bare_errors)
         .layer(admission.layer())
         .layer(deadline::layer(config.request_timeout()))
+        .layer(scope::layer(&state))
         .service(router);
     (app, state)
 }
@@ -213,14 +217,6 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
     let (app, state) = app(&config);
-    let upkeep_state = state.clone();
-    let upkeep = tokio::spawn(async move {
-        let mut tick = tokio::time::interval(Duration::from_secs(5));
-        loop {
-            tick.tick().await;
-            upkeep_state.metrics.upkeep();
-        }
-    });
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let signal_state = state.clone();
     let signal = async move {
@@ -242,7 +238,6 @@ pub async fn serve(
             Ok(())
         }
     };
-    upkeep.abort();
     tracing::info!("servopath stopped");
     result
 }

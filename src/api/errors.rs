@@ -244,16 +244,17 @@ fn parse_json_tracked<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> 
 ///
 /// The limit could travel in the request's extensions (axum's `DefaultBodyLimit` layer),
 /// but inserting it there allocates once or twice per request (issue 6); the state is
-/// already at hand.
+/// already at hand. (servopath's state, `server::Current`, finds the limit in the
+/// request's scope, and fails outside one.)
 pub trait BodyLimit {
     /// Largest accepted body, in bytes: 413 beyond.
-    fn max_body_bytes(&self) -> usize;
+    fn max_body_bytes(&self) -> Result<usize, ApiError>;
 }
 
 /// Stateless routers (the examples) accept servopath's default limit.
 impl BodyLimit for () {
-    fn max_body_bytes(&self) -> usize {
-        DEFAULT_MAX_BODY_BYTES
+    fn max_body_bytes(&self) -> Result<usize, ApiError> {
+        Ok(DEFAULT_MAX_BODY_BYTES)
     }
 }
 
@@ -287,7 +288,7 @@ where
                 ),
             ));
         }
-        let limited = Limited::new(req.into_body(), state.max_body_bytes());
+        let limited = Limited::new(req.into_body(), state.max_body_bytes()?);
         let bytes = match limited.collect().await {
             Ok(body) => body.to_bytes(),
             Err(e) if e.is::<LengthLimitError>() => {

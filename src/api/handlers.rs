@@ -1,8 +1,6 @@
 //! The three endpoints: translate wire types into core calls and core results into
 //! wire types. No geometry here.
 
-use std::sync::Arc;
-
 use axum::extract::State;
 use axum::response::Response;
 use nalgebra::Vector2;
@@ -17,7 +15,7 @@ use crate::geometry::{
     self as core, CollineationPath, InitialCollineation, Intrinsics, Mat3, PointArray,
     SelectionHints, Times, Vec3,
 };
-use crate::server::AppState;
+use crate::server::Current;
 
 /// Default relative tolerance of `motion = auto`.
 pub const DEFAULT_TOLERANCE: f64 = 1e-6;
@@ -448,12 +446,12 @@ async fn compute<T: Send + 'static>(
     security((), ("bearer" = []))
 )]
 pub async fn post_collineation_path(
-    State(state): State<Arc<AppState>>,
+    State(current): State<Current>,
     accept: Accept,
     ApiJson(req): ApiJson<CollineationPathRequest>,
 ) -> Result<Response, ApiError> {
     let repr = negotiate::choose(&accept, req.k.is_some())?;
-    let max = state.limits.max_samples;
+    let max = current.limits()?.max_samples;
     let work = req.samples.unwrap_or(DEFAULT_SAMPLES) as usize;
     let body = compute(work, move || collineation_path(&req, max)).await?;
     negotiate::render_path(repr, &body)
@@ -475,12 +473,13 @@ pub async fn post_collineation_path(
     security((), ("bearer" = []))
 )]
 pub async fn post_feature_trajectories(
-    State(state): State<Arc<AppState>>,
+    State(current): State<Current>,
     accept: Accept,
     ApiJson(req): ApiJson<FeatureTrajectoriesRequest>,
 ) -> Result<Response, ApiError> {
     let repr = negotiate::choose(&accept, true)?;
-    let (max_s, max_o) = (state.limits.max_samples, state.limits.max_output);
+    let limits = current.limits()?;
+    let (max_s, max_o) = (limits.max_samples, limits.max_output);
     let work = (req.samples.unwrap_or(DEFAULT_SAMPLES) as usize).saturating_mul(req.points.len());
     let image_size = req.image_size.map(|s| s.0);
     let body = compute(work, move || feature_trajectories(&req, max_s, max_o)).await?;
@@ -501,12 +500,13 @@ pub async fn post_feature_trajectories(
     security((), ("bearer" = []))
 )]
 pub async fn post_validate(
-    State(state): State<Arc<AppState>>,
+    State(current): State<Current>,
     accept: Accept,
     ApiJson(req): ApiJson<ValidateRequest>,
 ) -> Result<Response, ApiError> {
     negotiate::choose_json_only(&accept)?;
-    let (max_s, max_o) = (state.limits.max_samples, state.limits.max_output);
+    let limits = current.limits()?;
+    let (max_s, max_o) = (limits.max_samples, limits.max_output);
     let work = (req.samples.unwrap_or(DEFAULT_SAMPLES) as usize)
         .saturating_mul(req.points.as_ref().map_or(25, |p| p.len()))
         .saturating_mul(5);

@@ -200,8 +200,7 @@ where
         };
         let status = response.status();
         let latency = noted.start.elapsed();
-        this.metrics
-            .record(noted.route, status.as_u16(), latency.as_secs_f64());
+        this.metrics.record(noted.route, status.as_u16(), latency);
         let latency_ms = latency.as_secs_f64() * 1e3;
         let (method, path, id) = (&noted.method, noted.uri.path(), Shown(&noted.request_id));
         // One line per answer, with the same fields at every level.
