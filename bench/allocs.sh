@@ -9,11 +9,12 @@
 # `perf` (Debian: apt-get install linux-perf).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. bench/lib.sh
 N=${N:-2000}
 PORT=${PORT:-18191}
 CEILING_PORT=${CEILING_PORT:-18192}
 LIBC=$(ldconfig -p | awk '/libc.so.6 .*x86-64/ {print $NF; exit}')
-command -v oha >/dev/null || cargo install oha --locked
+need_oha
 cargo build --release --quiet --bin servopath --example ceiling
 for f in malloc realloc calloc; do perf probe -q -x "$LIBC" "$f" 2>/dev/null || true; done
 
@@ -22,14 +23,8 @@ SERVO=$!
 ./target/release/examples/ceiling "127.0.0.1:$CEILING_PORT" >/dev/null 2>&1 &
 CEIL=$!
 trap 'kill $SERVO $CEIL 2>/dev/null || true' EXIT
-# Both must answer, and be the processes started here (not others on the same ports).
-for port in "$PORT" "$CEILING_PORT"; do
-  for _ in $(seq 50); do curl -s -o /dev/null "http://127.0.0.1:$port/" && break; sleep 0.1; done
-done
-sleep 0.3
-for pid in $SERVO $CEIL; do
-  kill -0 "$pid" 2>/dev/null || { echo "allocs.sh: a server did not start (port in use?)" >&2; exit 1; }
-done
+wait_up "$PORT" "$CEILING_PORT"
+still_running $SERVO $CEIL
 
 window() { # pid port path body requests -> "malloc realloc calloc" counted while they are served
   local out stat

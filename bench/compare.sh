@@ -6,11 +6,12 @@
 #   ROUNDS=5 CONNS=64 CASE=features bench/compare.sh /tmp/servopath-old ./target/release/servopath
 #
 # Each argument is a command line (environment assignments, then the binary) that takes
-# `--bind`. Prints, per round and server, req/s, mean, p50, p90, p99, p99 / mean and the
-# server's CPU time per request, then the medians per server. Uses oha (installed from
+# `--bind`. Prints, per round and server, req/s, mean, p50, p90, p99, p99 / mean, the
+# server's CPU time per request and the steal time, then the medians per server. Uses oha (installed from
 # crates.io when missing); everything stays on 127.0.0.1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. bench/lib.sh
 [ $# -ge 1 ] || { sed -n 2,11p "$0"; exit 2; }
 ROUNDS=${ROUNDS:-5}
 DURATION=${DURATION:-5s}
@@ -23,7 +24,7 @@ case "$CASE" in
   validate) path=/validate; body=bench/requests/load_validate.json ;;
   *) echo "CASE is collineation, features or validate"; exit 2 ;;
 esac
-command -v oha >/dev/null || cargo install oha --locked
+need_oha
 OUT=$(mktemp -d)
 pids=()
 trap 'kill "${pids[@]}" 2>/dev/null || true' EXIT
@@ -36,23 +37,19 @@ for spec in "$@"; do
   pids+=($!)
   i=$((i + 1))
 done
-for _ in $(seq 50); do
-  up=0
-  for j in $(seq 0 $(($# - 1))); do
-    curl -sf "127.0.0.1:$((BASE_PORT + j))/healthz" >/dev/null && up=$((up + 1))
-  done
-  [ "$up" -eq $# ] && break
-  sleep 0.1
-done
+wait_up $(seq "$BASE_PORT" $((BASE_PORT + $# - 1)))
+still_running "${pids[@]}"
 
-cpu_ticks() { awk '{print $14 + $15}' "/proc/$1/stat"; } # user + system, in clock ticks
 for r in $(seq "$ROUNDS"); do
   for j in $(seq 0 $(($# - 1))); do
     port=$((BASE_PORT + j)); pid=${pids[$j]}
     before=$(cpu_ticks "$pid")
+    read -r steal0 total0 < <(machine_ticks)
     oha -z "$DURATION" -c "$CONNS" -m POST -H 'content-type: application/json' -D "$body" \
       --no-tui --output-format json "http://127.0.0.1:$port$path" > "$OUT/$j-$r.json"
     echo $(( $(cpu_ticks "$pid") - before )) > "$OUT/$j-$r.cpu"
+    read -r steal1 total1 < <(machine_ticks)
+    echo "$(( steal1 - steal0 )) $(( total1 - total0 ))" > "$OUT/$j-$r.steal"
   done
 done
 
@@ -67,17 +64,20 @@ for r in range(1, rounds + 1):
         s, l = d["summary"], d["latencyPercentiles"]
         n = sum(d["statusCodeDistribution"].values())
         cpu = int(open(f"{out}/{j}-{r}.cpu").read()) / tick / n * 1e6
+        stolen, total = (int(x) for x in open(f"{out}/{j}-{r}.steal").read().split())
         row = (s["requestsPerSec"], s["average"] * 1e3, l["p50"] * 1e3, l["p90"] * 1e3,
-               l["p99"] * 1e3, l["p99"] / s["average"], cpu)
+               l["p99"] * 1e3, l["p99"] / s["average"], cpu,
+               100 * stolen / total if total else float("nan"))
         rows[j].append(row)
         print(f"round {r}  server {j}  " + "  ".join(
             f"{k} {v:.{p}f}" for k, v, p in zip(
-                ["req/s", "mean", "p50", "p90", "p99", "p99/mean", "cpu µs"], row,
-                [0, 2, 2, 2, 2, 2, 1])) + f"  {d['statusCodeDistribution']}")
+                ["req/s", "mean", "p50", "p90", "p99", "p99/mean", "cpu µs", "steal %"], row,
+                [0, 2, 2, 2, 2, 2, 1, 1])) + f"  {d['statusCodeDistribution']}")
 print()
-print(f"medians of {rounds} rounds (ms; cpu = the server's CPU time per request)")
-print(f"{'server':<7} {'req/s':>7} {'mean':>6} {'p50':>6} {'p90':>6} {'p99':>6} {'p99/mean':>8} {'cpu µs':>7}  command")
+print(f"medians of {rounds} rounds (ms; cpu = the server's CPU time per request;"
+      " steal = the machine's time taken by the hypervisor)")
+print(f"{'server':<7} {'req/s':>7} {'mean':>6} {'p50':>6} {'p90':>6} {'p99':>6} {'p99/mean':>8} {'cpu µs':>7} {'steal %':>7}  command")
 for j, spec in enumerate(specs):
     m = [statistics.median(c) for c in zip(*rows[j])]
-    print(f"{j:<7} {m[0]:7.0f} {m[1]:6.2f} {m[2]:6.2f} {m[3]:6.2f} {m[4]:6.2f} {m[5]:8.2f} {m[6]:7.1f}  {spec}")
+    print(f"{j:<7} {m[0]:7.0f} {m[1]:6.2f} {m[2]:6.2f} {m[3]:6.2f} {m[4]:6.2f} {m[5]:8.2f} {m[6]:7.1f} {m[7]:7.1f}  {spec}")
 PY

@@ -10,10 +10,11 @@
 # request. The kernel's share (socket copies) is not counted. Needs valgrind (Debian).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. bench/lib.sh
 N=${N:-500}
 PORT=${PORT:-18193}
 OUT=$(mktemp -d)
-command -v oha >/dev/null || cargo install oha --locked
+need_oha
 command -v valgrind >/dev/null || { echo "needs valgrind (apt-get install valgrind)"; exit 1; }
 cargo build --release --quiet --bin servopath --example ceiling
 
@@ -22,7 +23,8 @@ count() { # who path body -> instructions per request
   if [ "$who" = servopath ]; then bin=(./target/release/servopath --bind "127.0.0.1:$PORT"); else bin=(./target/release/examples/ceiling "127.0.0.1:$PORT"); fi
   valgrind --tool=callgrind --callgrind-out-file="$OUT/$who.%p" "${bin[@]}" >/dev/null 2>&1 &
   pid=$!
-  for _ in $(seq 100); do curl -s -o /dev/null "127.0.0.1:$PORT/" && break; sleep 0.2; done
+  TRIES=200 wait_up "$PORT"
+  still_running "$pid"
   local load=(oha -c 1 -m POST -H 'content-type: application/json' -D "$body" --no-tui "http://127.0.0.1:$PORT$path")
   "${load[@]}" -n 50 >/dev/null
   callgrind_control -z "$pid" >/dev/null 2>&1

@@ -18,6 +18,7 @@
 # written: the difference to the ceiling is what writing it costs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. bench/lib.sh
 DURATION=${DURATION:-5s}
 ROUNDS=${ROUNDS:-3}
 PORT=${PORT:-18181}
@@ -25,7 +26,7 @@ CEILING_PORT=${CEILING_PORT:-18182}
 PRERENDERED_PORT=${PRERENDERED_PORT:-18183}
 OUT=$(mktemp -d)
 
-command -v oha >/dev/null || cargo install oha --locked
+need_oha
 cargo build --release --quiet --bin servopath --example ceiling --example prerendered
 
 # The defaults (log level info, concurrency limit 256 > 64 connections), as deployed.
@@ -36,11 +37,8 @@ CEIL=$!
 ./target/release/examples/prerendered "127.0.0.1:$PRERENDERED_PORT" > "$OUT/prerendered.log" 2>&1 &
 PRE=$!
 trap 'kill $SERVO $CEIL $PRE 2>/dev/null || true' EXIT
-for _ in $(seq 50); do
-  curl -sf "127.0.0.1:$PORT/healthz" >/dev/null && curl -s -o /dev/null "127.0.0.1:$CEILING_PORT/" \
-    && curl -s -o /dev/null "127.0.0.1:$PRERENDERED_PORT/" && break
-  sleep 0.1
-done
+wait_up "$PORT" "$CEILING_PORT" "$PRERENDERED_PORT"
+still_running $SERVO $CEIL $PRE
 
 # The ceiling must answer a response of the same shape and size: show both sizes.
 size() { # port path body
@@ -54,10 +52,6 @@ for case in collineation-path:load_collineation feature-trajectories:load_featur
   echo "response size $path: servopath $a B, ceiling $b B ($(python3 -c "print(f'{$b/$a:.3f}')") of it), prerendered $c B"
 done
 
-cpu_ticks() { awk '{print $14 + $15}' "/proc/$1/stat"; } # user + system, in clock ticks
-# The machine's own counters (first line of /proc/stat): "steal total", in clock ticks.
-# Steal is the time the hypervisor ran something else while this machine had work.
-machine_ticks() { awk '/^cpu / {print $9, $2 + $3 + $4 + $5 + $6 + $7 + $8 + $9}' /proc/stat; }
 run() { # name port path body connections round
   local pid=$SERVO before
   [ "$2" = "$CEILING_PORT" ] && pid=$CEIL

@@ -17,10 +17,11 @@
 # Needs root and `perf` (Debian: apt-get install linux-perf).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. bench/lib.sh
 N=${N:-10000}
 PORT=${PORT:-18194}
 LIBC=$(ldconfig -p | awk '/libc.so.6 .*x86-64/ {print $NF; exit}')
-command -v oha >/dev/null || cargo install oha --locked
+need_oha
 cargo build --release --quiet --bin servopath
 BIN=$(readlink -f target/release/servopath)
 TRACING=/sys/kernel/tracing
@@ -64,7 +65,8 @@ cleanup() {
   true
 }
 trap cleanup EXIT
-for _ in $(seq 50); do curl -sf "127.0.0.1:$PORT/healthz" >/dev/null && break; sleep 0.2; done
+TRIES=100 wait_up "$PORT"
+still_running $SERVO
 
 for case in collineation-path:load_collineation feature-trajectories:load_features; do
   path=/${case%%:*}; body=bench/requests/${case#*:}.json

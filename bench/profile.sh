@@ -11,6 +11,7 @@
 # and the right to profile (root, or kernel.perf_event_paranoid <= 1).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. bench/lib.sh
 DURATION=${DURATION:-5}
 CASE=${CASE:-collineation}
 TOP=${TOP:-20}
@@ -20,7 +21,7 @@ case "$CASE" in
   features) path=/feature-trajectories; body=bench/requests/load_features.json ;;
   *) echo "CASE is collineation or features"; exit 2 ;;
 esac
-command -v oha >/dev/null || cargo install oha --locked
+need_oha
 command -v perf >/dev/null || { echo "needs perf (apt-get install linux-perf)"; exit 1; }
 CARGO_PROFILE_RELEASE_DEBUG=line-tables-only CARGO_TARGET_DIR=target/profile \
   cargo build --release --quiet --bin servopath --example ceiling
@@ -33,7 +34,8 @@ for who in servopath ceiling; do
     target/profile/release/examples/ceiling "127.0.0.1:$PORT" >/dev/null 2>&1 &
   fi
   pid=$!
-  for _ in $(seq 50); do curl -s -o /dev/null "127.0.0.1:$PORT/" && break; sleep 0.1; done
+  wait_up "$PORT"
+  still_running "$pid"
   perf record -q -F 1999 -p "$pid" -o "$OUT/$who.data" -- sleep $((DURATION + 1)) >/dev/null 2>&1 &
   rec=$!
   sleep 0.5

@@ -1,0 +1,36 @@
+# Helpers shared by the bench scripts; each sources this after `cd` to the repository.
+# (Not a script of its own.)
+
+# oha, from crates.io when it is missing.
+need_oha() { command -v oha >/dev/null || cargo install oha --locked; }
+
+# A process's CPU time, user + system, in clock ticks (`getconf CLK_TCK` a second).
+cpu_ticks() { awk '{print $14 + $15}' "/proc/$1/stat"; }
+
+# The machine's own counters (first line of /proc/stat): "steal total", in clock ticks.
+# Steal is the time the hypervisor ran something else while this machine had work.
+machine_ticks() { awk '/^cpu / {print $9, $2 + $3 + $4 + $5 + $6 + $7 + $8 + $9}' /proc/stat; }
+
+# Wait until every port given accepts HTTP on 127.0.0.1 (any status), at most TRIES × 0.1 s
+# each (TRIES=50 by default).
+wait_up() {
+  local port
+  for port in "$@"; do
+    for _ in $(seq "${TRIES:-50}"); do
+      curl -s -o /dev/null "http://127.0.0.1:$port/" && break
+      sleep 0.1
+    done
+  done
+}
+
+# Stop the script when a server it started has exited: then what answers on its port is
+# some other process (or nothing), and the figures would not be the server's.
+still_running() {
+  local pid
+  for pid in "$@"; do
+    kill -0 "$pid" 2>/dev/null || {
+      echo "$(basename "$0"): the server with pid $pid has exited (is its port in use?)" >&2
+      exit 1
+    }
+  done
+}
