@@ -2,6 +2,7 @@
 # Heap allocations per request (issue 6: "no per-request allocation beyond the response").
 #
 #   bench/allocs.sh            # servopath and the ceiling, /collineation-path and /feature-trajectories
+#   SERVOPATH=/tmp/servopath-old bench/allocs.sh   # another servopath binary against the same ceiling
 #
 # Counts calls of glibc's malloc/realloc/calloc in the server process with perf uprobes
 # while oha sends N, then 3N requests over 4 kept-alive connections; the difference is
@@ -18,7 +19,7 @@ need_oha
 cargo build --release --quiet --bin servopath --example ceiling
 for f in malloc realloc calloc; do perf probe -q -x "$LIBC" "$f" 2>/dev/null || true; done
 
-./target/release/servopath --bind "127.0.0.1:$PORT" >/dev/null 2>&1 &
+${SERVOPATH:-./target/release/servopath} --bind "127.0.0.1:$PORT" >/dev/null 2>&1 &
 SERVO=$!
 ./target/release/examples/ceiling "127.0.0.1:$CEILING_PORT" >/dev/null 2>&1 &
 CEIL=$!
