@@ -178,3 +178,69 @@ async fn camera_trajectory_as_svg_and_path_as_csv() {
     assert_eq!(r.headers()["content-type"], "application/json");
     server.stop().await;
 }
+
+/// A request of more than 20,000 point-samples is planned and written off the worker
+/// (`api/handlers.rs`, `compute`); its answer in each representation must be the one the
+/// inline path gives. Each sample depends on its own t only, so the large request's
+/// samples at some t must equal, number for number, a small request's at the same t.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn large_requests_answer_as_small_ones_in_every_representation() {
+    let server = spawn_default().await;
+    let c = reqwest::Client::new();
+    let mut rng = Rng::new(77);
+    let url = server.url("/feature-trajectories");
+    let scene = Scene::visible(&mut rng, Class::General);
+    let xs = scene.points(&mut rng, 40, 0);
+    let n = xs.len();
+    let points = points_json(&scene, &xs);
+    // `times`, not `samples`: the work is counted from the list (600 × 40 = 24,000).
+    let times: Vec<f64> = (0..600).map(|i| i as f64 / 599.0).collect();
+    let k = mat_json(&scene.k);
+    let large = json!({"points": points, "k": k, "times": times, "duration_s": 2.0});
+    let picked = [0usize, 1, 298, 599];
+    let small = json!({
+        "points": points,
+        "k": k,
+        "times": picked.iter().map(|&i| times[i]).collect::<Vec<_>>(),
+        "duration_s": 2.0,
+    });
+
+    let (status, ct, j) = post(&c, url.clone(), "application/json", &large).await;
+    assert_eq!((status, ct.as_str()), (200, "application/json"), "{j}");
+    let large_v: Value = serde_json::from_str(&j).unwrap();
+    let (status, _, j) = post(&c, url.clone(), "application/json", &small).await;
+    assert_eq!(status, 200, "{j}");
+    let small_v: Value = serde_json::from_str(&j).unwrap();
+    assert_eq!(large_v["samples"].as_array().unwrap().len(), 600);
+    for (k, &i) in picked.iter().enumerate() {
+        let (a, b) = (&large_v["samples"][i], &small_v["samples"][k]);
+        assert_eq!(a["t"], times[i]);
+        for key in ["t", "time_s", "points", "velocities"] {
+            assert_eq!(a[key], b[key], "{key} at t = {}", times[i]);
+        }
+        assert_eq!(a["points"].as_array().unwrap().len(), n);
+    }
+    for key in [
+        "beta",
+        "g0",
+        "inliers",
+        "residual_px",
+        "motion",
+        "decomposition",
+    ] {
+        assert_eq!(large_v[key], small_v[key], "{key}");
+    }
+
+    let (status, ct, csv) = post(&c, url.clone(), "text/csv", &large).await;
+    assert_eq!((status, ct.as_str()), (200, "text/csv; charset=utf-8"));
+    assert_eq!(
+        csv.lines().count(),
+        1 + 600 * n,
+        "a header, then samples × points rows"
+    );
+    let (status, ct, svg) = post(&c, url.clone(), "image/svg+xml", &large).await;
+    assert_eq!((status, ct.as_str()), (200, "image/svg+xml"));
+    let doc = roxmltree::Document::parse(&svg).expect("the SVG is well-formed XML");
+    assert_eq!(count(&doc, "polyline", "trajectory"), n);
+    server.stop().await;
+}

@@ -417,7 +417,20 @@ pub fn validate(
     })
 }
 
+/// How many samples a request asks for, before validation (for [`compute`]'s choice): its
+/// `times`, else its `samples`, else the default.
+fn sample_count(samples: Option<u64>, times: Option<&[f64]>) -> usize {
+    times.map_or_else(
+        || usize::try_from(samples.unwrap_or(DEFAULT_SAMPLES)).unwrap_or(usize::MAX),
+        <[f64]>::len,
+    )
+}
+
 /// Run `f` inline when it is small, on the blocking pool when it is large.
+///
+/// `f` plans and renders: a large response takes as long to write as to compute (a
+/// 40 MB /feature-trajectories answer, about 100 ms), and written on the worker it would
+/// hold up every other connection of that worker as long.
 async fn compute<T: Send + 'static>(
     work: usize,
     f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
@@ -452,9 +465,11 @@ pub async fn post_collineation_path(
 ) -> Result<Response, ApiError> {
     let repr = negotiate::choose(&accept, req.k.is_some())?;
     let max = current.limits()?.max_samples;
-    let work = req.samples.unwrap_or(DEFAULT_SAMPLES) as usize;
-    let body = compute(work, move || collineation_path(&req, max)).await?;
-    negotiate::render_path(repr, &body)
+    let work = sample_count(req.samples, req.times.as_deref());
+    compute(work, move || {
+        negotiate::render_path(repr, &collineation_path(&req, max)?)
+    })
+    .await
 }
 
 /// Plan the image trajectories s*(t) of matched points.
@@ -480,10 +495,12 @@ pub async fn post_feature_trajectories(
     let repr = negotiate::choose(&accept, true)?;
     let limits = current.limits()?;
     let (max_s, max_o) = (limits.max_samples, limits.max_output);
-    let work = (req.samples.unwrap_or(DEFAULT_SAMPLES) as usize).saturating_mul(req.points.len());
+    let work = sample_count(req.samples, req.times.as_deref()).saturating_mul(req.points.len());
     let image_size = req.image_size.map(|s| s.0);
-    let body = compute(work, move || feature_trajectories(&req, max_s, max_o)).await?;
-    negotiate::render_features(repr, &body, image_size)
+    compute(work, move || {
+        negotiate::render_features(repr, &feature_trajectories(&req, max_s, max_o)?, image_size)
+    })
+    .await
 }
 
 /// Measure how the plan depends on the calibration K̂.
@@ -507,9 +524,24 @@ pub async fn post_validate(
     negotiate::choose_json_only(&accept)?;
     let limits = current.limits()?;
     let (max_s, max_o) = (limits.max_samples, limits.max_output);
-    let work = (req.samples.unwrap_or(DEFAULT_SAMPLES) as usize)
+    let work = sample_count(req.samples, req.times.as_deref())
         .saturating_mul(req.points.as_ref().map_or(25, |p| p.len()))
         .saturating_mul(5);
-    let body = compute(work, move || validate(&req, max_s, max_o)).await?;
-    Ok(negotiate::json(&body))
+    compute(work, move || {
+        Ok(negotiate::json(&validate(&req, max_s, max_o)?))
+    })
+    .await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_work_of_a_request_counts_its_times_else_its_samples() {
+        assert_eq!(sample_count(None, Some(&[0.0; 600])), 600);
+        assert_eq!(sample_count(Some(7), Some(&[0.5])), 1, "times decide");
+        assert_eq!(sample_count(Some(7), None), 7);
+        assert_eq!(sample_count(None, None), DEFAULT_SAMPLES as usize);
+    }
 }

@@ -8,8 +8,8 @@
 //! side at 64 connections (`bench/README.md`, "Connections pinned to workers", medians of
 //! 5 runs), pinning took the p99 / mean of /collineation-path from 1.86 to 1.61 and its
 //! p99 from 16.2 to 14.4 ms, at as many requests/s. A request too large to compute inline
-//! still goes to the blocking pool (`api/handlers.rs`, `compute`), so that it does not
-//! hold up the other connections of its worker.
+//! is computed and its response written on the blocking pool (`api/handlers.rs`,
+//! `compute`), so that it does not hold up the other connections of its worker.
 //!
 //! Why not tokio-util's `LocalPoolHandle`, which places connections the same way: it
 //! measured no better (p99 14.50 against 14.39 ms, in the same run), and it runs each
