@@ -1,6 +1,7 @@
 //! The server: routes, layers, limits, metrics, auth, readiness and graceful shutdown.
 
 mod admission;
+mod budget;
 pub mod connections;
 mod deadline;
 mod metrics;
@@ -29,6 +30,7 @@ use crate::api::handlers;
 use crate::api::types::Health;
 use crate::config::Config;
 use admission::Admission;
+pub use budget::WorkBudget;
 use metrics::Metrics;
 pub use scope::Current;
 
@@ -40,11 +42,13 @@ pub struct Limits {
     pub max_output: usize,
 }
 
-/// Shared server state: read-only but for the readiness flag.
+/// Shared server state: read-only but for the readiness flag and the work budget.
 pub struct AppState {
     pub limits: Limits,
     pub metrics: Arc<Metrics>,
     pub ready: AtomicBool,
+    /// Large work in flight (`server/budget.rs`): `--max-output` point-samples at once.
+    pub large_work: WorkBudget,
 }
 
 /// The routes whose metrics are labelled by name; anything else is `other`.
@@ -185,6 +189,7 @@ pub fn app(
         },
         metrics: Arc::new(Metrics::new()),
         ready: AtomicBool::new(true),
+        large_work: WorkBudget::new(config.max_output),
     });
     let admission = Admission::new(
         PLANNING,

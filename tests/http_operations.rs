@@ -677,3 +677,67 @@ async fn sigterm_finishes_the_request_in_flight_and_exits_cleanly() {
     // New connections are refused once it has stopped.
     assert!(TcpStream::connect(addr).await.is_err());
 }
+
+/// Large requests (over 20,000 samples × points) share a budget of `--max-output`
+/// point-samples in flight (`server/budget.rs`): beyond it they wait their turn, and each
+/// is answered; a request estimated beyond the whole budget is answered too (422 here),
+/// not left waiting.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn large_requests_wait_their_turn_in_the_work_budget() {
+    use support::json::{mat_json, points_json};
+    use support::scene::{Class, Rng, Scene};
+    let server = spawn(Config {
+        max_output: 30_000,
+        ..Config::default()
+    })
+    .await;
+    let c = reqwest::Client::new();
+    let url = server.url("/feature-trajectories");
+    let mut rng = Rng::new(91);
+    let scene = Scene::visible(&mut rng, Class::General);
+    let xs = scene.points(&mut rng, 50, 0);
+    let points = points_json(&scene, &xs);
+    let k = mat_json(&scene.k);
+    // 50 × 500 = 25,000 each: of a budget of 30,000, one at a time.
+    let large = json!({"points": points, "k": k, "samples": 500}).to_string();
+    let answers = futures_join(
+        (0..4)
+            .map(|_| {
+                let (c, url, large) = (c.clone(), url.clone(), large.clone());
+                tokio::spawn(async move {
+                    let r = post_raw(&c, url, &large).await;
+                    let status = r.status().as_u16();
+                    let length = r.headers().get("content-length").cloned();
+                    let v: Value = r.json().await.unwrap();
+                    (status, length, v["samples"].as_array().map_or(0, Vec::len))
+                })
+            })
+            .collect(),
+    )
+    .await;
+    for (status, length, samples) in answers {
+        assert_eq!((status, samples), (200, 500));
+        assert!(length.is_some(), "a held body keeps its Content-Length");
+    }
+    // 50 × 10,000 is estimated beyond the whole budget: it gets the whole budget, then
+    // validation refuses it.
+    let too_large = json!({"points": points, "k": k, "samples": 10_000}).to_string();
+    let r = tokio::time::timeout(
+        Duration::from_secs(20),
+        post_raw(&c, url.clone(), &too_large),
+    )
+    .await
+    .expect("answered, not left waiting for more than the budget");
+    let (s, v) = problem(r).await;
+    assert_eq!((s, field(&v).as_str()), (422, "samples"), "{v}");
+    server.stop().await;
+}
+
+/// Every task's output, in order.
+async fn futures_join<T>(tasks: Vec<tokio::task::JoinHandle<T>>) -> Vec<T> {
+    let mut out = Vec::with_capacity(tasks.len());
+    for t in tasks {
+        out.push(t.await.unwrap());
+    }
+    out
+}

@@ -70,7 +70,12 @@ spec:
               memory: 32Mi
             limits:
               cpu: "1"
-              memory: 128Mi
+              # Under load servopath holds about 10 MiB; one answer at the default
+              # SERVOPATH_MAX_OUTPUT (1,000,000 samples × points, an 80 MB JSON body)
+              # peaks at about 113 MiB, and the work budget lets one such run at a time
+              # (144 MiB measured with four sent at once). Lower SERVOPATH_MAX_OUTPUT
+              # with this limit: about 120 bytes per sample × point.
+              memory: 256Mi
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true

@@ -2,10 +2,11 @@
 //! wire types. No geometry here.
 
 use axum::extract::State;
+use axum::http::StatusCode;
 use axum::response::Response;
 use nalgebra::Vector2;
 
-use super::errors::{ApiError, ApiJson};
+use super::errors::{bare_status, ApiError, ApiJson};
 use super::negotiate::{self, Accept};
 use super::types::*;
 use crate::geometry::decomposition::Decomposition;
@@ -15,7 +16,7 @@ use crate::geometry::{
     self as core, CollineationPath, InitialCollineation, Intrinsics, Mat3, PointArray,
     SelectionHints, Times, Vec3,
 };
-use crate::server::Current;
+use crate::server::{Current, WorkBudget};
 
 /// Default relative tolerance of `motion = auto`.
 pub const DEFAULT_TOLERANCE: f64 = 1e-6;
@@ -430,17 +431,32 @@ fn sample_count(samples: Option<u64>, times: Option<&[f64]>) -> usize {
 ///
 /// `f` plans and renders: a large response takes as long to write as to compute (a
 /// 40 MB /feature-trajectories answer, about 100 ms), and written on the worker it would
-/// hold up every other connection of that worker as long.
-async fn compute<T: Send + 'static>(
+/// hold up every other connection of that worker as long. Large work first waits for its
+/// share of the server's work budget (`server/budget.rs`), and keeps it until its answer
+/// is sent, which bounds the memory the large answers hold at once.
+async fn compute(
+    current: Current,
     work: usize,
-    f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
-) -> Result<T, ApiError> {
+    f: impl FnOnce() -> Result<Response, ApiError> + Send + 'static,
+) -> Result<Response, ApiError> {
     if work <= BLOCKING_WORK {
         return f();
     }
-    tokio::task::spawn_blocking(f)
+    let budget = current.with(|state| state.large_work.clone())?;
+    let permit = budget
+        .reserve(work)
         .await
-        .unwrap_or_else(|_| Err(ApiError::overloaded(1)))
+        .map_err(|_| ApiError::overloaded(1))?;
+    // A panic in `f` is a 500, as one on the worker is (`server/observe.rs`); a task the
+    // runtime cancelled (shutting down) is a 503.
+    let response = tokio::task::spawn_blocking(f).await.unwrap_or_else(|e| {
+        Err(if e.is_panic() {
+            bare_status(StatusCode::INTERNAL_SERVER_ERROR)
+        } else {
+            ApiError::overloaded(1)
+        })
+    })?;
+    Ok(WorkBudget::hold(response, permit))
 }
 
 /// Plan the optimal collineation path G(t) for an initial collineation G0.
@@ -466,7 +482,7 @@ pub async fn post_collineation_path(
     let repr = negotiate::choose(&accept, req.k.is_some())?;
     let max = current.limits()?.max_samples;
     let work = sample_count(req.samples, req.times.as_deref());
-    compute(work, move || {
+    compute(current, work, move || {
         negotiate::render_path(repr, &collineation_path(&req, max)?)
     })
     .await
@@ -497,7 +513,7 @@ pub async fn post_feature_trajectories(
     let (max_s, max_o) = (limits.max_samples, limits.max_output);
     let work = sample_count(req.samples, req.times.as_deref()).saturating_mul(req.points.len());
     let image_size = req.image_size.map(|s| s.0);
-    compute(work, move || {
+    compute(current, work, move || {
         negotiate::render_features(repr, &feature_trajectories(&req, max_s, max_o)?, image_size)
     })
     .await
@@ -527,7 +543,7 @@ pub async fn post_validate(
     let work = sample_count(req.samples, req.times.as_deref())
         .saturating_mul(req.points.as_ref().map_or(25, |p| p.len()))
         .saturating_mul(5);
-    compute(work, move || {
+    compute(current, work, move || {
         Ok(negotiate::json(&validate(&req, max_s, max_o)?))
     })
     .await

@@ -120,6 +120,7 @@ mod tests {
             },
             metrics: Arc::new(Metrics::new()),
             ready: AtomicBool::new(true),
+            large_work: crate::server::WorkBudget::new(1),
         })
     }
 
