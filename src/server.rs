@@ -4,7 +4,7 @@ mod admission;
 mod budget;
 pub mod connections;
 mod deadline;
-mod metrics;
+pub(crate) mod metrics;
 mod observe;
 mod scope;
 
@@ -32,6 +32,8 @@ use crate::config::Config;
 use admission::Admission;
 pub use budget::WorkBudget;
 use metrics::Metrics;
+#[cfg(test)]
+pub(crate) use scope::run_in;
 pub use scope::Current;
 
 /// Per-request limits the handlers enforce.

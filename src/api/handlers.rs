@@ -552,6 +552,46 @@ pub async fn post_validate(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::server::{run_in, AppState, Limits};
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+
+    #[tokio::test]
+    async fn large_work_that_panics_is_a_500_and_gives_its_budget_back() {
+        let state = Arc::new(AppState {
+            limits: Limits {
+                max_body_bytes: 1,
+                max_samples: 2,
+                max_output: 1,
+            },
+            metrics: Arc::new(crate::server::metrics::Metrics::new()),
+            ready: AtomicBool::new(true),
+            large_work: WorkBudget::new(BLOCKING_WORK * 2),
+        });
+        let large = BLOCKING_WORK * 2;
+        let panicked = run_in(
+            state.clone(),
+            compute(Current, large, || -> Result<Response, ApiError> {
+                panic!("a bug in the core")
+            }),
+        )
+        .await;
+        assert_eq!(
+            panicked.map(|_| ()).unwrap_err().status,
+            StatusCode::INTERNAL_SERVER_ERROR
+        );
+        // The whole budget is free again: another large request runs.
+        let ok = tokio::time::timeout(
+            std::time::Duration::from_secs(5),
+            run_in(
+                state,
+                compute(Current, large, || Ok(Response::new("done".into()))),
+            ),
+        )
+        .await
+        .expect("the budget was given back");
+        assert_eq!(ok.unwrap().status(), StatusCode::OK);
+    }
 
     #[test]
     fn the_work_of_a_request_counts_its_times_else_its_samples() {

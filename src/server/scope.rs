@@ -67,6 +67,12 @@ impl BodyLimit for Current {
     }
 }
 
+/// `future`, run in `state`'s scope (for unit tests of code that reads [`Current`]).
+#[cfg(test)]
+pub(crate) async fn run_in<F: std::future::Future>(state: Arc<AppState>, future: F) -> F::Output {
+    STATE.scope(state, future).await
+}
+
 /// The layer that runs each request of a service in `state`'s scope.
 pub fn layer<S>(state: &Arc<AppState>) -> impl Layer<S, Service = Scope<S>> + Clone {
     let state = state.clone();
