@@ -48,8 +48,9 @@ impl WorkBudget {
     }
 
     /// Wait until `work` point-samples fit in the budget, and hold them until the permit
-    /// is dropped. Work larger than the whole budget waits for the whole budget (it is
-    /// refused by validation anyway), so that no request waits for ever.
+    /// is dropped. Work larger than the whole budget waits for the whole budget, so that no
+    /// request waits for ever: /feature-trajectories then refuses it (over
+    /// `--max-output`), and a /validate that large runs alone.
     pub async fn reserve(&self, work: usize) -> Result<OwnedSemaphorePermit, AcquireError> {
         let wanted = u32::try_from(work).unwrap_or(u32::MAX).min(self.total);
         self.semaphore.clone().acquire_many_owned(wanted).await
