@@ -90,20 +90,16 @@ impl Metrics {
         }
     }
 
-    /// Count a request of `route` (a label from `route_label`) answered with `status`
-    /// after `latency`.
-    pub fn record(&self, route: &'static str, status: u16, latency: Duration) {
-        let r = ROUTES.iter().position(|x| *x == route);
-        let s = STATUSES.iter().position(|x| *x == status);
-        if let (Some(s), r) = (s, r) {
-            let r = r.unwrap_or(ROUTES.len());
-            self.known[r * STATUSES.len() + s].record(latency);
+    /// Count a request of `route` answered with `status` after `latency`.
+    pub fn record(&self, route: RouteLabel, status: u16, latency: Duration) {
+        if let Some(s) = STATUSES.iter().position(|x| *x == status) {
+            self.known[route.0 * STATUSES.len() + s].record(latency);
             return;
         }
         // A poisoned lock only means another thread panicked while recording; the counts
         // are atomics and still valid.
         let mut unusual = self.unusual.lock().unwrap_or_else(|e| e.into_inner());
-        let route = if r.is_some() { route } else { OTHER };
+        let route = route.name();
         match unusual.iter().find(|(r, s, _)| *r == route && *s == status) {
             Some((_, _, series)) => series.record(latency),
             None => {
@@ -163,14 +159,27 @@ impl Default for Metrics {
     }
 }
 
+/// The metrics label of a request: the index of its route in [`ROUTES`], or
+/// `ROUTES.len()` for `other`. Found once per request, from its path ([`route_label`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RouteLabel(usize);
+
+impl RouteLabel {
+    /// The label's text: the route, or `other`.
+    pub fn name(self) -> &'static str {
+        ROUTES.get(self.0).copied().unwrap_or(OTHER)
+    }
+}
+
 /// The metrics label of a request path: its route when it is one of ours, else `other`.
 /// (Every route is a literal path, so the URI path is the matched path.)
-pub(super) fn route_label(path: &str) -> &'static str {
-    ROUTES
-        .iter()
-        .find(|r| **r == path)
-        .copied()
-        .unwrap_or(OTHER)
+pub(super) fn route_label(path: &str) -> RouteLabel {
+    RouteLabel(
+        ROUTES
+            .iter()
+            .position(|r| *r == path)
+            .unwrap_or(ROUTES.len()),
+    )
 }
 
 #[cfg(test)]
@@ -193,6 +202,7 @@ mod tests {
     fn buckets_are_cumulative_with_inclusive_bounds_and_the_sum_is_exact() {
         let m = Metrics::new();
         let route = "/collineation-path";
+        let label = route_label(route);
         // 0.5 ms is on a bound: counted in `le="0.0005"`, not only in the next.
         for latency in [
             ms(0.05),
@@ -201,9 +211,9 @@ mod tests {
             ms(30.0),
             Duration::from_secs(11),
         ] {
-            m.record(route, 200, latency);
+            m.record(label, 200, latency);
         }
-        m.record(route, 422, ms(1.0));
+        m.record(label, 422, ms(1.0));
         let text = m.render();
         let series = |le: &str| {
             value(
@@ -284,7 +294,7 @@ mod tests {
     #[test]
     fn the_text_is_prometheus_exposition_format() {
         let m = Metrics::new();
-        m.record("/validate", 200, ms(4.0));
+        m.record(route_label("/validate"), 200, ms(4.0));
         let text = m.render();
         let mut families = 0;
         for line in text.lines() {

@@ -27,7 +27,7 @@ use tower::layer::{layer_fn, Layer};
 use tower::Service;
 use tracing::Span;
 
-use super::metrics::{route_label, Metrics};
+use super::metrics::{route_label, Metrics, RouteLabel};
 use crate::api::errors::bare_status;
 
 /// The request id header: the caller's when given, else a UUID v4 of ours; echoed on the
@@ -128,7 +128,7 @@ struct Noted {
     request_id: HeaderValue,
     method: Method,
     uri: Uri,
-    route: &'static str,
+    route: RouteLabel,
     start: Instant,
 }
 
