@@ -42,14 +42,7 @@ still_running "${pids[@]}"
 
 for r in $(seq "$ROUNDS"); do
   for j in $(seq 0 $(($# - 1))); do
-    port=$((BASE_PORT + j)); pid=${pids[$j]}
-    before=$(cpu_ticks "$pid")
-    read -r steal0 total0 < <(machine_ticks)
-    oha -z "$DURATION" -c "$CONNS" -m POST -H 'content-type: application/json' -D "$body" \
-      --no-tui --output-format json "http://127.0.0.1:$port$path" > "$OUT/$j-$r.json"
-    echo $(( $(cpu_ticks "$pid") - before )) > "$OUT/$j-$r.cpu"
-    read -r steal1 total1 < <(machine_ticks)
-    echo "$(( steal1 - steal0 )) $(( total1 - total0 ))" > "$OUT/$j-$r.steal"
+    oha_run "$OUT/$j-$r" "${pids[$j]}" "$CONNS" "$body" "http://127.0.0.1:$((BASE_PORT + j))$path"
   done
 done
 

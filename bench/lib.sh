@@ -11,6 +11,20 @@ cpu_ticks() { awk '{print $14 + $15}' "/proc/$1/stat"; }
 # Steal is the time the hypervisor ran something else while this machine had work.
 machine_ticks() { awk '/^cpu / {print $9, $2 + $3 + $4 + $5 + $6 + $7 + $8 + $9}' /proc/stat; }
 
+# One oha run of DURATION with CONNECTIONS posting BODY (a file) to URL, and what the
+# server PID and the machine did meanwhile: PREFIX.json (oha's report), PREFIX.cpu (the
+# server's CPU ticks), PREFIX.steal ("stolen total", the machine's ticks).
+oha_run() { # prefix pid connections body url
+  local before steal0 total0 steal1 total1
+  before=$(cpu_ticks "$2")
+  read -r steal0 total0 < <(machine_ticks)
+  oha -z "$DURATION" -c "$3" -m POST -H 'content-type: application/json' -D "$4" \
+    --no-tui --output-format json "$5" > "$1.json"
+  echo $(( $(cpu_ticks "$2") - before )) > "$1.cpu"
+  read -r steal1 total1 < <(machine_ticks)
+  echo "$(( steal1 - steal0 )) $(( total1 - total0 ))" > "$1.steal"
+}
+
 # Wait until every port given accepts HTTP on 127.0.0.1 (any status), at most TRIES × 0.1 s
 # each (TRIES=50 by default).
 wait_up() {

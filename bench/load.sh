@@ -53,16 +53,10 @@ for case in collineation-path:load_collineation feature-trajectories:load_featur
 done
 
 run() { # name port path body connections round
-  local pid=$SERVO before
+  local pid=$SERVO
   [ "$2" = "$CEILING_PORT" ] && pid=$CEIL
   [ "$2" = "$PRERENDERED_PORT" ] && pid=$PRE
-  before=$(cpu_ticks "$pid")
-  read -r steal0 total0 < <(machine_ticks)
-  oha -z "$DURATION" -c "$5" -m POST -H 'content-type: application/json' -D "$4" \
-    --no-tui --output-format json "http://127.0.0.1:$2$3" > "$OUT/$1-$5-$6.json"
-  echo $(( $(cpu_ticks "$pid") - before )) > "$OUT/$1-$5-$6.cpu"
-  read -r steal1 total1 < <(machine_ticks)
-  echo "$(( steal1 - steal0 )) $(( total1 - total0 ))" > "$OUT/$1-$5-$6.steal"
+  oha_run "$OUT/$1-$5-$6" "$pid" "$5" "$4" "http://127.0.0.1:$2$3"
 }
 
 # The machine's speed drifts over a minute; servopath and the ceiling alternate, ROUNDS
