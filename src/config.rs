@@ -6,7 +6,7 @@ use std::time::Duration;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::api::errors::DEFAULT_MAX_BODY_BYTES;
-use crate::server::connections::DEFAULT_HEADER_TIMEOUT;
+use crate::server::connections::{DEFAULT_HEADER_TIMEOUT, DEFAULT_SEND_TIMEOUT};
 
 /// Log output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -78,6 +78,11 @@ pub struct Config {
     /// it above the proxy's idle timeout).
     #[arg(long, env = "SERVOPATH_HEADER_TIMEOUT_S", default_value_t = DEFAULT_HEADER_TIMEOUT.as_secs_f64())]
     pub header_timeout_s: f64,
+    /// Longest time, in seconds, a client may leave sent data unacknowledged or its
+    /// receive window closed (it stopped reading its answer, or its host went away)
+    /// before its connection is aborted (TCP_USER_TIMEOUT; Linux only).
+    #[arg(long, env = "SERVOPATH_SEND_TIMEOUT_S", default_value_t = DEFAULT_SEND_TIMEOUT.as_secs_f64())]
+    pub send_timeout_s: f64,
     /// Longest wait for requests in flight after SIGTERM/SIGINT, in seconds.
     #[arg(long, env = "SERVOPATH_SHUTDOWN_GRACE_S", default_value_t = 30.0)]
     pub shutdown_grace_s: f64,
@@ -100,6 +105,7 @@ impl Default for Config {
             log_format: LogFormat::Text,
             log: "info".into(),
             header_timeout_s: DEFAULT_HEADER_TIMEOUT.as_secs_f64(),
+            send_timeout_s: DEFAULT_SEND_TIMEOUT.as_secs_f64(),
             shutdown_grace_s: 30.0,
             workers: None,
         }
@@ -120,6 +126,7 @@ impl Config {
         positive(self.request_timeout_s, "request-timeout-s")?;
         positive(self.shutdown_grace_s, "shutdown-grace-s")?;
         positive(self.header_timeout_s, "header-timeout-s")?;
+        positive(self.send_timeout_s, "send-timeout-s")?;
         if self.concurrency_limit == 0 {
             return Err("--concurrency-limit must be at least 1".into());
         }
@@ -141,6 +148,10 @@ impl Config {
 
     pub fn header_timeout(&self) -> Duration {
         Duration::from_secs_f64(self.header_timeout_s)
+    }
+
+    pub fn send_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.send_timeout_s)
     }
 
     pub fn shutdown_grace(&self) -> Duration {
@@ -180,6 +191,10 @@ mod tests {
                 shutdown_grace_s: 1e300,
                 ..Config::default()
             },
+            Config {
+                send_timeout_s: -1.0,
+                ..Config::default()
+            },
         ];
         let flags = [
             "--workers",
@@ -188,6 +203,7 @@ mod tests {
             "--max-samples",
             "--header-timeout-s",
             "--shutdown-grace-s",
+            "--send-timeout-s",
         ];
         for (config, flag) in bad.iter().zip(flags) {
             let e = config.validate().unwrap_err();

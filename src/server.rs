@@ -236,6 +236,7 @@ pub async fn serve(
     let serving = connections::Serving {
         workers: config.workers.unwrap_or_else(connections::default_workers),
         header_timeout: config.header_timeout(),
+        send_timeout: config.send_timeout(),
     };
     let server = connections::serve_connections(listener, app, serving, signal);
     let result = tokio::select! {

@@ -131,8 +131,8 @@ async fn a_connection_without_a_complete_head_is_closed_after_the_header_timeout
     use tokio::io::AsyncWriteExt;
     let app = Router::new().route("/", get(worker_name));
     let serving = Serving {
-        workers: 1,
         header_timeout: Duration::from_millis(600),
+        ..Serving::with_workers(1)
     };
     let server = Running::start(app, serving).await;
     let addr = server.addr;

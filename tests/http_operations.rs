@@ -733,6 +733,85 @@ async fn large_requests_wait_their_turn_in_the_work_budget() {
     server.stop().await;
 }
 
+/// A client that stops reading a large answer, as a hung process does (its kernel keeps
+/// answering with a closed receive window), loses its connection after
+/// `--send-timeout-s`, and with it the share of the work budget its answer held: the
+/// next large request is answered, where without the timeout it waited until its own
+/// request timeout (503).
+#[cfg(target_os = "linux")]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_stops_reading_gives_the_work_budget_back_after_the_send_timeout() {
+    use std::io::{Read, Write};
+    use support::json::{mat_json, points_json};
+    use support::scene::{Class, Rng, Scene};
+    let server = spawn(Config {
+        max_output: 300_000,
+        send_timeout_s: 0.5,
+        request_timeout_s: 30.0,
+        ..Config::default()
+    })
+    .await;
+    let mut rng = Rng::new(92);
+    let scene = Scene::visible(&mut rng, Class::General);
+    let xs = scene.points(&mut rng, 30, 0);
+    // 30 × 10,000 = 300,000, the whole budget: an answer of about 24 MB, far more than
+    // the two sockets' buffers hold.
+    let large = json!({
+        "points": points_json(&scene, &xs),
+        "k": mat_json(&scene.k),
+        "samples": 10_000,
+    })
+    .to_string();
+
+    let stuck = socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::STREAM, None).unwrap();
+    stuck.set_recv_buffer_size(4096).unwrap();
+    stuck.connect(&server.addr.into()).unwrap();
+    let mut stuck = std::net::TcpStream::from(stuck);
+    write!(
+        stuck,
+        "POST /feature-trajectories HTTP/1.1\r\nhost: servopath\r\n\
+         content-type: application/json\r\ncontent-length: {}\r\n\r\n{large}",
+        large.len()
+    )
+    .unwrap();
+    // Let it take the budget before the next one asks.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+
+    let started = std::time::Instant::now();
+    let r = post_raw(
+        &reqwest::Client::new(),
+        server.url("/feature-trajectories"),
+        &large,
+    )
+    .await;
+    assert_eq!(r.status().as_u16(), 200, "the budget came back");
+    let waited = started.elapsed();
+    let body = r.bytes().await.unwrap();
+    assert!(body.len() > 20_000_000, "{} bytes", body.len());
+
+    // The stuck client's answer was cut short: what it can still read ends early.
+    stuck
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    let mut got = 0;
+    let mut buf = vec![0; 1 << 16];
+    let ended = loop {
+        match stuck.read(&mut buf) {
+            Ok(0) => break "closed",
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::ConnectionReset => break "reset",
+            Err(e) => panic!("{e} after {got} bytes (not aborted?)"),
+        }
+    };
+    assert!(
+        got < body.len() / 2,
+        "{ended} after {got} of {} bytes",
+        body.len()
+    );
+    assert!(waited < Duration::from_secs(20), "waited {waited:?}");
+    server.stop().await;
+}
+
 /// Every task's output, in order.
 async fn futures_join<T>(tasks: Vec<tokio::task::JoinHandle<T>>) -> Vec<T> {
     let mut out = Vec::with_capacity(tasks.len());

@@ -46,6 +46,12 @@ pub struct Serving {
     /// connection is ready for its next request, so it is also how long a kept-alive
     /// connection may stay idle (hyper's `header_read_timeout`).
     pub header_timeout: Duration,
+    /// Longest time data sent on a connection may stay unacknowledged, or the client's
+    /// receive window closed: a client that stops reading (a hung process) or is no
+    /// longer there (its host gone) for this long has its connection aborted by the
+    /// kernel (`TCP_USER_TIMEOUT`, Linux only). Until then the connection keeps its
+    /// response, and a large response its share of the work budget (`budget.rs`).
+    pub send_timeout: Duration,
 }
 
 /// The default header timeout (`--header-timeout-s`): longer than the 60 s for which
@@ -55,12 +61,17 @@ pub struct Serving {
 /// head holds its socket for about a minute, not for ever.
 pub const DEFAULT_HEADER_TIMEOUT: Duration = Duration::from_secs(75);
 
+/// The default send timeout (`--send-timeout-s`): three times the default request
+/// timeout. A client reading its answer stalls that long only if it has stopped.
+pub const DEFAULT_SEND_TIMEOUT: Duration = Duration::from_secs(30);
+
 impl Serving {
-    /// `workers` workers, and the default header timeout.
+    /// `workers` workers, and the default header and send timeouts.
     pub fn with_workers(workers: usize) -> Self {
         Self {
             workers,
             header_timeout: DEFAULT_HEADER_TIMEOUT,
+            send_timeout: DEFAULT_SEND_TIMEOUT,
         }
     }
 }
@@ -234,7 +245,7 @@ where
     loop {
         tokio::select! {
             accepted = listener.accept() => match accepted {
-                Ok((tcp, _)) => hand_over(&workers, tcp),
+                Ok((tcp, _)) => hand_over(&workers, tcp, serving.send_timeout),
                 Err(e) => accept_failed(e).await,
             },
             () = &mut shutdown => break,
@@ -260,6 +271,20 @@ where
     Ok(())
 }
 
+/// [`Serving::send_timeout`] on one connection. Without it a client that stops reading
+/// keeps its connection for ever: its kernel answers the probes of its closed window.
+/// (No hyper or tokio timeout sees this: hyper waits for the socket to become writable.)
+#[cfg(target_os = "linux")]
+fn set_send_timeout(tcp: &TcpStream, timeout: Duration) {
+    if let Err(e) = socket2::SockRef::from(tcp).set_tcp_user_timeout(Some(timeout)) {
+        tracing::debug!("cannot set TCP_USER_TIMEOUT: {e}");
+    }
+}
+
+/// Elsewhere the kernel's own timeouts apply (none for a closed window).
+#[cfg(not(target_os = "linux"))]
+fn set_send_timeout(_: &TcpStream, _: Duration) {}
+
 /// How often shutdown looks whether every connection has closed.
 const SHUTDOWN_POLL: Duration = Duration::from_millis(10);
 
@@ -268,10 +293,11 @@ const STOPPED: usize = usize::MAX / 2;
 
 /// Send `tcp` to the worker with the fewest open connections (passing over a worker whose
 /// thread has stopped, which should not happen: its loop only spawns tasks).
-fn hand_over(workers: &[Worker], tcp: TcpStream) {
+fn hand_over(workers: &[Worker], tcp: TcpStream, send_timeout: Duration) {
     // Responses are written whole; without TCP_NODELAY the tail segment of a large one
     // waits for the client's ACK of the first (Nagle).
     let _ = tcp.set_nodelay(true);
+    set_send_timeout(&tcp, send_timeout);
     let tcp = match tcp.into_std() {
         Ok(tcp) => tcp,
         Err(e) => return tracing::debug!("cannot hand a connection over: {e}"),
@@ -376,17 +402,32 @@ mod tests {
         let (running, mut handed) = worker();
         let workers = [stopped, running];
 
-        hand_over(&workers, accepted(&listener).await);
+        hand_over(&workers, accepted(&listener).await, DEFAULT_SEND_TIMEOUT);
         let first = handed.try_recv().expect("the running worker has it");
         assert_eq!(workers[0].open.load(Ordering::Relaxed), STOPPED);
         assert_eq!(workers[1].open.load(Ordering::Relaxed), 1);
 
         // The stopped worker is not tried again, though it counts no connection.
-        hand_over(&workers, accepted(&listener).await);
+        hand_over(&workers, accepted(&listener).await, DEFAULT_SEND_TIMEOUT);
         let second = handed.try_recv().expect("the running worker has it too");
         assert_eq!(workers[1].open.load(Ordering::Relaxed), 2);
         // A connection's end (its hand-over dropped) takes it off the count.
         drop((first, second));
         assert_eq!(workers[1].open.load(Ordering::Relaxed), 0);
+    }
+
+    #[cfg(target_os = "linux")]
+    #[tokio::test]
+    async fn a_connection_is_handed_over_with_its_send_timeout() {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let (running, mut handed) = worker();
+        let timeout = Duration::from_millis(1500);
+        hand_over(&[running], accepted(&listener).await, timeout);
+        let ToWorker::Connection(h) = handed.try_recv().unwrap() else {
+            panic!("a connection was handed over");
+        };
+        let socket = socket2::SockRef::from(&h.tcp);
+        assert_eq!(socket.tcp_user_timeout().unwrap(), Some(timeout));
+        assert!(socket.tcp_nodelay().unwrap());
     }
 }
