@@ -61,9 +61,11 @@ pub struct Serving {
 /// head holds its socket for about a minute, not for ever.
 pub const DEFAULT_HEADER_TIMEOUT: Duration = Duration::from_secs(75);
 
-/// The default send timeout (`--send-timeout-s`): three times the default request
-/// timeout. A client reading its answer stalls that long only if it has stopped.
-pub const DEFAULT_SEND_TIMEOUT: Duration = Duration::from_secs(30);
+/// The default send timeout (`--send-timeout-s`), as long as the default request
+/// timeout: a client reading its answer leaves it unread that long only if it has
+/// stopped. (The kernel aborts at its next probe of the closed window after the timeout:
+/// 10.3 s after the answer began, for a client on loopback that never read it.)
+pub const DEFAULT_SEND_TIMEOUT: Duration = Duration::from_secs(10);
 
 impl Serving {
     /// `workers` workers, and the default header and send timeouts.
