@@ -30,6 +30,10 @@ impl BodyLimit for Bodies {
     fn max_body_bytes(&self) -> Result<usize, ApiError> {
         Ok(DEFAULT_MAX_BODY_BYTES)
     }
+
+    fn body_budget(&self) -> Result<Option<servopath::server::Budget>, ApiError> {
+        Ok(None)
+    }
 }
 
 fn answer(body: &Bytes) -> Response {

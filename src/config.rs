@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
-use crate::api::errors::DEFAULT_MAX_BODY_BYTES;
+use crate::api::errors::{DEFAULT_BODY_BUDGET_BYTES, DEFAULT_MAX_BODY_BYTES};
 use crate::server::connections::{DEFAULT_HEADER_TIMEOUT, DEFAULT_SEND_TIMEOUT};
 
 /// Log output format.
@@ -50,6 +50,10 @@ pub struct Config {
     /// Largest accepted request body, in bytes (413 beyond).
     #[arg(long, env = "SERVOPATH_MAX_BODY_BYTES", default_value_t = DEFAULT_MAX_BODY_BYTES)]
     pub max_body_bytes: usize,
+    /// Bytes that the request bodies over 64 KiB may hold at once while they are read;
+    /// more wait their turn, within the request timeout (503 beyond).
+    #[arg(long, env = "SERVOPATH_BODY_BUDGET_BYTES", default_value_t = DEFAULT_BODY_BUDGET_BYTES)]
+    pub body_budget_bytes: usize,
     /// Largest number of samples per request (422 beyond).
     #[arg(long, env = "SERVOPATH_MAX_SAMPLES", default_value_t = 10_000)]
     pub max_samples: usize,
@@ -97,6 +101,7 @@ impl Default for Config {
         Self {
             bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
             max_body_bytes: DEFAULT_MAX_BODY_BYTES,
+            body_budget_bytes: DEFAULT_BODY_BUDGET_BYTES,
             max_samples: 10_000,
             max_output: 1_000_000,
             request_timeout_s: 10.0,
@@ -127,6 +132,9 @@ impl Config {
         positive(self.shutdown_grace_s, "shutdown-grace-s")?;
         positive(self.header_timeout_s, "header-timeout-s")?;
         positive(self.send_timeout_s, "send-timeout-s")?;
+        if self.body_budget_bytes == 0 {
+            return Err("--body-budget-bytes must be at least 1".into());
+        }
         if self.concurrency_limit == 0 {
             return Err("--concurrency-limit must be at least 1".into());
         }
@@ -195,6 +203,10 @@ mod tests {
                 send_timeout_s: -1.0,
                 ..Config::default()
             },
+            Config {
+                body_budget_bytes: 0,
+                ..Config::default()
+            },
         ];
         let flags = [
             "--workers",
@@ -204,6 +216,7 @@ mod tests {
             "--header-timeout-s",
             "--shutdown-grace-s",
             "--send-timeout-s",
+            "--body-budget-bytes",
         ];
         for (config, flag) in bad.iter().zip(flags) {
             let e = config.validate().unwrap_err();

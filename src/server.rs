@@ -30,7 +30,7 @@ use crate::api::handlers;
 use crate::api::types::Health;
 use crate::config::Config;
 use admission::Admission;
-pub use budget::WorkBudget;
+pub use budget::Budget;
 use metrics::Metrics;
 #[cfg(test)]
 pub(crate) use scope::run_in;
@@ -50,7 +50,10 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     pub ready: AtomicBool,
     /// Large work in flight (`server/budget.rs`): `--max-output` point-samples at once.
-    pub large_work: WorkBudget,
+    pub large_work: Budget,
+    /// Large request bodies being read (`api/errors.rs`, [`crate::api::errors::LARGE_BODY`]):
+    /// `--body-budget-bytes` at once.
+    pub large_bodies: Budget,
 }
 
 /// The routes whose metrics are labelled by name; anything else is `other`.
@@ -191,7 +194,8 @@ pub fn app(
         },
         metrics: Arc::new(Metrics::new()),
         ready: AtomicBool::new(true),
-        large_work: WorkBudget::new(config.max_output),
+        large_work: Budget::new(config.max_output),
+        large_bodies: Budget::new(config.body_budget_bytes),
     });
     let admission = Admission::new(
         PLANNING,

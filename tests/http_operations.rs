@@ -3,7 +3,7 @@
 
 mod support;
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 use servopath::config::Config;
@@ -169,6 +169,23 @@ async fn every_row_of_the_error_table() {
     let big = json!({"g0": g0, "times": vec![0.5; 2000]}).to_string();
     assert!(big.len() > 4096);
     assert_eq!(problem(post_raw(&c, url.clone(), &big).await).await.0, 413);
+    // Sent in chunks, of no declared length: 413 once the limit is passed.
+    let mut tcp = TcpStream::connect(server.addr).await.unwrap();
+    tcp.write_all(
+        format!(
+            "POST /collineation-path HTTP/1.1\r\nhost: servopath\r\nconnection: close\r\n\
+             content-type: application/json\r\ntransfer-encoding: chunked\r\n\r\n\
+             {:x}\r\n{big}\r\n0\r\n\r\n",
+            big.len()
+        )
+        .as_bytes(),
+    )
+    .await
+    .unwrap();
+    let mut answer = String::new();
+    let _ = tcp.read_to_string(&mut answer).await;
+    assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+    assert!(answer.contains("--max-body-bytes"), "{answer}");
 
     // A number JSON cannot hold as a finite f64.
     let (s, v) = problem(
@@ -809,6 +826,67 @@ async fn a_client_that_stops_reading_gives_the_work_budget_back_after_the_send_t
         body.len()
     );
     assert!(waited < Duration::from_secs(20), "waited {waited:?}");
+    server.stop().await;
+}
+
+/// Bodies over 64 KiB share `--body-budget-bytes` while they are read: a large body that
+/// stalls half sent holds its share (until its request timeout), a second large body
+/// waits for it and is answered after it, and a small body does not wait at all.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn large_bodies_wait_for_the_body_budget_and_small_ones_do_not() {
+    let server = spawn(Config {
+        body_budget_bytes: 300_000,
+        request_timeout_s: 3.0,
+        ..Config::default()
+    })
+    .await;
+    let small = json!({"g0": rotation_g0()}).to_string();
+    // The same request, padded with spaces (JSON whitespace) to 200,000 bytes: two such
+    // do not fit in the budget.
+    let large = format!(
+        "{}{}}}",
+        &small[..small.len() - 1],
+        " ".repeat(200_000 - small.len())
+    );
+    assert_eq!(large.len(), 200_000);
+
+    let mut stalled = TcpStream::connect(server.addr).await.unwrap();
+    stalled
+        .write_all(
+            format!(
+                "POST /collineation-path HTTP/1.1\r\nhost: servopath\r\n\
+                 content-type: application/json\r\ncontent-length: {}\r\n\r\n{}",
+                large.len(),
+                &large[..100_000]
+            )
+            .as_bytes(),
+        )
+        .await
+        .unwrap();
+    let stalled_answer = tokio::spawn(async move {
+        let mut answer = Vec::new();
+        let _ = stalled.read_to_end(&mut answer).await;
+        (
+            String::from_utf8_lossy(&answer).into_owned(),
+            Instant::now(),
+        )
+    });
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
+    let c = reqwest::Client::new();
+    let url = server.url("/collineation-path");
+    let r = post_raw(&c, url.clone(), &small).await;
+    assert_eq!(r.status().as_u16(), 200);
+    let small_done = Instant::now();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let r = post_raw(&c, url, &large).await;
+    assert_eq!(r.status().as_u16(), 200, "{:?}", r.text().await);
+    let large_done = Instant::now();
+
+    let (answer, stalled_done) = stalled_answer.await.unwrap();
+    assert!(answer.starts_with("HTTP/1.1 503"), "{answer}");
+    assert!(small_done < stalled_done, "the small body waited");
+    assert!(stalled_done < large_done, "the large body did not wait");
     server.stop().await;
 }
 

@@ -2,6 +2,7 @@
 //! place: core errors, request parsing, limits, auth, overload and axum's own bare
 //! error responses.
 
+use axum::body::HttpBody as _;
 use axum::extract::{FromRequest, Request};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -10,6 +11,7 @@ use serde::de::DeserializeOwned;
 
 use super::types::{FieldError, Problem};
 use crate::geometry::GeometryError;
+use crate::server::Budget;
 
 /// The problem+json media type.
 pub const PROBLEM_JSON: &str = "application/problem+json";
@@ -240,7 +242,8 @@ fn parse_json_tracked<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> 
     Ok(value)
 }
 
-/// The body limit [`ApiJson`] enforces, read from the router's state.
+/// The body limit [`ApiJson`] enforces, and the budget its large bodies share, read from
+/// the router's state.
 ///
 /// The limit could travel in the request's extensions (axum's `DefaultBodyLimit` layer),
 /// but inserting it there allocates once or twice per request (issue 6); the state is
@@ -249,17 +252,33 @@ fn parse_json_tracked<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> 
 pub trait BodyLimit {
     /// Largest accepted body, in bytes: 413 beyond.
     fn max_body_bytes(&self) -> Result<usize, ApiError>;
+
+    /// The bytes that bodies over [`LARGE_BODY`] may hold at once while they are read
+    /// and parsed (none: no budget).
+    fn body_budget(&self) -> Result<Option<Budget>, ApiError>;
 }
 
-/// Stateless routers (the examples) accept servopath's default limit.
+/// Stateless routers (the examples) accept servopath's default limit, with no budget.
 impl BodyLimit for () {
     fn max_body_bytes(&self) -> Result<usize, ApiError> {
         Ok(DEFAULT_MAX_BODY_BYTES)
+    }
+
+    fn body_budget(&self) -> Result<Option<Budget>, ApiError> {
+        Ok(None)
     }
 }
 
 /// The default of `--max-body-bytes`: 1 MiB.
 pub const DEFAULT_MAX_BODY_BYTES: usize = 1 << 20;
+
+/// Bodies up to this size are read without the body budget: at the default concurrency
+/// limit (256) they hold at most 16 MiB at once. (The load test's bodies are 1.3 and
+/// 4.5 KB.)
+pub const LARGE_BODY: usize = 64 * 1024;
+
+/// The default of `--body-budget-bytes`: 64 MiB, 64 bodies of the largest default size.
+pub const DEFAULT_BODY_BUDGET_BYTES: usize = 64 << 20;
 
 impl<S, T> FromRequest<S> for ApiJson<T>
 where
@@ -288,17 +307,43 @@ where
                 ),
             ));
         }
-        let limited = Limited::new(req.into_body(), state.max_body_bytes()?);
+        let limit = state.max_body_bytes()?;
+        let too_large = || {
+            ApiError::new(
+                StatusCode::PAYLOAD_TOO_LARGE,
+                "body-too-large",
+                "Body too large",
+                "the body is larger than the configured limit (--max-body-bytes)",
+            )
+        };
+        let declared = req.body().size_hint().exact();
+        if declared.is_some_and(|n| n > limit as u64) {
+            // Refused before it is read (or waits for the budget).
+            return Err(too_large());
+        }
+        // A large body waits for its share of the body budget, and holds it while it is
+        // read and parsed: bodies are held whole, and 256 clients sending 1 MiB at once
+        // (slowly, within the request timeout) held 256 MiB before the budget. A body of
+        // unknown length (chunked) counts as the largest accepted.
+        let expected = declared.map_or(limit, |n| usize::try_from(n).unwrap_or(limit));
+        let budget = if expected > LARGE_BODY {
+            state.body_budget()?
+        } else {
+            None
+        };
+        let _share = match budget {
+            Some(budget) => Some(
+                budget
+                    .reserve(expected)
+                    .await
+                    .map_err(|_| ApiError::overloaded(1))?,
+            ),
+            None => None,
+        };
+        let limited = Limited::new(req.into_body(), limit);
         let bytes = match limited.collect().await {
             Ok(body) => body.to_bytes(),
-            Err(e) if e.is::<LengthLimitError>() => {
-                return Err(ApiError::new(
-                    StatusCode::PAYLOAD_TOO_LARGE,
-                    "body-too-large",
-                    "Body too large",
-                    "the body is larger than the configured limit (--max-body-bytes)",
-                ))
-            }
+            Err(e) if e.is::<LengthLimitError>() => return Err(too_large()),
             Err(e) => {
                 return Err(ApiError::new(
                     StatusCode::BAD_REQUEST,

@@ -16,7 +16,7 @@ use crate::geometry::{
     self as core, CollineationPath, InitialCollineation, Intrinsics, Mat3, PointArray,
     SelectionHints, Times, Vec3,
 };
-use crate::server::{Current, WorkBudget};
+use crate::server::{Budget, Current};
 
 /// Default relative tolerance of `motion = auto`.
 pub const DEFAULT_TOLERANCE: f64 = 1e-6;
@@ -456,7 +456,7 @@ async fn compute(
             ApiError::overloaded(1)
         })
     })?;
-    Ok(WorkBudget::hold(response, permit))
+    Ok(Budget::hold(response, permit))
 }
 
 /// Plan the optimal collineation path G(t) for an initial collineation G0.
@@ -566,7 +566,8 @@ mod tests {
             },
             metrics: Arc::new(crate::server::metrics::Metrics::new()),
             ready: AtomicBool::new(true),
-            large_work: WorkBudget::new(BLOCKING_WORK * 2),
+            large_work: Budget::new(BLOCKING_WORK * 2),
+            large_bodies: Budget::new(1),
         });
         let large = BLOCKING_WORK * 2;
         let panicked = run_in(

@@ -1,5 +1,7 @@
-//! The budget of large work in flight: how many point-samples (samples × points) the
-//! requests computed on the blocking pool may hold at once.
+//! Budgets of what large requests hold in memory at once: the point-samples (samples ×
+//! points) of the requests computed on the blocking pool (`AppState::large_work`), and
+//! the bytes of the large request bodies being read (`AppState::large_bodies`, taken by
+//! the JSON extractor in `api/errors.rs`). Each is a [`Budget`]: a semaphore of units.
 //!
 //! A request over `api/handlers.rs`'s threshold (20,000 point-samples) is planned and
 //! written on the blocking pool, and its answer is held in memory whole: the largest the
@@ -12,7 +14,7 @@
 //!
 //! A request's share is held until its answer has been handed to the socket, not only
 //! until it is rendered: a client that reads a large answer slowly keeps it in memory all
-//! that time, so it keeps its share too ([`WorkBudget::hold`]).
+//! that time, so it keeps its share too ([`Budget::hold`]).
 
 use std::pin::Pin;
 use std::sync::Arc;
@@ -30,15 +32,15 @@ use tokio::sync::{AcquireError, OwnedSemaphorePermit, Semaphore};
 /// end is on its way.
 const PIECE: usize = 256 * 1024;
 
-/// Point-samples of large work that may be in flight at once.
+/// Units (point-samples, or bytes) that the large requests in flight may hold at once.
 #[derive(Clone)]
-pub struct WorkBudget {
+pub struct Budget {
     semaphore: Arc<Semaphore>,
     total: u32,
 }
 
-impl WorkBudget {
-    /// A budget of `total` point-samples (at least 1, at most `u32::MAX`).
+impl Budget {
+    /// A budget of `total` units (at least 1, at most `u32::MAX`).
     pub fn new(total: usize) -> Self {
         let total = u32::try_from(total).unwrap_or(u32::MAX).max(1);
         Self {
@@ -47,10 +49,11 @@ impl WorkBudget {
         }
     }
 
-    /// Wait until `work` point-samples fit in the budget, and hold them until the permit
-    /// is dropped. Work larger than the whole budget waits for the whole budget, so that no
+    /// Wait until `work` units fit in the budget, and hold them until the permit is
+    /// dropped. Work larger than the whole budget waits for the whole budget, so that no
     /// request waits for ever: /feature-trajectories then refuses it (over
-    /// `--max-output`), and a /validate that large runs alone.
+    /// `--max-output`), a /validate that large runs alone, and so is a body larger than
+    /// `--body-budget-bytes` read alone.
     pub async fn reserve(&self, work: usize) -> Result<OwnedSemaphorePermit, AcquireError> {
         let wanted = u32::try_from(work).unwrap_or(u32::MAX).min(self.total);
         self.semaphore.clone().acquire_many_owned(wanted).await
@@ -133,10 +136,10 @@ mod tests {
 
     #[tokio::test]
     async fn a_held_body_is_the_same_bytes_and_keeps_its_share_to_its_end() {
-        let budget = WorkBudget::new(10);
+        let budget = Budget::new(10);
         let text: Vec<u8> = (0..3 * PIECE + 17).map(|i| (i % 251) as u8).collect();
         let permit = budget.reserve(10).await.unwrap();
-        let held = WorkBudget::hold(Response::new(Body::from(text.clone())), permit);
+        let held = Budget::hold(Response::new(Body::from(text.clone())), permit);
         let mut body = held.into_body();
         assert_eq!(
             body.size_hint().exact(),
@@ -167,13 +170,13 @@ mod tests {
         );
         // Dropped before its end (the client went away): released too.
         let permit = budget.reserve(10).await.unwrap();
-        drop(WorkBudget::hold(Response::new(Body::from(text)), permit));
+        drop(Budget::hold(Response::new(Body::from(text)), permit));
         assert_eq!(budget.semaphore.available_permits(), 10);
     }
 
     #[tokio::test]
     async fn work_waits_its_turn_and_none_waits_for_ever() {
-        let budget = WorkBudget::new(100);
+        let budget = Budget::new(100);
         let first = budget.reserve(60).await.unwrap();
         // 60 + 50 > 100: the second waits until the first is done.
         let second = budget.reserve(50);
@@ -193,7 +196,7 @@ mod tests {
             .expect("work beyond the budget gets the whole budget");
         drop(huge);
         // A budget of 0 is one of 1.
-        let none = WorkBudget::new(0);
+        let none = Budget::new(0);
         assert!(
             tokio::time::timeout(Duration::from_secs(1), none.reserve(5))
                 .await

@@ -27,7 +27,7 @@ use tokio::task::futures::TaskLocalFuture;
 use tower::layer::{layer_fn, Layer};
 use tower::Service;
 
-use super::{AppState, Limits};
+use super::{AppState, Budget, Limits};
 use crate::api::errors::{ApiError, BodyLimit};
 
 tokio::task_local! {
@@ -60,10 +60,15 @@ impl Current {
     }
 }
 
-/// `--max-body-bytes` of the answering server, for the JSON extractor (`api/errors.rs`).
+/// `--max-body-bytes` and the body budget of the answering server, for the JSON
+/// extractor (`api/errors.rs`).
 impl BodyLimit for Current {
     fn max_body_bytes(&self) -> Result<usize, ApiError> {
         self.limits().map(|limits| limits.max_body_bytes)
+    }
+
+    fn body_budget(&self) -> Result<Option<Budget>, ApiError> {
+        self.with(|state| Some(state.large_bodies.clone()))
     }
 }
 
@@ -126,7 +131,8 @@ mod tests {
             },
             metrics: Arc::new(Metrics::new()),
             ready: AtomicBool::new(true),
-            large_work: crate::server::WorkBudget::new(1),
+            large_work: crate::server::Budget::new(1),
+            large_bodies: crate::server::Budget::new(1),
         })
     }
 
