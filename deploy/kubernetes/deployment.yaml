@@ -74,7 +74,10 @@ spec:
               # SERVOPATH_MAX_OUTPUT (1,000,000 samples × points, an 80 MB JSON body)
               # peaks at about 113 MiB, and the work budget lets one such run at a time
               # (144 MiB measured with four sent at once). Lower SERVOPATH_MAX_OUTPUT
-              # with this limit: about 120 bytes per sample × point.
+              # with this limit: about 120 bytes per sample × point. Request bodies
+              # over 64 KiB being read hold at most SERVOPATH_BODY_BUDGET_BYTES
+              # (64 MiB; 256 clients sending 1 MiB slowly peaked at 74 MiB), smaller
+              # ones at most 64 KiB × SERVOPATH_CONCURRENCY_LIMIT (16 MiB).
               memory: 256Mi
           securityContext:
             allowPrivilegeEscalation: false
