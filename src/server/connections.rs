@@ -278,6 +278,8 @@ where
 /// (No hyper or tokio timeout sees this: hyper waits for the socket to become writable.)
 #[cfg(target_os = "linux")]
 fn set_send_timeout(tcp: &TcpStream, timeout: Duration) {
+    // The option counts whole milliseconds, and 0 would mean the kernel's default.
+    let timeout = timeout.max(Duration::from_millis(1));
     if let Err(e) = socket2::SockRef::from(tcp).set_tcp_user_timeout(Some(timeout)) {
         tracing::debug!("cannot set TCP_USER_TIMEOUT: {e}");
     }
