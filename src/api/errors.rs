@@ -273,8 +273,8 @@ impl BodyLimit for () {
 pub const DEFAULT_MAX_BODY_BYTES: usize = 1 << 20;
 
 /// Bodies up to this size are read without the body budget: at the default concurrency
-/// limit (256) they hold at most 16 MiB at once. (The load test's bodies are 1.3 and
-/// 4.5 KB.)
+/// limit (256) they hold at most 16 MiB at once. (The load test's bodies are 228 to
+/// 3,267 bytes.)
 pub const LARGE_BODY: usize = 64 * 1024;
 
 /// The default of `--body-budget-bytes`: 64 MiB, 64 bodies of the largest default size.
@@ -318,13 +318,14 @@ where
         };
         let declared = req.body().size_hint().exact();
         if declared.is_some_and(|n| n > limit as u64) {
-            // Refused before it is read (or waits for the budget).
+            // Refused before any of it is read, and without waiting for the budget.
             return Err(too_large());
         }
         // A large body waits for its share of the body budget, and holds it while it is
-        // read and parsed: bodies are held whole, and 256 clients sending 1 MiB at once
-        // (slowly, within the request timeout) held 256 MiB before the budget. A body of
-        // unknown length (chunked) counts as the largest accepted.
+        // read and parsed: a body is held whole, and 256 clients sending 1 MiB each at
+        // once, slowly, peaked the server at 264 MiB without the budget, 74 MiB with it
+        // (bench/README.md). A body of unknown length (chunked) counts as the largest
+        // accepted.
         let expected = declared.map_or(limit, |n| usize::try_from(n).unwrap_or(limit));
         let budget = if expected > LARGE_BODY {
             state.body_budget()?
