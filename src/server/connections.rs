@@ -15,6 +15,7 @@
 //! measured no better (p99 14.50 against 14.39 ms, in the same run), and it runs each
 //! connection in a `LocalSet`, one more scheduler between the connection and the runtime.
 
+use std::cell::Cell;
 use std::convert::Infallible;
 use std::future::{poll_fn, Future};
 use std::io;
@@ -22,7 +23,7 @@ use std::pin::pin;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Weak};
 use std::task::Context;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use atomic_waker::AtomicWaker;
 use axum::body::Body;
@@ -156,6 +157,7 @@ impl Worker {
     {
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
+            .on_thread_park(gave_up_core)
             .build()?;
         let (connections, handed) = mpsc::unbounded_channel::<ToWorker>();
         std::thread::Builder::new()
@@ -346,8 +348,10 @@ where
         Ok(tcp) => tcp,
         Err(e) => return tracing::debug!("cannot take a connection over: {e}"),
     };
-    let service =
-        TowerToHyperService::new(service.map_request(|req: Request<Incoming>| req.map(Body::new)));
+    let service = TowerToHyperService::new(service.map_request(|req: Request<Incoming>| {
+        offer_core();
+        req.map(Body::new)
+    }));
     let connection = http1::Builder::new()
         .timer(TokioTimer::new())
         .header_read_timeout(header_timeout)
@@ -366,6 +370,44 @@ where
         tracing::trace!("connection ended: {e}");
     }
     drop(open);
+}
+
+/// How long a connection worker may keep its core before it offers it to the other
+/// threads waiting for it, between two requests ([`offer_core`]).
+///
+/// Under load a worker never runs out of ready connections, so it never parks, and the
+/// kernel let it keep its core for up to 40 ms at a time (`perf sched timehist`, 64
+/// connections on /collineation-path). A process waiting for that core meanwhile, such as
+/// the load generator sharing the machine, or the vision software a robot cell runs
+/// beside servopath, waited for it: the load generator woke and waited more than 2 ms for
+/// a core 124 times in 2 s, up to 5.3 ms, and the answers it was reading meanwhile counted
+/// that wait as latency: gaps of 2–6 ms without a single answer (`bench/README.md`,
+/// "Offering the core"). With the core offered every 500 µs the p99 at 64 connections
+/// fell by about 2 ms, at as many requests/s. When no other thread is waiting, the offer
+/// is a `sched_yield` that returns at once, one per 500 µs of work.
+const OFFER_CORE_AFTER: Duration = Duration::from_micros(500);
+
+thread_local! {
+    /// When this worker last gave up its core: parked (it had no work) or yielded.
+    static GAVE_UP_CORE: Cell<Option<Instant>> = const { Cell::new(None) };
+}
+
+/// The worker's runtime parks: it has given its core up.
+fn gave_up_core() {
+    GAVE_UP_CORE.set(Some(Instant::now()));
+}
+
+/// Before a request: if this worker has kept its core for [`OFFER_CORE_AFTER`], let the
+/// kernel run the threads waiting for it first (`sched_yield`).
+fn offer_core() {
+    let now = Instant::now();
+    if GAVE_UP_CORE
+        .get()
+        .is_none_or(|at| now.duration_since(at) >= OFFER_CORE_AFTER)
+    {
+        std::thread::yield_now();
+        gave_up_core();
+    }
 }
 
 /// A failed accept: the client's problem (it reset before we accepted) is skipped; the
@@ -418,6 +460,28 @@ mod tests {
         // A connection's end (its hand-over dropped) takes it off the count.
         drop((first, second));
         assert_eq!(workers[1].open.load(Ordering::Relaxed), 0);
+    }
+
+    #[test]
+    fn the_core_is_offered_once_it_has_been_kept_long_enough() {
+        let kept_since = |at: Instant| {
+            GAVE_UP_CORE.set(Some(at));
+            offer_core();
+            GAVE_UP_CORE.get().unwrap()
+        };
+        let now = Instant::now();
+        assert_eq!(kept_since(now), now, "not offered again so soon");
+        let long_ago = now - OFFER_CORE_AFTER;
+        assert!(
+            kept_since(long_ago) >= now,
+            "offered after OFFER_CORE_AFTER"
+        );
+        GAVE_UP_CORE.set(None);
+        offer_core();
+        assert!(
+            GAVE_UP_CORE.get().is_some(),
+            "offered before the first request"
+        );
     }
 
     #[cfg(target_os = "linux")]
