@@ -382,9 +382,12 @@ where
 /// beside servopath, waited for it: the load generator woke and waited more than 2 ms for
 /// a core 124 times in 2 s, up to 5.3 ms, and the answers it was reading meanwhile counted
 /// that wait as latency: gaps of 2–6 ms without a single answer (`bench/README.md`,
-/// "Offering the core"). With the core offered every 500 µs the p99 at 64 connections
-/// fell by about 2 ms, at as many requests/s. When no other thread is waiting, the offer
-/// is a `sched_yield` that returns at once, one per 500 µs of work.
+/// "Offering the core"). With the core offered every 500 µs the load generator waited
+/// more than 1 ms 3 times in 2 s (174 before), at most 1.2 ms, and the p99 at 64
+/// connections fell by 1–2 ms, at as many requests/s.
+/// (Every 100, 250 and 1,000 µs, or before every request, measured the same within the
+/// noise.) When no other thread is waiting, the offer is a `sched_yield` that returns at
+/// once, one per 500 µs of work.
 const OFFER_CORE_AFTER: Duration = Duration::from_micros(500);
 
 thread_local! {
