@@ -850,19 +850,8 @@ async fn large_bodies_wait_for_the_body_budget_and_small_ones_do_not() {
     );
     assert_eq!(large.len(), 200_000);
 
-    let mut stalled = TcpStream::connect(server.addr).await.unwrap();
-    stalled
-        .write_all(
-            format!(
-                "POST /collineation-path HTTP/1.1\r\nhost: servopath\r\n\
-                 content-type: application/json\r\ncontent-length: {}\r\n\r\n{}",
-                large.len(),
-                &large[..100_000]
-            )
-            .as_bytes(),
-        )
-        .await
-        .unwrap();
+    // Its head and the first half of its body, then nothing.
+    let (mut stalled, _rest) = half_sent_request(server.addr, "/collineation-path", &large).await;
     let stalled_answer = tokio::spawn(async move {
         let mut answer = Vec::new();
         let _ = stalled.read_to_end(&mut answer).await;
