@@ -7,8 +7,9 @@
 #
 # Each argument is a command line (environment assignments, then the binary) that takes
 # `--bind`. Prints, per round and server, req/s, mean, p50, p90, p99, p99 / mean, the
-# server's CPU time per request and the steal time, then the medians per server. Uses oha (installed from
-# crates.io when missing); everything stays on 127.0.0.1.
+# server's CPU time per request, the steal time and how much of the p99 fell where the
+# connections were served unevenly (bench/tail.py), then the medians per server. Uses oha
+# (installed from crates.io when missing); everything stays on 127.0.0.1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . bench/lib.sh
@@ -58,19 +59,23 @@ for r in range(1, rounds + 1):
         n = sum(d["statusCodeDistribution"].values())
         cpu = int(open(f"{out}/{j}-{r}.cpu").read()) / tick / n * 1e6
         stolen, total = (int(x) for x in open(f"{out}/{j}-{r}.steal").read().split())
+        uneven = float(open(f"{out}/{j}-{r}.tail").read().split()[2])
         row = (s["requestsPerSec"], s["average"] * 1e3, l["p50"] * 1e3, l["p90"] * 1e3,
                l["p99"] * 1e3, l["p99"] / s["average"], cpu,
-               100 * stolen / total if total else float("nan"))
+               100 * stolen / total if total else float("nan"), uneven)
         rows[j].append(row)
         print(f"round {r}  server {j}  " + "  ".join(
             f"{k} {v:.{p}f}" for k, v, p in zip(
-                ["req/s", "mean", "p50", "p90", "p99", "p99/mean", "cpu µs", "steal %"], row,
-                [0, 2, 2, 2, 2, 2, 1, 1])) + f"  {d['statusCodeDistribution']}")
+                ["req/s", "mean", "p50", "p90", "p99", "p99/mean", "cpu µs", "steal %",
+                 "uneven %"], row,
+                [0, 2, 2, 2, 2, 2, 1, 1, 0])) + f"  {d['statusCodeDistribution']}")
 print()
 print(f"medians of {rounds} rounds (ms; cpu = the server's CPU time per request;"
-      " steal = the machine's time taken by the hypervisor)")
-print(f"{'server':<7} {'req/s':>7} {'mean':>6} {'p50':>6} {'p90':>6} {'p99':>6} {'p99/mean':>8} {'cpu µs':>7} {'steal %':>7}  command")
+      " steal = the machine's time taken by the hypervisor; uneven = the share of the"
+      " requests at or over the p99 that ended while the connections were served"
+      " unevenly, bench/tail.py)")
+print(f"{'server':<7} {'req/s':>7} {'mean':>6} {'p50':>6} {'p90':>6} {'p99':>6} {'p99/mean':>8} {'cpu µs':>7} {'steal %':>7} {'uneven %':>8}  command")
 for j, spec in enumerate(specs):
     m = [statistics.median(c) for c in zip(*rows[j])]
-    print(f"{j:<7} {m[0]:7.0f} {m[1]:6.2f} {m[2]:6.2f} {m[3]:6.2f} {m[4]:6.2f} {m[5]:8.2f} {m[6]:7.1f} {m[7]:7.1f}  {spec}")
+    print(f"{j:<7} {m[0]:7.0f} {m[1]:6.2f} {m[2]:6.2f} {m[3]:6.2f} {m[4]:6.2f} {m[5]:8.2f} {m[6]:7.1f} {m[7]:7.1f} {m[8]:8.0f}  {spec}")
 PY

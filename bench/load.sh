@@ -9,8 +9,9 @@
 # with oha (installed from crates.io when missing), and prints requests/s, mean, p50, p99,
 # the server's CPU time per request (user + system, from /proc: steadier than req/s),
 # the share of the machine's time the hypervisor stole during each run (from /proc/stat:
-# what makes req/s and p99 drift), peak RSS and the ratio servopath / ceiling. Everything stays on 127.0.0.1 and stops
-# by itself.
+# what makes req/s and p99 drift), how much of the p99 fell in moments when the
+# connections were served unevenly (bench/tail.py), peak RSS and the ratio servopath /
+# ceiling. Everything stays on 127.0.0.1 and stops by itself.
 #
 # A third server, `prerendered` (examples/prerendered.rs), is the ceiling without its
 # serialization: it parses each request as the ceiling does and answers a body rendered
@@ -82,8 +83,10 @@ out, rounds, tick = sys.argv[1], int(sys.argv[2]), 1e6 / int(sys.argv[3])
 def load(name):
     """Medians over the rounds: requests/s, mean, p50 and p99 latency (ms), the server's
     CPU time per request (µs, user + system), the share of the machine's time stolen by
-    the hypervisor during the run (%), and the status codes seen."""
-    rps, mean, p50, p99, cpu, steal, codes = [], [], [], [], [], [], {}
+    the hypervisor during the run (%), the share (%) of the requests at or over the p99
+    that ended while the connections were served unevenly (bench/tail.py), and the status
+    codes seen."""
+    rps, mean, p50, p99, cpu, steal, uneven, codes = [], [], [], [], [], [], [], {}
     for path in sorted(glob.glob(os.path.join(out, name + "-*.json"))):
         with open(path) as f:
             d = json.load(f)
@@ -98,23 +101,28 @@ def load(name):
         with open(path[: -len(".json")] + ".steal") as f:
             stolen, total = (int(x) for x in f.read().split())
             steal.append(100 * stolen / total if total else float("nan"))
+        with open(path[: -len(".json")] + ".tail") as f:
+            uneven.append(float(f.read().split()[2]))
         for k, v in d.get("statusCodeDistribution", {}).items():
             codes[k] = codes.get(k, 0) + v
     med = statistics.median
-    return med(rps), med(mean), med(p50), med(p99), med(cpu), med(steal), codes
+    return med(rps), med(mean), med(p50), med(p99), med(cpu), med(steal), med(uneven), codes
 print(f"medians of {rounds} rounds; cpu = the server's CPU time per request;"
-      " steal = the machine's time taken by the hypervisor")
+      " steal = the machine's time taken by the hypervisor; uneven = the share of the"
+      " requests at or over the p99 that ended while the connections were served unevenly"
+      " (bench/tail.py)")
 print(f"{'case':<34}{'conns':>6}{'req/s':>9}{'mean ms':>9}{'p50 ms':>9}{'p99 ms':>9}{'cpu µs':>9}"
-      f"{'steal %':>9}  status codes")
+      f"{'steal %':>9}{'uneven %':>9}  status codes")
 for c in (1, 64):
     for case in ("collineation", "features", "validate"):
         for who in ("servopath", "ceiling", "prerendered"):
             name = f"{who}-{case}-{c}"
             if not glob.glob(os.path.join(out, name + "-*.json")):
                 continue
-            rps, mean, p50, p99, cpu, steal, codes = load(name)
+            rps, mean, p50, p99, cpu, steal, uneven, codes = load(name)
+            uneven = f"{uneven:>9.0f}" if c > 1 else f"{'-':>9}"
             print(f"{who + ' /' + case:<34}{c:>6}{rps:>9.0f}{mean:>9.3f}{p50:>9.3f}{p99:>9.3f}"
-                  f"{cpu:>9.1f}{steal:>9.1f}  {codes}")
+                  f"{cpu:>9.1f}{steal:>9.1f}{uneven}  {codes}")
         if glob.glob(os.path.join(out, f"ceiling-{case}-{c}-*.json")):
             a, b = load(f"servopath-{case}-{c}"), load(f"ceiling-{case}-{c}")
             print(f"{'  ratio servopath / ceiling':<34}{c:>6}{a[0] / b[0]:>9.2f}"
