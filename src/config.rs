@@ -15,6 +15,16 @@ pub enum LogFormat {
     Json,
 }
 
+/// Whether the connection workers take turns on the cores while one is crowded
+/// (`src/server/turns.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CoreTurns {
+    /// When the process may use exactly as many cores as there are workers (at least two).
+    Auto,
+    /// Never: the kernel alone places the workers.
+    Off,
+}
+
 /// servopath: optimal image-space trajectories for visual servoing, over HTTP/JSON.
 #[derive(Debug, Clone, Parser)]
 #[command(name = "servopath", version, about)]
@@ -94,6 +104,11 @@ pub struct Config {
     /// one per core available to the process)
     #[arg(long, env = "SERVOPATH_WORKERS")]
     pub workers: Option<usize>,
+    /// While another process crowds one core, the workers take turns on the cores, so
+    /// that all connections wait alike (auto: when the process may use exactly as many
+    /// cores as there are workers; Linux only)
+    #[arg(long, env = "SERVOPATH_CORE_TURNS", value_enum, default_value_t = CoreTurns::Auto)]
+    pub core_turns: CoreTurns,
 }
 
 impl Default for Config {
@@ -113,6 +128,7 @@ impl Default for Config {
             send_timeout_s: DEFAULT_SEND_TIMEOUT.as_secs_f64(),
             shutdown_grace_s: 30.0,
             workers: None,
+            core_turns: CoreTurns::Auto,
         }
     }
 }
@@ -227,5 +243,13 @@ mod tests {
             ..Config::default()
         };
         assert_eq!(one.validate(), Ok(()));
+    }
+
+    #[test]
+    fn core_turns_are_on_unless_turned_off() {
+        let parse = |args: &[&str]| Cli::try_parse_from(args).unwrap().config.core_turns;
+        assert_eq!(parse(&["servopath"]), CoreTurns::Auto);
+        assert_eq!(parse(&["servopath", "--core-turns", "off"]), CoreTurns::Off);
+        assert!(Cli::try_parse_from(["servopath", "--core-turns", "on"]).is_err());
     }
 }

@@ -7,6 +7,7 @@ mod deadline;
 pub(crate) mod metrics;
 mod observe;
 mod scope;
+mod turns;
 
 use std::convert::Infallible;
 use std::future::Future;
@@ -241,6 +242,7 @@ pub async fn serve(
         workers: config.workers.unwrap_or_else(connections::default_workers),
         header_timeout: config.header_timeout(),
         send_timeout: config.send_timeout(),
+        core_turns: config.core_turns == crate::config::CoreTurns::Auto,
     };
     let server = connections::serve_connections(listener, app, serving, signal);
     let result = tokio::select! {

@@ -11,6 +11,10 @@
 //! is computed and its response written on the blocking pool (`api/handlers.rs`,
 //! `compute`), so that it does not hold up the other connections of its worker.
 //!
+//! The price of pinning a connection to a worker: when another process crowds one core,
+//! that worker's connections wait longer than the other's. While that lasts, the workers
+//! take turns on the cores (`turns.rs`).
+//!
 //! Why not tokio-util's `LocalPoolHandle`, which places connections the same way: it
 //! measured no better (p99 14.50 against 14.39 ms, in the same run), and it runs each
 //! connection in a `LocalSet`, one more scheduler between the connection and the runtime.
@@ -37,6 +41,8 @@ use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::mpsc;
 use tower::{Service, ServiceExt};
 
+use super::turns::{self, Turns};
+
 /// How connections are served.
 #[derive(Debug, Clone, Copy)]
 pub struct Serving {
@@ -53,6 +59,10 @@ pub struct Serving {
     /// kernel (`TCP_USER_TIMEOUT`, Linux only). Until then the connection keeps its
     /// response, and a large response its share of the work budget (`budget.rs`).
     pub send_timeout: Duration,
+    /// Whether the workers may take turns on the cores while one is crowded
+    /// (`turns.rs`; they do only when the process may use as many cores as there are
+    /// workers).
+    pub core_turns: bool,
 }
 
 /// The default header timeout (`--header-timeout-s`): longer than the 60 s for which
@@ -69,12 +79,13 @@ pub const DEFAULT_HEADER_TIMEOUT: Duration = Duration::from_secs(75);
 pub const DEFAULT_SEND_TIMEOUT: Duration = Duration::from_secs(10);
 
 impl Serving {
-    /// `workers` workers, and the default header and send timeouts.
+    /// `workers` workers, the default header and send timeouts, and turns on the cores.
     pub fn with_workers(workers: usize) -> Self {
         Self {
             workers,
             header_timeout: DEFAULT_HEADER_TIMEOUT,
             send_timeout: DEFAULT_SEND_TIMEOUT,
+            core_turns: true,
         }
     }
 }
@@ -150,6 +161,7 @@ impl Worker {
         service: S,
         header_timeout: Duration,
         stopping: Arc<AtomicBool>,
+        turns: Option<Arc<Turns>>,
     ) -> io::Result<Self>
     where
         S: Service<Request, Response = Response, Error = Infallible> + Clone + Send + 'static,
@@ -157,12 +169,15 @@ impl Worker {
     {
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
-            .on_thread_park(gave_up_core)
+            .on_thread_park(parked)
             .build()?;
         let (connections, handed) = mpsc::unbounded_channel::<ToWorker>();
         std::thread::Builder::new()
             .name(format!("servopath-worker-{index}"))
             .spawn(move || {
+                if let Some(turns) = turns {
+                    turns::sit(turns, index);
+                }
                 runtime.block_on(serve_handed(handed, service, header_timeout, stopping));
             })?;
         Ok(Self {
@@ -242,8 +257,19 @@ where
     S::Future: Send,
 {
     let stopping = Arc::new(AtomicBool::new(false));
-    let workers = (0..serving.workers.max(1))
-        .map(|i| Worker::start(i, service.clone(), serving.header_timeout, stopping.clone()))
+    let count = serving.workers.max(1);
+    let turns = serving.core_turns.then(|| Turns::plan(count)).flatten();
+    let workers = (0..count)
+        .map(|i| {
+            let stop = stopping.clone();
+            Worker::start(
+                i,
+                service.clone(),
+                serving.header_timeout,
+                stop,
+                turns.clone(),
+            )
+        })
         .collect::<io::Result<Vec<_>>>()?;
     let mut shutdown = pin!(shutdown);
     loop {
@@ -395,7 +421,13 @@ thread_local! {
     static GAVE_UP_CORE: Cell<Option<Instant>> = const { Cell::new(None) };
 }
 
-/// The worker's runtime parks: it has given its core up.
+/// The worker's runtime parks: it has run out of work, and gives its core up.
+fn parked() {
+    turns::parked();
+    gave_up_core();
+}
+
+/// The worker has given its core up.
 fn gave_up_core() {
     GAVE_UP_CORE.set(Some(Instant::now()));
 }
@@ -404,6 +436,7 @@ fn gave_up_core() {
 /// kernel run the threads waiting for it first (`sched_yield`).
 fn offer_core() {
     let now = Instant::now();
+    turns::tick(now);
     if GAVE_UP_CORE
         .get()
         .is_none_or(|at| now.duration_since(at) >= OFFER_CORE_AFTER)
