@@ -301,6 +301,7 @@ fn step(s: &mut Seat, now: Instant, mut measure: impl FnMut(&mut Seat, Instant) 
         s.unpin_after_turns();
         s.window_start = now;
         s.cpu_at_start = affinity::thread_cpu_time();
+        s.requests = 0;
         return;
     }
     let (turn, began) = turns.turn(now);
