@@ -261,12 +261,11 @@ where
     let turns = serving.core_turns.then(|| Turns::plan(count)).flatten();
     let workers = (0..count)
         .map(|i| {
-            let stop = stopping.clone();
             Worker::start(
                 i,
                 service.clone(),
                 serving.header_timeout,
-                stop,
+                stopping.clone(),
                 turns.clone(),
             )
         })

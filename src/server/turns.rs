@@ -237,6 +237,13 @@ impl Seat {
         }
     }
 
+    /// A new window from `now`, its requests counted from none.
+    fn restart_window(&mut self, now: Instant) {
+        self.window_start = now;
+        self.cpu_at_start = affinity::thread_cpu_time();
+        self.requests = 0;
+    }
+
     /// Out of work at `now`: no more turns, unpinned, and a new window.
     fn stand_up(&mut self, now: Instant) {
         if self.turns.taking.load(Ordering::Acquire) {
@@ -245,8 +252,7 @@ impl Seat {
         self.turns.worker_share[self.worker].store(UNKNOWN, Ordering::Relaxed);
         self.unpin_after_turns();
         self.crowded = 0;
-        self.window_start = now;
-        self.cpu_at_start = affinity::thread_cpu_time();
+        self.restart_window(now);
     }
 }
 
@@ -299,9 +305,7 @@ fn step(s: &mut Seat, now: Instant, mut measure: impl FnMut(&mut Seat, Instant) 
     {
         turns.stop();
         s.unpin_after_turns();
-        s.window_start = now;
-        s.cpu_at_start = affinity::thread_cpu_time();
-        s.requests = 0;
+        s.restart_window(now);
         return;
     }
     let (turn, began) = turns.turn(now);
