@@ -1,4 +1,4 @@
-//! Criterion benchmarks of the geometry core (issues 2, 3, 6). Scenes come from the same
+//! Criterion benchmarks of the geometry core and of a request's work in process. Scenes come from the same
 //! ground-truth generator the tests use.
 
 #[path = "../tests/support/scene.rs"]
@@ -13,7 +13,8 @@ use scene::{matches, Class, Rng, Scene};
 use servopath::geometry::estimation::{estimate_homography, fundamental_8point};
 use servopath::geometry::features::{self, FeatureInput, DEFAULT_COPLANAR_TOLERANCE_PX};
 use servopath::geometry::{
-    CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints, Times,
+    CollineationPath, Deadline, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
+    Times,
 };
 
 fn general_scene() -> Scene {
@@ -123,21 +124,49 @@ fn bench_request(c: &mut Criterion) {
         b.iter(|| serde_json::from_slice::<CollineationPathRequest>(black_box(&body)).unwrap())
     });
     let req: CollineationPathRequest = serde_json::from_slice(&body).unwrap();
-    group.bench_function("/collineation-path: plan and sample", |b| {
-        b.iter(|| collineation_path(black_box(&req), 10_000).unwrap())
+    let limits = servopath::config::Config::default().limits();
+    let none = Deadline::NONE;
+    group.bench_function("/collineation-path: plan and check", |b| {
+        b.iter(|| {
+            collineation_path(black_box(&req), &limits, none)
+                .map(|_| ())
+                .unwrap()
+        })
     });
-    let resp = collineation_path(&req, 10_000).unwrap();
-    write_json(&mut group, "/collineation-path: write JSON", &resp);
+    group.bench_function("/collineation-path: plan, check and write JSON", |b| {
+        b.iter(|| {
+            let answer = collineation_path(black_box(&req), &limits, none).unwrap();
+            answer.json(false)
+        })
+    });
+    let full = collineation_path(&req, &limits, none).unwrap().response();
+    write_json(&mut group, "/collineation-path: write JSON", &full);
     let body = read("load_features");
     let req: FeatureTrajectoriesRequest = serde_json::from_slice(&body).unwrap();
     group.bench_function("/feature-trajectories: parse", |b| {
         b.iter(|| serde_json::from_slice::<FeatureTrajectoriesRequest>(black_box(&body)).unwrap())
     });
-    group.bench_function("/feature-trajectories: estimate and sample", |b| {
-        b.iter(|| feature_trajectories(black_box(&req), 10_000, 1_000_000).unwrap())
+    group.bench_function("/feature-trajectories: estimate and check", |b| {
+        b.iter(|| {
+            feature_trajectories(black_box(&req), &limits, none)
+                .map(|_| ())
+                .unwrap()
+        })
     });
-    let resp = feature_trajectories(&req, 10_000, 1_000_000).unwrap();
-    write_json(&mut group, "/feature-trajectories: write JSON", &resp);
+    group.bench_function(
+        "/feature-trajectories: estimate, check and write JSON",
+        |b| {
+            b.iter(|| {
+                let answer = feature_trajectories(black_box(&req), &limits, none).unwrap();
+                answer.json(false)
+            })
+        },
+    );
+    let full = feature_trajectories(&req, &limits, none)
+        .unwrap()
+        .response()
+        .unwrap();
+    write_json(&mut group, "/feature-trajectories: write JSON", &full);
     group.finish();
 }
 

@@ -5,24 +5,33 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
-use crate::api::errors::{DEFAULT_BODY_BUDGET_BYTES, DEFAULT_MAX_BODY_BYTES};
-use crate::server::connections::{DEFAULT_HEADER_TIMEOUT, DEFAULT_SEND_TIMEOUT};
+use crate::api::state::Limits;
+
+/// Every default, once: the flags below and [`Config::default`] read these.
+pub mod defaults {
+    pub const BIND: &str = "127.0.0.1:8080";
+    /// 1 MiB.
+    pub const MAX_BODY_BYTES: usize = 1 << 20;
+    /// 64 bodies of the largest size.
+    pub const BODY_BUDGET_BYTES: usize = 64 << 20;
+    /// A 100 s plan at 1 kHz needs 100,001; the work limit still applies.
+    pub const MAX_SAMPLES: usize = 10_000;
+    pub const MAX_OUTPUT: usize = 1_000_000;
+    pub const MAX_REFERENCES: usize = 1_000;
+    pub const REQUEST_TIMEOUT_S: f64 = 10.0;
+    pub const CONCURRENCY_LIMIT: usize = 256;
+    pub const HEADER_TIMEOUT_S: f64 = 75.0;
+    pub const SEND_TIMEOUT_S: f64 = 10.0;
+    pub const SHUTDOWN_DELAY_S: f64 = 0.0;
+    pub const SHUTDOWN_GRACE_S: f64 = 30.0;
+    pub const LOG: &str = "info";
+}
 
 /// Log output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum LogFormat {
     Text,
     Json,
-}
-
-/// Whether the connection workers take turns on the cores while one is crowded
-/// (`src/server/turns.rs`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum CoreTurns {
-    /// When the process may use exactly as many cores as there are workers (at least two).
-    Auto,
-    /// Never: the kernel alone places the workers.
-    Off,
 }
 
 /// servopath: optimal image-space trajectories for visual servoing, over HTTP/JSON.
@@ -50,31 +59,30 @@ pub enum Command {
 #[derive(Debug, Clone, clap::Args)]
 pub struct Config {
     /// Address to listen on.
-    #[arg(
-        long,
-        env = "SERVOPATH_BIND",
-        default_value = "127.0.0.1:8080",
-        global = true
-    )]
+    #[arg(long, env = "SERVOPATH_BIND", default_value = defaults::BIND, global = true)]
     pub bind: SocketAddr,
     /// Largest accepted request body, in bytes (413 beyond).
-    #[arg(long, env = "SERVOPATH_MAX_BODY_BYTES", default_value_t = DEFAULT_MAX_BODY_BYTES)]
+    #[arg(long, env = "SERVOPATH_MAX_BODY_BYTES", default_value_t = defaults::MAX_BODY_BYTES)]
     pub max_body_bytes: usize,
-    /// Bytes that the request bodies over 64 KiB may hold at once while they are read;
-    /// more wait their turn, within the request timeout (503 beyond).
-    #[arg(long, env = "SERVOPATH_BODY_BUDGET_BYTES", default_value_t = DEFAULT_BODY_BUDGET_BYTES)]
+    /// Bytes that all request bodies being read may hold at once, counted as they arrive
+    /// (503 with Retry-After beyond).
+    #[arg(long, env = "SERVOPATH_BODY_BUDGET_BYTES", default_value_t = defaults::BODY_BUDGET_BYTES)]
     pub body_budget_bytes: usize,
     /// Largest number of samples per request (422 beyond).
-    #[arg(long, env = "SERVOPATH_MAX_SAMPLES", default_value_t = 10_000)]
+    #[arg(long, env = "SERVOPATH_MAX_SAMPLES", default_value_t = defaults::MAX_SAMPLES)]
     pub max_samples: usize,
     /// Largest samples × points per request (422 beyond).
-    #[arg(long, env = "SERVOPATH_MAX_OUTPUT", default_value_t = 1_000_000)]
+    #[arg(long, env = "SERVOPATH_MAX_OUTPUT", default_value_t = defaults::MAX_OUTPUT)]
     pub max_output: usize,
-    /// Request timeout in seconds (503 beyond).
-    #[arg(long, env = "SERVOPATH_REQUEST_TIMEOUT_S", default_value_t = 10.0)]
+    /// Largest number of reference calibrations per /validate request (422 beyond).
+    #[arg(long, env = "SERVOPATH_MAX_REFERENCES", default_value_t = defaults::MAX_REFERENCES)]
+    pub max_references: usize,
+    /// Time until a request's answer begins, in seconds (503 beyond); its computation
+    /// stops then too.
+    #[arg(long, env = "SERVOPATH_REQUEST_TIMEOUT_S", default_value_t = defaults::REQUEST_TIMEOUT_S)]
     pub request_timeout_s: f64,
-    /// Requests computed at once; more get 503 with Retry-After instead of queueing.
-    #[arg(long, env = "SERVOPATH_CONCURRENCY_LIMIT", default_value_t = 256)]
+    /// Planning requests served at once; more get 503 with Retry-After instead of queueing.
+    #[arg(long, env = "SERVOPATH_CONCURRENCY_LIMIT", default_value_t = defaults::CONCURRENCY_LIMIT)]
     pub concurrency_limit: usize,
     /// Bearer token required by the three planning endpoints (none: open).
     #[arg(long, env = "SERVOPATH_AUTH_TOKEN", hide_env_values = true)]
@@ -83,52 +91,51 @@ pub struct Config {
     #[arg(long, env = "SERVOPATH_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
     pub log_format: LogFormat,
     /// Log filter (tracing EnvFilter syntax).
-    #[arg(long, env = "SERVOPATH_LOG", default_value = "info")]
+    #[arg(long, env = "SERVOPATH_LOG", default_value = defaults::LOG)]
     pub log: String,
     /// Longest wait for a request's head (request line and headers), in seconds: a
-    /// connection that sends none complete for this long is closed. The wait starts when
-    /// a connection is ready for its next request, so it also closes kept-alive
-    /// connections idle for this long (behind a proxy that keeps connections alive, keep
-    /// it above the proxy's idle timeout).
-    #[arg(long, env = "SERVOPATH_HEADER_TIMEOUT_S", default_value_t = DEFAULT_HEADER_TIMEOUT.as_secs_f64())]
+    /// connection that sends none complete for this long is closed. Behind a proxy that
+    /// keeps connections alive, keep it above the proxy's idle timeout.
+    #[arg(long, env = "SERVOPATH_HEADER_TIMEOUT_S", default_value_t = defaults::HEADER_TIMEOUT_S)]
     pub header_timeout_s: f64,
     /// Longest time, in seconds, a client may leave sent data unacknowledged or its
     /// receive window closed (it stopped reading its answer, or its host went away)
     /// before its connection is aborted (TCP_USER_TIMEOUT; Linux only).
-    #[arg(long, env = "SERVOPATH_SEND_TIMEOUT_S", default_value_t = DEFAULT_SEND_TIMEOUT.as_secs_f64())]
+    #[arg(long, env = "SERVOPATH_SEND_TIMEOUT_S", default_value_t = defaults::SEND_TIMEOUT_S)]
     pub send_timeout_s: f64,
-    /// Longest wait for requests in flight after SIGTERM/SIGINT, in seconds.
-    #[arg(long, env = "SERVOPATH_SHUTDOWN_GRACE_S", default_value_t = 30.0)]
+    /// After SIGTERM/SIGINT, seconds during which /readyz answers 503 while every
+    /// request is still served (time for a load balancer to stop sending new ones).
+    #[arg(long, env = "SERVOPATH_SHUTDOWN_DELAY_S", default_value_t = defaults::SHUTDOWN_DELAY_S)]
+    pub shutdown_delay_s: f64,
+    /// Then, the longest wait for requests in flight, in seconds.
+    #[arg(long, env = "SERVOPATH_SHUTDOWN_GRACE_S", default_value_t = defaults::SHUTDOWN_GRACE_S)]
     pub shutdown_grace_s: f64,
-    /// Threads that serve connections, each connection whole on one of them (default:
-    /// one per core available to the process)
-    #[arg(long, env = "SERVOPATH_WORKERS")]
-    pub workers: Option<usize>,
-    /// While another process crowds one core, the workers take turns on the cores, so
-    /// that all connections wait alike (auto: when the process may use exactly as many
-    /// cores as there are workers; Linux only)
-    #[arg(long, env = "SERVOPATH_CORE_TURNS", value_enum, default_value_t = CoreTurns::Auto)]
-    pub core_turns: CoreTurns,
+    /// Worker threads of the runtime (default: one per core available to the process).
+    #[arg(long, env = "SERVOPATH_THREADS")]
+    pub threads: Option<usize>,
 }
 
 impl Default for Config {
     fn default() -> Self {
         Self {
-            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
-            max_body_bytes: DEFAULT_MAX_BODY_BYTES,
-            body_budget_bytes: DEFAULT_BODY_BUDGET_BYTES,
-            max_samples: 10_000,
-            max_output: 1_000_000,
-            request_timeout_s: 10.0,
-            concurrency_limit: 256,
+            bind: defaults::BIND
+                .parse()
+                .unwrap_or_else(|_| SocketAddr::from(([127, 0, 0, 1], 8080))),
+            max_body_bytes: defaults::MAX_BODY_BYTES,
+            body_budget_bytes: defaults::BODY_BUDGET_BYTES,
+            max_samples: defaults::MAX_SAMPLES,
+            max_output: defaults::MAX_OUTPUT,
+            max_references: defaults::MAX_REFERENCES,
+            request_timeout_s: defaults::REQUEST_TIMEOUT_S,
+            concurrency_limit: defaults::CONCURRENCY_LIMIT,
             auth_token: None,
             log_format: LogFormat::Text,
-            log: "info".into(),
-            header_timeout_s: DEFAULT_HEADER_TIMEOUT.as_secs_f64(),
-            send_timeout_s: DEFAULT_SEND_TIMEOUT.as_secs_f64(),
-            shutdown_grace_s: 30.0,
-            workers: None,
-            core_turns: CoreTurns::Auto,
+            log: defaults::LOG.into(),
+            header_timeout_s: defaults::HEADER_TIMEOUT_S,
+            send_timeout_s: defaults::SEND_TIMEOUT_S,
+            shutdown_delay_s: defaults::SHUTDOWN_DELAY_S,
+            shutdown_grace_s: defaults::SHUTDOWN_GRACE_S,
+            threads: None,
         }
     }
 }
@@ -136,26 +143,29 @@ impl Default for Config {
 impl Config {
     /// Check values clap cannot.
     pub fn validate(&self) -> Result<(), String> {
-        let positive = |v: f64, name: &str| {
+        let seconds = |v: f64, name: &str, zero_ok: bool| {
             // `Duration::from_secs_f64` would panic on a value too large for a Duration.
-            if v.is_finite() && v > 0.0 && Duration::try_from_secs_f64(v).is_ok() {
+            let sign_ok = v > 0.0 || (zero_ok && v == 0.0);
+            if v.is_finite() && sign_ok && Duration::try_from_secs_f64(v).is_ok() {
                 Ok(())
             } else {
-                Err(format!("--{name} must be a number of seconds > 0"))
+                let bound = if zero_ok { ">= 0" } else { "> 0" };
+                Err(format!("--{name} must be a number of seconds {bound}"))
             }
         };
-        positive(self.request_timeout_s, "request-timeout-s")?;
-        positive(self.shutdown_grace_s, "shutdown-grace-s")?;
-        positive(self.header_timeout_s, "header-timeout-s")?;
-        positive(self.send_timeout_s, "send-timeout-s")?;
-        if self.body_budget_bytes == 0 {
-            return Err("--body-budget-bytes must be at least 1".into());
+        seconds(self.request_timeout_s, "request-timeout-s", false)?;
+        seconds(self.shutdown_grace_s, "shutdown-grace-s", false)?;
+        seconds(self.shutdown_delay_s, "shutdown-delay-s", true)?;
+        seconds(self.header_timeout_s, "header-timeout-s", false)?;
+        seconds(self.send_timeout_s, "send-timeout-s", false)?;
+        if self.body_budget_bytes < self.max_body_bytes.min(u32::MAX as usize) {
+            return Err("--body-budget-bytes must be at least --max-body-bytes".into());
         }
         if self.concurrency_limit == 0 {
             return Err("--concurrency-limit must be at least 1".into());
         }
-        if self.workers == Some(0) {
-            return Err("--workers must be at least 1".into());
+        if self.threads == Some(0) {
+            return Err("--threads must be at least 1".into());
         }
         if self.max_samples < 2 {
             return Err("--max-samples must be at least 2".into());
@@ -166,8 +176,16 @@ impl Config {
         Ok(())
     }
 
-    pub fn request_timeout(&self) -> Duration {
-        Duration::from_secs_f64(self.request_timeout_s)
+    /// The limits the handlers enforce.
+    pub fn limits(&self) -> Limits {
+        Limits {
+            max_body_bytes: self.max_body_bytes,
+            body_budget_bytes: self.body_budget_bytes,
+            max_samples: self.max_samples,
+            max_output: self.max_output,
+            max_references: self.max_references,
+            request_timeout: Duration::from_secs_f64(self.request_timeout_s),
+        }
     }
 
     pub fn header_timeout(&self) -> Duration {
@@ -176,6 +194,10 @@ impl Config {
 
     pub fn send_timeout(&self) -> Duration {
         Duration::from_secs_f64(self.send_timeout_s)
+    }
+
+    pub fn shutdown_delay(&self) -> Duration {
+        Duration::from_secs_f64(self.shutdown_delay_s)
     }
 
     pub fn shutdown_grace(&self) -> Duration {
@@ -192,7 +214,7 @@ mod tests {
         assert_eq!(Config::default().validate(), Ok(()));
         let bad = [
             Config {
-                workers: Some(0),
+                threads: Some(0),
                 ..Config::default()
             },
             Config {
@@ -220,12 +242,16 @@ mod tests {
                 ..Config::default()
             },
             Config {
-                body_budget_bytes: 0,
+                body_budget_bytes: 1000,
+                ..Config::default()
+            },
+            Config {
+                shutdown_delay_s: -1.0,
                 ..Config::default()
             },
         ];
         let flags = [
-            "--workers",
+            "--threads",
             "--concurrency-limit",
             "--request-timeout-s",
             "--max-samples",
@@ -233,23 +259,24 @@ mod tests {
             "--shutdown-grace-s",
             "--send-timeout-s",
             "--body-budget-bytes",
+            "--shutdown-delay-s",
         ];
         for (config, flag) in bad.iter().zip(flags) {
             let e = config.validate().unwrap_err();
             assert!(e.starts_with(flag), "{e}");
         }
         let one = Config {
-            workers: Some(1),
+            threads: Some(1),
+            shutdown_delay_s: 0.0,
             ..Config::default()
         };
         assert_eq!(one.validate(), Ok(()));
     }
 
     #[test]
-    fn core_turns_are_on_unless_turned_off() {
-        let parse = |args: &[&str]| Cli::try_parse_from(args).unwrap().config.core_turns;
-        assert_eq!(parse(&["servopath"]), CoreTurns::Auto);
-        assert_eq!(parse(&["servopath", "--core-turns", "off"]), CoreTurns::Off);
-        assert!(Cli::try_parse_from(["servopath", "--core-turns", "on"]).is_err());
+    fn the_flags_default_to_the_defaults() {
+        let parsed = Cli::try_parse_from(["servopath"]).unwrap().config;
+        let default = Config::default();
+        assert_eq!(format!("{parsed:?}"), format!("{default:?}"));
     }
 }

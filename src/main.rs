@@ -71,12 +71,11 @@ fn main() -> ExitCode {
                 return ExitCode::from(2);
             }
             init_logging(&config);
-            // One thread accepts and handles signals; the connections
-            // are served by the workers (`server/connections.rs`), each its own runtime.
-            let runtime = match tokio::runtime::Builder::new_current_thread()
-                .enable_all()
-                .build()
-            {
+            let mut builder = tokio::runtime::Builder::new_multi_thread();
+            if let Some(threads) = config.threads {
+                builder.worker_threads(threads);
+            }
+            let runtime = match builder.enable_all().build() {
                 Ok(r) => r,
                 Err(e) => {
                     eprintln!("servopath: cannot start the runtime: {e}");

@@ -1,148 +1,178 @@
-//! The server: routes, layers, limits, metrics, auth, readiness and graceful shutdown.
+//! The server: the layers around the routes, the accept loop, and shutdown.
+//!
+//! From the outside in, every request passes: its `x-request-id` (the caller's, else a
+//! UUID, echoed on the answer), one span and one log line (method, matched route,
+//! request id, status, latency), the metrics, problem+json for the bare statuses of
+//! axum and tower-http, the request-head limit (431), the request timeout (503), the
+//! body limit (413) and a caught panic (500). The planning routes add the bearer token,
+//! load shedding and the concurrency limit (503), in `api/routes.rs`'s order.
 
-mod admission;
-mod budget;
-pub mod connections;
-mod deadline;
-pub(crate) mod metrics;
-mod observe;
-mod scope;
-mod turns;
-
-use std::convert::Infallible;
 use std::future::Future;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
-use axum::extract::{Request, State};
-use axum::http::{header, HeaderValue, StatusCode};
+use axum::error_handling::HandleErrorLayer;
+use axum::extract::{MatchedPath, Request, State};
+use axum::http::{header, HeaderName, StatusCode};
+use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::{Json, Router};
-use tokio::net::TcpListener;
-use tower::{Service, ServiceBuilder};
-use utoipa::OpenApi;
-use utoipa_axum::router::OpenApiRouter;
-use utoipa_axum::routes;
-use utoipa_swagger_ui::SwaggerUi;
+use axum::{BoxError, Router};
+use hyper_util::rt::{TokioIo, TokioTimer};
+use hyper_util::server::graceful::GracefulShutdown;
+use hyper_util::service::TowerToHyperService;
+use tokio::net::{TcpListener, TcpStream};
+use tower::limit::GlobalConcurrencyLimitLayer;
+use tower::load_shed::LoadShedLayer;
+use tower::ServiceBuilder;
+use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::limit::RequestBodyLimitLayer;
+use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
+use tower_http::timeout::TimeoutLayer;
+use tower_http::trace::TraceLayer;
+use tracing::Span;
 
-use crate::api::docs::ApiDoc;
 use crate::api::errors::{bare_status, ApiError, PROBLEM_JSON};
-use crate::api::handlers;
-use crate::api::types::Health;
+use crate::api::routes;
+use crate::api::state::{AppState, LATENCY, REQUESTS};
 use crate::config::Config;
-use admission::Admission;
-pub use budget::Budget;
-use metrics::Metrics;
-#[cfg(test)]
-pub(crate) use scope::run_in;
-pub use scope::Current;
 
-/// Per-request limits the handlers enforce.
-#[derive(Debug, Clone, Copy)]
-pub struct Limits {
-    pub max_body_bytes: usize,
-    pub max_samples: usize,
-    pub max_output: usize,
+/// The largest request head (request line and headers) answered: 431 beyond.
+pub const MAX_HEAD_BYTES: usize = 16 * 1024;
+/// hyper's read buffer: a head that does not fit gets hyper's own 431, with no body.
+/// Twice [`MAX_HEAD_BYTES`], so that the heads just over the limit get a problem+json
+/// 431 of ours, and so that each connection holds at most this much of an unfinished
+/// head.
+const READ_BUFFER_BYTES: usize = 2 * MAX_HEAD_BYTES;
+/// How often the metrics' histograms are drained into their buckets.
+const METRICS_UPKEEP: Duration = Duration::from_secs(5);
+
+static X_REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
+
+/// The service servopath answers with, and its state.
+pub fn app(config: &Config) -> (Router, Arc<AppState>) {
+    let state = AppState::new(config.limits(), config.auth_token.as_deref());
+    let routes = routes::router(state.clone(), admission(config));
+    (with_layers(routes, &state, config), state)
 }
 
-/// Shared server state: read-only but for the readiness flag and the work budget.
-pub struct AppState {
-    pub limits: Limits,
-    pub metrics: Arc<Metrics>,
-    pub ready: AtomicBool,
-    /// Large work in flight (`server/budget.rs`): `--max-output` point-samples at once.
-    pub large_work: Budget,
-    /// Large request bodies being read (`api/errors.rs`, [`crate::api::errors::LARGE_BODY`]):
-    /// `--body-budget-bytes` at once.
-    pub large_bodies: Budget,
+/// The planning routes' admission: at most `--concurrency-limit` at once, and 503 with
+/// Retry-After beyond it rather than a queue.
+pub fn admission(
+    config: &Config,
+) -> impl tower::Layer<
+    axum::routing::Route,
+    Service: tower::Service<
+        Request,
+        Response = Response,
+        Error = std::convert::Infallible,
+        Future: Send + 'static,
+    > + Clone
+                 + Send
+                 + Sync
+                 + 'static,
+> + Clone
+       + Send
+       + Sync
+       + 'static {
+    ServiceBuilder::new()
+        .layer(HandleErrorLayer::new(|_: BoxError| async {
+            ApiError::overloaded(1)
+        }))
+        .layer(LoadShedLayer::new())
+        .layer(GlobalConcurrencyLimitLayer::new(config.concurrency_limit))
 }
 
-/// The routes whose metrics are labelled by name; anything else is `other`.
-/// (The planning routes come first.)
-pub(crate) const ROUTES: [&str; 7] = [
-    "/collineation-path",
-    "/feature-trajectories",
-    "/validate",
-    "/healthz",
-    "/readyz",
-    "/metrics",
-    "/openapi.json",
-];
-/// The planning routes: authenticated and limited in concurrency (`server/admission.rs`).
-const PLANNING: &[&str] = ROUTES.split_at(3).0;
-/// Liveness: the process answers.
-#[utoipa::path(get, path = "/healthz", tag = "operations", responses((status = 200, body = Health)))]
-async fn healthz() -> Json<Health> {
-    Json(Health {
-        status: "ok".into(),
-    })
-}
-
-/// Readiness: 503 once shutdown has begun.
-#[utoipa::path(get, path = "/readyz", tag = "operations", responses(
-    (status = 200, body = Health),
-    (status = 503, description = "Shutting down", body = crate::api::types::Problem, content_type = "application/problem+json")
-))]
-async fn readyz(State(current): State<Current>) -> Response {
-    let ready = match current.with(|state| state.ready.load(Ordering::Relaxed)) {
-        Ok(ready) => ready,
-        Err(e) => return e.into_response(),
-    };
-    if ready {
-        Json(Health {
-            status: "ready".into(),
+/// `routes` inside every layer but admission (see the module's doc), with `state`'s
+/// metrics.
+pub fn with_layers(routes: Router, state: &Arc<AppState>, config: &Config) -> Router {
+    let trace = TraceLayer::new_for_http()
+        .make_span_with(|req: &Request| {
+            let route = req
+                .extensions()
+                .get::<MatchedPath>()
+                .map_or("other", MatchedPath::as_str);
+            let id = req.headers().get(&X_REQUEST_ID).and_then(|v| v.to_str().ok());
+            tracing::info_span!("request", method = %req.method(), route, request_id = id.unwrap_or("-"))
         })
-        .into_response()
-    } else {
-        ApiError::new(
+        .on_request(())
+        .on_response(|res: &Response, latency: Duration, _: &Span| {
+            let (status, latency_ms) = (res.status().as_u16(), latency.as_secs_f64() * 1e3);
+            if res.status() == StatusCode::SERVICE_UNAVAILABLE {
+                tracing::warn!(status, latency_ms, "answered 503");
+            } else if res.status().is_server_error() {
+                tracing::error!(status, latency_ms, "answered with a server error");
+            } else {
+                tracing::debug!(status, latency_ms, "answered");
+            }
+        })
+        .on_failure(());
+    routes
+        .layer(CatchPanicLayer::custom(
+            |panic: Box<dyn std::any::Any + Send>| {
+                let message = panic
+                    .downcast_ref::<&str>()
+                    .copied()
+                    .or_else(|| panic.downcast_ref::<String>().map(String::as_str))
+                    .unwrap_or("(not a string)");
+                tracing::error!("the handler panicked: {message}");
+                bare_status(StatusCode::INTERNAL_SERVER_ERROR).into_response()
+            },
+        ))
+        .layer(RequestBodyLimitLayer::new(config.max_body_bytes))
+        .layer(TimeoutLayer::with_status_code(
             StatusCode::SERVICE_UNAVAILABLE,
-            "not-ready",
-            "Not ready",
-            "the server is shutting down",
-        )
-        .into_response()
+            config.limits().request_timeout,
+        ))
+        .layer(middleware::from_fn(limit_head))
+        .layer(middleware::map_response(problem_for_bare_errors))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            record_metrics,
+        ))
+        .layer(trace)
+        .layer(PropagateRequestIdLayer::new(X_REQUEST_ID.clone()))
+        .layer(SetRequestIdLayer::new(
+            X_REQUEST_ID.clone(),
+            MakeRequestUuid,
+        ))
+}
+
+/// Count the request and its latency, by matched route (`other` for none) and status.
+async fn record_metrics(State(state): State<Arc<AppState>>, req: Request, next: Next) -> Response {
+    let start = Instant::now();
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or_else(|| "other".to_string(), |p| p.as_str().to_string());
+    let response = next.run(req).await;
+    let labels = [
+        ("route", route),
+        ("status", response.status().as_u16().to_string()),
+    ];
+    metrics::with_local_recorder(&state.metrics, || {
+        metrics::counter!(REQUESTS, &labels).increment(1);
+        metrics::histogram!(LATENCY, &labels).record(start.elapsed().as_secs_f64());
+    });
+    response
+}
+
+/// 431 for a request whose line and headers exceed [`MAX_HEAD_BYTES`].
+async fn limit_head(req: Request, next: Next) -> Response {
+    let headers: usize = req
+        .headers()
+        .iter()
+        .map(|(name, value)| name.as_str().len() + value.len() + 4)
+        .sum();
+    let line = req.uri().to_string().len() + 16;
+    if headers + line > MAX_HEAD_BYTES {
+        return bare_status(StatusCode::REQUEST_HEADER_FIELDS_TOO_LARGE).into_response();
     }
+    next.run(req).await
 }
 
-/// Prometheus text exposition.
-#[utoipa::path(get, path = "/metrics", tag = "operations", responses((status = 200, description = "Prometheus text format", body = String, content_type = "text/plain")))]
-async fn metrics_text(State(current): State<Current>) -> Response {
-    let mut r = match current.with(|state| state.metrics.render()) {
-        Ok(text) => text.into_response(),
-        Err(e) => return e.into_response(),
-    };
-    r.headers_mut().insert(
-        header::CONTENT_TYPE,
-        HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
-    );
-    r
-}
-
-/// The planning endpoints (auth and the concurrency limit apply to these, by path:
-/// [`PLANNING`]).
-fn planning_routes() -> OpenApiRouter<Current> {
-    OpenApiRouter::with_openapi(ApiDoc::openapi())
-        .routes(routes!(handlers::post_collineation_path))
-        .routes(routes!(handlers::post_feature_trajectories))
-        .routes(routes!(handlers::post_validate))
-}
-
-/// Health, readiness and metrics: always open.
-fn ops_routes() -> OpenApiRouter<Current> {
-    OpenApiRouter::new()
-        .routes(routes!(healthz))
-        .routes(routes!(readyz))
-        .routes(routes!(metrics_text))
-}
-
-/// The OpenAPI document of every route, generated from the handlers' types.
-pub fn openapi() -> utoipa::openapi::OpenApi {
-    planning_routes().merge(ops_routes()).split_for_parts().1
-}
-
-/// Turn bare error statuses from axum and tower (unknown route, wrong method, timeout)
-/// into problem+json, keeping their other headers.
-fn problem_for_bare_errors(response: Response) -> Response {
+/// Bare error statuses from axum and tower-http (wrong method, body limit, timeout) as
+/// problem+json, keeping their other headers.
+async fn problem_for_bare_errors(response: Response) -> Response {
     let status = response.status();
     let is_problem = response
         .headers()
@@ -164,96 +194,106 @@ fn problem_for_bare_errors(response: Response) -> Response {
     fresh
 }
 
-/// The service servopath answers with: the routes, and around them every layer, and its
-/// state.
-///
-/// The layers wrap the router as a whole (a `ServiceBuilder` stack, cloned per request
-/// without allocating) rather than each route (`Router::layer` boxes every route once per
-/// layer, and each box is cloned, allocating, on every request). From the outside in:
-/// request id, metrics, logs and caught panics (`server/observe.rs`), problem+json for
-/// bare statuses, admission (auth and concurrency, planning routes only,
-/// `server/admission.rs`), the request timeout (`server/deadline.rs`), and the scope in
-/// which the handlers find this server's state (`server/scope.rs`: the router itself holds
-/// none, because axum clones it with each route for every request). Observation,
-/// admission and the timeout are services of ours with futures of their own: axum's
-/// `from_fn` would box two futures per request for each, and tower-http's request-id,
-/// trace and catch-panic layers allocated about 15 times per request between them.
-pub fn app(
-    config: &Config,
-) -> (
-    impl Service<Request, Response = Response, Error = Infallible, Future: Send>
-        + Clone
-        + Send
-        + 'static,
-    Arc<AppState>,
-) {
-    let state = Arc::new(AppState {
-        limits: Limits {
-            max_body_bytes: config.max_body_bytes,
-            max_samples: config.max_samples,
-            max_output: config.max_output,
-        },
-        metrics: Arc::new(Metrics::new()),
-        ready: AtomicBool::new(true),
-        large_work: Budget::new(config.max_output),
-        large_bodies: Budget::new(config.body_budget_bytes),
-    });
-    let admission = Admission::new(
-        PLANNING,
-        config.auth_token.as_deref(),
-        config.concurrency_limit,
-    );
-    let (planning, mut api) = planning_routes().split_for_parts();
-    let (ops, ops_api) = ops_routes().split_for_parts();
-    api.merge(ops_api);
-    let docs: Router = SwaggerUi::new("/docs").url("/openapi.json", api).into();
-    let router = Router::new()
-        .merge(planning.with_state(Current))
-        .merge(ops.with_state(Current))
-        .merge(docs);
-    let app = ServiceBuilder::new()
-        .layer(observe::layer(&state.metrics))
-        .map_response(problem_for_bare_errors)
-        .layer(admission.layer())
-        .layer(deadline::layer(config.request_timeout()))
-        .layer(scope::layer(&state))
-        .service(router);
-    (app, state)
+/// [`Config::send_timeout`] on one connection: without it a client that stops reading
+/// keeps its connection for ever (its kernel answers the probes of its closed window).
+#[cfg(target_os = "linux")]
+fn set_send_timeout(tcp: &TcpStream, timeout: Duration) {
+    // The option counts whole milliseconds, and 0 would mean the kernel's default.
+    let timeout = timeout.max(Duration::from_millis(1));
+    if let Err(e) = socket2::SockRef::from(tcp).set_tcp_user_timeout(Some(timeout)) {
+        tracing::debug!("cannot set TCP_USER_TIMEOUT: {e}");
+    }
 }
 
-/// Serve on `listener` until `shutdown` resolves, then finish the requests in flight
-/// (at most the configured grace period).
+/// Elsewhere the kernel's own timeouts apply (none for a closed window).
+#[cfg(not(target_os = "linux"))]
+fn set_send_timeout(_: &TcpStream, _: Duration) {}
+
+/// Serve on `listener` until `shutdown` resolves; then `/readyz` answers 503 while
+/// every request is still served for `--shutdown-delay-s`; then stop accepting and wait
+/// at most `--shutdown-grace-s` for the requests in flight.
+///
+/// The accept loop is axum's `serve-with-hyper` example: `axum::serve` has no setting
+/// for the header read timeout or the largest request head.
 pub async fn serve(
     listener: TcpListener,
     config: Config,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
     let (app, state) = app(&config);
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let signal_state = state.clone();
-    let signal = async move {
-        shutdown.await;
-        signal_state.ready.store(false, Ordering::Relaxed);
-        tracing::info!("shutdown requested: finishing requests in flight");
-        let _ = tx.send(());
+    serve_app(listener, &config, app, state, shutdown).await
+}
+
+/// [`serve`] with any app and its state (the benchmark's ceiling serves through here).
+pub async fn serve_app(
+    listener: TcpListener,
+    config: &Config,
+    app: Router,
+    state: Arc<AppState>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let upkeep = {
+        let handle = state.metrics.handle();
+        tokio::spawn(async move {
+            let mut every = tokio::time::interval(METRICS_UPKEEP);
+            loop {
+                every.tick().await;
+                handle.run_upkeep();
+            }
+        })
     };
-    let grace = config.shutdown_grace();
-    let serving = connections::Serving {
-        workers: config.workers.unwrap_or_else(connections::default_workers),
-        header_timeout: config.header_timeout(),
-        send_timeout: config.send_timeout(),
-        core_turns: config.core_turns == crate::config::CoreTurns::Auto,
-    };
-    let server = connections::serve_connections(listener, app, serving, signal);
-    let result = tokio::select! {
-        r = server => r,
-        _ = async { let _ = rx.await; tokio::time::sleep(grace).await } => {
-            tracing::warn!("grace period over: exiting with requests still in flight");
-            Ok(())
+    let mut http = hyper::server::conn::http1::Builder::new();
+    http.timer(TokioTimer::new())
+        .header_read_timeout(config.header_timeout())
+        .max_buf_size(READ_BUFFER_BYTES);
+    let graceful = GracefulShutdown::new();
+    let delay = config.shutdown_delay();
+    let draining = {
+        let state = state.clone();
+        async move {
+            shutdown.await;
+            state.set_not_ready();
+            tracing::info!(
+                delay_s = delay.as_secs_f64(),
+                "shutdown requested: /readyz answers 503, still serving"
+            );
+            tokio::time::sleep(delay).await;
         }
     };
-    tracing::info!("servopath stopped");
-    result
+    tokio::pin!(draining);
+    loop {
+        let tcp = tokio::select! {
+            biased;
+            () = &mut draining => break,
+            accepted = listener.accept() => match accepted {
+                Ok((tcp, _)) => tcp,
+                Err(e) => {
+                    // Out of file descriptors, say: wait a little rather than spin.
+                    tracing::warn!("accept failed: {e}");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+        };
+        // Without TCP_NODELAY the tail of an answer waits for the client's ACK (Nagle).
+        let _ = tcp.set_nodelay(true);
+        set_send_timeout(&tcp, config.send_timeout());
+        let service = TowerToHyperService::new(app.clone());
+        let connection = graceful.watch(http.serve_connection(TokioIo::new(tcp), service));
+        tokio::spawn(async move {
+            if let Err(e) = connection.await {
+                tracing::trace!("connection ended: {e}");
+            }
+        });
+    }
+    drop(listener);
+    tracing::info!("no longer accepting: finishing the requests in flight");
+    match tokio::time::timeout(config.shutdown_grace(), graceful.shutdown()).await {
+        Ok(()) => tracing::info!("servopath stopped"),
+        Err(_) => tracing::warn!("grace period over: exiting with requests still in flight"),
+    }
+    upkeep.abort();
+    Ok(())
 }
 
 /// Resolves on SIGINT or SIGTERM.

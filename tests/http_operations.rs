@@ -3,59 +3,16 @@
 
 mod support;
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde_json::{json, Value};
 use servopath::config::Config;
+use support::http::{field, finish, half_sent_request, post_raw, post_with, problem};
 use support::server::{spawn, spawn_binary, spawn_default, TestServer};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
 const IDENTITY_ROT: &str = "[[0.9,-0.43589,0],[0.43589,0.9,0],[0,0,1]]";
-
-async fn problem(r: reqwest::Response) -> (u16, Value) {
-    let status = r.status().as_u16();
-    assert_eq!(
-        r.headers()["content-type"],
-        "application/problem+json",
-        "status {status}"
-    );
-    let v: Value = r.json().await.unwrap();
-    assert_eq!(v["status"], status);
-    assert!(v["type"].is_string() && v["title"].is_string() && v["detail"].is_string());
-    (status, v)
-}
-
-fn field(v: &Value) -> String {
-    v["errors"][0]["field"].as_str().unwrap_or("").to_string()
-}
-
-async fn post_raw(client: &reqwest::Client, url: String, body: &str) -> reqwest::Response {
-    post_with(
-        client,
-        url,
-        ("content-type", "application/json"),
-        body.to_string(),
-    )
-    .await
-}
-
-/// POST a JSON body with one more header (`Content-Encoding`, `Accept`).
-async fn post_with(
-    client: &reqwest::Client,
-    url: String,
-    (name, value): (&str, &str),
-    body: impl Into<reqwest::Body>,
-) -> reqwest::Response {
-    client
-        .post(url)
-        .header("content-type", "application/json")
-        .header(name, value)
-        .body(body)
-        .send()
-        .await
-        .unwrap()
-}
 
 /// The status of a /collineation-path request.
 async fn plan_status(client: &reqwest::Client, server: &TestServer, body: &str) -> u16 {
@@ -435,28 +392,6 @@ async fn valid_json_of_the_wrong_shape_is_a_schema_error_naming_the_field() {
     server.stop().await;
 }
 
-/// Open a request on a raw connection and send only part of its body.
-async fn half_sent_request(
-    addr: std::net::SocketAddr,
-    path: &str,
-    body: &str,
-) -> (TcpStream, String) {
-    let mut s = TcpStream::connect(addr).await.unwrap();
-    let head = format!("POST {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n", body.len());
-    s.write_all(head.as_bytes()).await.unwrap();
-    let (first, rest) = body.split_at(body.len() / 2);
-    s.write_all(first.as_bytes()).await.unwrap();
-    s.flush().await.unwrap();
-    (s, rest.to_string())
-}
-
-async fn finish(mut s: TcpStream, rest: &str) -> String {
-    s.write_all(rest.as_bytes()).await.unwrap();
-    let mut out = String::new();
-    s.read_to_string(&mut out).await.unwrap();
-    out
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn concurrency_limit_sheds_with_503_and_retry_after() {
     let server = spawn(Config {
@@ -693,197 +628,4 @@ async fn sigterm_finishes_the_request_in_flight_and_exits_cleanly() {
     assert!(exit.success(), "clean exit: {exit:?}");
     // New connections are refused once it has stopped.
     assert!(TcpStream::connect(addr).await.is_err());
-}
-
-/// Large requests (over 20,000 samples × points) share a budget of `--max-output`
-/// point-samples in flight (`server/budget.rs`): beyond it they wait their turn, and each
-/// is answered; a request estimated beyond the whole budget is answered too (422 here),
-/// not left waiting.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn large_requests_wait_their_turn_in_the_work_budget() {
-    use support::json::{mat_json, points_json};
-    use support::scene::{Class, Rng, Scene};
-    let server = spawn(Config {
-        max_output: 30_000,
-        ..Config::default()
-    })
-    .await;
-    let c = reqwest::Client::new();
-    let url = server.url("/feature-trajectories");
-    let mut rng = Rng::new(91);
-    let scene = Scene::visible(&mut rng, Class::General);
-    let xs = scene.points(&mut rng, 50, 0);
-    let points = points_json(&scene, &xs);
-    let k = mat_json(&scene.k);
-    // 50 × 500 = 25,000 each: of a budget of 30,000, one at a time.
-    let large = json!({"points": points, "k": k, "samples": 500}).to_string();
-    let answers = futures_join(
-        (0..4)
-            .map(|_| {
-                let (c, url, large) = (c.clone(), url.clone(), large.clone());
-                tokio::spawn(async move {
-                    let r = post_raw(&c, url, &large).await;
-                    let status = r.status().as_u16();
-                    let length = r.headers().get("content-length").cloned();
-                    let v: Value = r.json().await.unwrap();
-                    (status, length, v["samples"].as_array().map_or(0, Vec::len))
-                })
-            })
-            .collect(),
-    )
-    .await;
-    for (status, length, samples) in answers {
-        assert_eq!((status, samples), (200, 500));
-        assert!(length.is_some(), "a held body keeps its Content-Length");
-    }
-    // 50 × 10,000 is estimated beyond the whole budget: it gets the whole budget, then
-    // validation refuses it.
-    let too_large = json!({"points": points, "k": k, "samples": 10_000}).to_string();
-    let r = tokio::time::timeout(
-        Duration::from_secs(20),
-        post_raw(&c, url.clone(), &too_large),
-    )
-    .await
-    .expect("answered, not left waiting for more than the budget");
-    let (s, v) = problem(r).await;
-    assert_eq!((s, field(&v).as_str()), (422, "samples"), "{v}");
-    server.stop().await;
-}
-
-/// A client that stops reading a large answer, as a hung process does (its kernel keeps
-/// answering with a closed receive window), loses its connection after
-/// `--send-timeout-s`, and with it the share of the work budget its answer held: the
-/// next large request is answered, where without the timeout it waited until its own
-/// request timeout (503).
-#[cfg(target_os = "linux")]
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_client_that_stops_reading_gives_the_work_budget_back_after_the_send_timeout() {
-    use std::io::{Read, Write};
-    use support::json::{mat_json, points_json};
-    use support::scene::{Class, Rng, Scene};
-    let server = spawn(Config {
-        max_output: 300_000,
-        send_timeout_s: 0.5,
-        request_timeout_s: 30.0,
-        ..Config::default()
-    })
-    .await;
-    let mut rng = Rng::new(92);
-    let scene = Scene::visible(&mut rng, Class::General);
-    let xs = scene.points(&mut rng, 30, 0);
-    // 30 × 10,000 = 300,000, the whole budget: an answer of about 24 MB, far more than
-    // the two sockets' buffers hold.
-    let large = json!({
-        "points": points_json(&scene, &xs),
-        "k": mat_json(&scene.k),
-        "samples": 10_000,
-    })
-    .to_string();
-
-    let stuck = socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::STREAM, None).unwrap();
-    stuck.set_recv_buffer_size(4096).unwrap();
-    stuck.connect(&server.addr.into()).unwrap();
-    let mut stuck = std::net::TcpStream::from(stuck);
-    write!(
-        stuck,
-        "POST /feature-trajectories HTTP/1.1\r\nhost: servopath\r\n\
-         content-type: application/json\r\ncontent-length: {}\r\n\r\n{large}",
-        large.len()
-    )
-    .unwrap();
-    // Let it take the budget before the next one asks.
-    tokio::time::sleep(Duration::from_millis(300)).await;
-
-    let started = std::time::Instant::now();
-    let r = post_raw(
-        &reqwest::Client::new(),
-        server.url("/feature-trajectories"),
-        &large,
-    )
-    .await;
-    assert_eq!(r.status().as_u16(), 200, "the budget came back");
-    let waited = started.elapsed();
-    let body = r.bytes().await.unwrap();
-    assert!(body.len() > 20_000_000, "{} bytes", body.len());
-
-    // The stuck client's answer was cut short: what it can still read ends early.
-    stuck
-        .set_read_timeout(Some(Duration::from_secs(10)))
-        .unwrap();
-    let mut got = 0;
-    let mut buf = vec![0; 1 << 16];
-    let ended = loop {
-        match stuck.read(&mut buf) {
-            Ok(0) => break "closed",
-            Ok(n) => got += n,
-            Err(e) if e.kind() == std::io::ErrorKind::ConnectionReset => break "reset",
-            Err(e) => panic!("{e} after {got} bytes (not aborted?)"),
-        }
-    };
-    assert!(
-        got < body.len() / 2,
-        "{ended} after {got} of {} bytes",
-        body.len()
-    );
-    assert!(waited < Duration::from_secs(20), "waited {waited:?}");
-    server.stop().await;
-}
-
-/// Bodies over 64 KiB share `--body-budget-bytes` while they are read: a large body that
-/// stalls half sent holds its share (until its request timeout), a second large body
-/// waits for it and is answered after it, and a small body does not wait at all.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn large_bodies_wait_for_the_body_budget_and_small_ones_do_not() {
-    let server = spawn(Config {
-        body_budget_bytes: 300_000,
-        request_timeout_s: 3.0,
-        ..Config::default()
-    })
-    .await;
-    let small = json!({"g0": rotation_g0()}).to_string();
-    // The same request, padded with spaces (JSON whitespace) to 200,000 bytes: two such
-    // do not fit in the budget.
-    let large = format!(
-        "{}{}}}",
-        &small[..small.len() - 1],
-        " ".repeat(200_000 - small.len())
-    );
-    assert_eq!(large.len(), 200_000);
-
-    // Its head and the first half of its body, then nothing.
-    let (mut stalled, _rest) = half_sent_request(server.addr, "/collineation-path", &large).await;
-    let stalled_answer = tokio::spawn(async move {
-        let mut answer = Vec::new();
-        let _ = stalled.read_to_end(&mut answer).await;
-        (
-            String::from_utf8_lossy(&answer).into_owned(),
-            Instant::now(),
-        )
-    });
-    tokio::time::sleep(Duration::from_millis(500)).await;
-
-    let c = reqwest::Client::new();
-    let url = server.url("/collineation-path");
-    let r = post_raw(&c, url.clone(), &small).await;
-    assert_eq!(r.status().as_u16(), 200);
-    let small_done = Instant::now();
-    tokio::time::sleep(Duration::from_millis(500)).await;
-    let r = post_raw(&c, url, &large).await;
-    assert_eq!(r.status().as_u16(), 200, "{:?}", r.text().await);
-    let large_done = Instant::now();
-
-    let (answer, stalled_done) = stalled_answer.await.unwrap();
-    assert!(answer.starts_with("HTTP/1.1 503"), "{answer}");
-    assert!(small_done < stalled_done, "the small body waited");
-    assert!(stalled_done < large_done, "the large body did not wait");
-    server.stop().await;
-}
-
-/// Every task's output, in order.
-async fn futures_join<T>(tasks: Vec<tokio::task::JoinHandle<T>>) -> Vec<T> {
-    let mut out = Vec::with_capacity(tasks.len());
-    for t in tasks {
-        out.push(t.await.unwrap());
-    }
-    out
 }

@@ -2,8 +2,8 @@
 
 mod support;
 
-use servopath::geometry::sensitivity::{default_references, validate, Probe};
-use servopath::geometry::{Intrinsics, Motion, MotionRequest, Times};
+use servopath::geometry::sensitivity::{default_references, validate, Comparison, Probe};
+use servopath::geometry::{Deadline, Intrinsics, Motion, MotionRequest, Times};
 use support::scene::{Class, Rng, Scene};
 
 #[test]
@@ -16,7 +16,14 @@ fn rotation_and_translation_are_exactly_invariant_general_is_not() {
         let refs = default_references(&k).unwrap();
         assert_eq!(refs.len(), 4);
         let probe = Probe::Collineation(scene.collineation_at(0.0) * 2.0);
-        let report = validate(&probe, &k, &refs, MotionRequest::Auto, 1e-6, &times, 1e-3).unwrap();
+        let comparison = Comparison {
+            motion: MotionRequest::Auto,
+            tolerance: 1e-6,
+            times: &times,
+            tolerance_px: 1e-3,
+            deadline: Deadline::NONE,
+        };
+        let report = validate(&probe, &k, &refs, &comparison).unwrap();
         assert_eq!(report.probe, "grid");
         match class {
             Class::General => {

@@ -36,7 +36,7 @@ impl Modify for BearerAuth {
 /// The whole document as pretty JSON (what `servopath openapi` prints and
 /// `openapi/openapi.json` holds).
 pub fn openapi_json() -> String {
-    let mut s = crate::server::openapi()
+    let mut s = super::routes::openapi()
         .to_pretty_json()
         .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
     s.push('\n');

@@ -1,29 +1,42 @@
 //! The three endpoints: translate wire types into core calls and core results into
 //! wire types. No geometry here.
 
+use std::sync::Arc;
+
 use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::Response;
 use nalgebra::Vector2;
 
-use super::errors::{bare_status, ApiError, ApiJson};
+use super::errors::{bare_status, ApiError};
+use super::extract::{ApiJson, RequestDeadline};
 use super::negotiate::{self, Accept};
+use super::state::{AppState, Limits};
+use super::stream::{write_json, Spliced};
 use super::types::*;
 use crate::geometry::decomposition::Decomposition;
-use crate::geometry::features::{self, FeatureInput, DEFAULT_COPLANAR_TOLERANCE_PX};
+use crate::geometry::features::{self, FeatureInput, FeaturePlan, DEFAULT_COPLANAR_TOLERANCE_PX};
 use crate::geometry::sensitivity::{self, Probe};
 use crate::geometry::{
-    self as core, CollineationPath, InitialCollineation, Intrinsics, Mat3, PointArray,
+    self as core, CollineationPath, Deadline, InitialCollineation, Intrinsics, Mat3, PointArray,
     SelectionHints, Times, Vec3,
 };
-use crate::server::{Budget, Current};
 
 /// Default relative tolerance of `motion = auto`.
 pub const DEFAULT_TOLERANCE: f64 = 1e-6;
 /// Default number of samples.
 pub const DEFAULT_SAMPLES: u64 = 11;
-/// Work (samples × points) above which a request is computed off the async workers.
-const BLOCKING_WORK: usize = 20_000;
+/// Answers expected larger than this are computed off the async workers and written
+/// piece by piece (`api/stream.rs`); smaller ones inline, in one buffer. (Writing
+/// 256 KiB of JSON takes about a millisecond.)
+const LARGE_ANSWER_BYTES: usize = 256 * 1024;
+/// Bytes of JSON per sample of a /collineation-path answer (G, Ġ and the camera pose),
+/// and per point and sample of a /feature-trajectories answer, a little over the real.
+const PATH_SAMPLE_BYTES: usize = 800;
+const FEATURE_SAMPLE_BYTES: usize = 48;
+/// /validate work (samples × probe points × calibrations planned) computed off the async
+/// workers beyond this.
+const LARGE_VALIDATION: usize = 20_000;
 
 pub(crate) fn mat(m: &Matrix3) -> Mat3 {
     Mat3::from_row_slice(&[
@@ -154,12 +167,82 @@ fn finite_or_422(ok: bool, field: &str) -> Result<(), ApiError> {
     }
 }
 
-/// Plan /collineation-path (core call and translation), shared with the renderers.
+/// A planned /collineation-path answer, before its samples are written: each is
+/// computed when it is written, from the path.
+pub struct PathAnswer {
+    /// The answer with no samples (and no camera poses).
+    head: CollineationPathResponse,
+    path: CollineationPath,
+    times: Times,
+    duration: Option<f64>,
+}
+
+impl PathAnswer {
+    fn sample(&self, t: f64) -> PathSampleWire {
+        let s = self.path.sample(t);
+        let per = self.duration.map_or(1.0, |d| 1.0 / d);
+        PathSampleWire {
+            t,
+            time_s: self.duration.map(|d| t * d),
+            q: s.q,
+            g: wire_mat(&s.g),
+            g_dot: wire_mat(&(s.g_dot * per)),
+        }
+    }
+
+    fn camera(&self, t: f64) -> Option<CameraWire> {
+        let p = self.path.camera_pose(t)?;
+        Some(CameraWire {
+            t,
+            time_s: self.duration.map(|d| t * d),
+            rotation: wire_vec(&p.rotation),
+            translation: wire_vec(&p.translation),
+            centre: wire_vec(&p.centre),
+        })
+    }
+
+    /// The whole answer, every sample in memory (for CSV and SVG).
+    pub fn response(&self) -> CollineationPathResponse {
+        let times = self.times.iter();
+        CollineationPathResponse {
+            samples: times.clone().map(|t| self.sample(t)).collect(),
+            camera: self
+                .head
+                .camera
+                .as_ref()
+                .map(|_| times.filter_map(|t| self.camera(t)).collect()),
+            ..self.head.clone()
+        }
+    }
+
+    /// The JSON answer: in one buffer, or `streamed` piece by piece.
+    pub fn json(self, streamed: bool) -> Response {
+        let mut template = Vec::with_capacity(1024);
+        write_json(&mut template, &self.head);
+        let len = self.times.len();
+        let spliced = Spliced::new(
+            template,
+            &["samples", "camera"],
+            len,
+            move |hole, k, out| {
+                let t = self.times.at(k);
+                match hole {
+                    0 => write_json(out, &self.sample(t)),
+                    _ => write_json(out, &self.camera(t)),
+                }
+            },
+        );
+        negotiate::json_body(spliced, streamed)
+    }
+}
+
+/// Plan /collineation-path: validate, plan, and check that every sample is finite.
 pub fn collineation_path(
     req: &CollineationPathRequest,
-    max_samples: usize,
-) -> Result<CollineationPathResponse, ApiError> {
-    let times = timing(req.samples, req.times.clone(), max_samples)?;
+    limits: &Limits,
+    deadline: Deadline,
+) -> Result<PathAnswer, ApiError> {
+    let times = timing(req.samples, req.times.clone(), limits.max_samples)?;
     let duration = features::check_duration(req.duration_s)?;
     let k = intrinsics(req.k.as_ref(), "k")?;
     let g0 = InitialCollineation::new(mat(&req.g0))?;
@@ -180,44 +263,33 @@ pub fn collineation_path(
         tolerance(req.tolerance)?,
     )?;
     let per = duration.map_or(1.0, |d| 1.0 / d);
-    let mut samples = Vec::with_capacity(times.len());
-    let mut camera = k.map(|_| Vec::with_capacity(times.len()));
-    let mut finite = true;
+    let mut finite = path.scale().is_finite();
     for t in times.iter() {
+        deadline.check()?;
         let s = path.sample(t);
-        let g_dot = s.g_dot * per;
-        finite &= core::all_finite(&s.g) && core::all_finite(&g_dot);
-        let time_s = duration.map(|d| t * d);
-        samples.push(PathSampleWire {
-            t,
-            time_s,
-            q: s.q,
-            g: wire_mat(&s.g),
-            g_dot: wire_mat(&g_dot),
-        });
-        if let (Some(cam), Some(p)) = (camera.as_mut(), path.camera_pose(t)) {
+        finite &= core::all_finite(&s.g) && core::all_finite(&(s.g_dot * per));
+        if let Some(p) = path.camera_pose(t) {
             finite &= [p.rotation, p.translation, p.centre]
                 .iter()
                 .all(|v| v.iter().all(|x| x.is_finite()));
-            cam.push(CameraWire {
-                t,
-                time_s,
-                rotation: wire_vec(&p.rotation),
-                translation: wire_vec(&p.translation),
-                centre: wire_vec(&p.centre),
-            });
         }
     }
-    finite_or_422(finite && path.scale().is_finite(), "g0")?;
-    Ok(CollineationPathResponse {
-        motion: wire_motion(path.motion()),
-        scale: path.scale(),
-        rotation_angle: path.rotation_angle(),
-        fit_residual: path.fit_residual(),
-        decomposition: path.decomposition().map(decomposition_wire),
-        samples,
-        camera: camera.filter(|c| !c.is_empty()),
-        warnings: path.warnings().to_vec(),
+    finite_or_422(finite, "g0")?;
+    let has_camera = k.is_some() && path.camera_pose(0.0).is_some();
+    Ok(PathAnswer {
+        head: CollineationPathResponse {
+            motion: wire_motion(path.motion()),
+            scale: path.scale(),
+            rotation_angle: path.rotation_angle(),
+            fit_residual: path.fit_residual(),
+            decomposition: path.decomposition().map(decomposition_wire),
+            samples: Vec::new(),
+            camera: has_camera.then(Vec::new),
+            warnings: path.warnings().to_vec(),
+        },
+        path,
+        times,
+        duration,
     })
 }
 
@@ -235,13 +307,75 @@ fn points_of(points: &[PointPair]) -> (PointArray<Vector2<f64>>, PointArray<Vect
     (initial, desired)
 }
 
-/// Plan /feature-trajectories.
+/// A planned /feature-trajectories answer, before its samples are written: each is
+/// computed when it is written, from the plan.
+pub struct FeatureAnswer {
+    /// The answer with no samples.
+    head: FeatureTrajectoriesResponse,
+    plan: FeaturePlan,
+    times: Times,
+    duration: Option<f64>,
+    image_size: Option<[f64; 2]>,
+}
+
+impl FeatureAnswer {
+    /// The whole answer, every sample in memory (for CSV and SVG).
+    pub fn response(&self) -> Result<FeatureTrajectoriesResponse, ApiError> {
+        let tr = self
+            .plan
+            .trajectories(&self.times, self.duration, self.image_size)?;
+        let mut full = self.head.clone();
+        full.samples = FeatureSamples {
+            times: tr.times,
+            duration_s: self.duration,
+            point_count: tr.point_count,
+            points: tr.points,
+            velocities: tr.velocities,
+        };
+        Ok(full)
+    }
+
+    pub fn image_size(&self) -> Option<[f64; 2]> {
+        self.image_size
+    }
+
+    /// The JSON answer: in one buffer, or `streamed` piece by piece.
+    pub fn json(self, streamed: bool) -> Response {
+        let mut template = Vec::with_capacity(1024);
+        write_json(&mut template, &self.head);
+        let n = self.plan.point_count();
+        let (mut points, mut velocities) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        let per = self.duration.map_or(1.0, |d| 1.0 / d);
+        let len = self.times.len();
+        let spliced = Spliced::new(template, &["samples"], len, move |_, k, out| {
+            let t = self.times.at(k);
+            points.clear();
+            velocities.clear();
+            // Checked before the answer began (`FeaturePlan::check`): the same
+            // computation again, so it succeeds again.
+            let _ = self.plan.sample_at(t, per, &mut points, &mut velocities);
+            write_json(
+                out,
+                &SampleView {
+                    t,
+                    time_s: self.duration.map(|d| t * d),
+                    points: &points,
+                    velocities: &velocities,
+                },
+            );
+        });
+        negotiate::json_body(spliced, streamed)
+    }
+}
+
+/// Plan /feature-trajectories: validate, plan, and check every sample.
 pub fn feature_trajectories(
     req: &FeatureTrajectoriesRequest,
-    max_samples: usize,
-    max_output: usize,
-) -> Result<FeatureTrajectoriesResponse, ApiError> {
-    let times = timing(req.samples, req.times.clone(), max_samples)?;
+    limits: &Limits,
+    deadline: Deadline,
+) -> Result<FeatureAnswer, ApiError> {
+    let times = timing(req.samples, req.times.clone(), limits.max_samples)?;
+    let max_output = limits.max_output;
     if times.len().saturating_mul(req.points.len()) > max_output {
         return Err(ApiError::field(
             "samples",
@@ -283,7 +417,7 @@ pub fn feature_trajectories(
             .unwrap_or(DEFAULT_COPLANAR_TOLERANCE_PX),
     };
     let mut plan = features::plan(&input)?;
-    let tr = plan.trajectories(&times, duration, image_size)?;
+    let visibility = plan.check(&times, duration, image_size, deadline)?;
     let finite = plan
         .beta
         .iter()
@@ -293,7 +427,7 @@ pub fn feature_trajectories(
     // G0 comes from the request when given, else from the points.
     let source = if req.g0.is_some() { "g0" } else { "points" };
     finite_or_422(finite && plan.path.scale().is_finite(), source)?;
-    Ok(FeatureTrajectoriesResponse {
+    let head = FeatureTrajectoriesResponse {
         motion: wire_motion(plan.path.motion()),
         g0: wire_mat(plan.path.initial()),
         g0_source: plan.g0_source.as_str(),
@@ -305,11 +439,11 @@ pub fn feature_trajectories(
         scale: plan.path.scale(),
         epipole: plan.epipole.as_ref().map(wire_vec),
         epipole_source: plan.epipole_source.map(|s| s.as_str()),
-        // Moved, not copied: the plan is not used after this.
-        beta: std::mem::take(&mut plan.beta),
+        // β stays in the plan too, which samples with it; the rest is moved.
+        beta: plan.beta.clone(),
         residual_px: std::mem::take(&mut plan.residual_px),
         inliers: std::mem::take(&mut plan.inliers),
-        visibility: tr.visibility.as_ref().map(|v| VisibilityWire {
+        visibility: visibility.as_ref().map(|v| VisibilityWire {
             inside: v.inside,
             min_margin_px: v.min_margin_px,
             exits: v
@@ -319,26 +453,43 @@ pub fn feature_trajectories(
                 .collect(),
         }),
         samples: FeatureSamples {
-            times: tr.times,
+            times: Vec::new(),
             duration_s: duration,
-            point_count: tr.point_count,
-            points: tr.points,
-            velocities: tr.velocities,
+            point_count: plan.point_count(),
+            points: Vec::new(),
+            velocities: Vec::new(),
         },
         decomposition: plan.path.decomposition().map(decomposition_wire),
         warnings: plan.path.warnings().to_vec(),
+    };
+    Ok(FeatureAnswer {
+        head,
+        plan,
+        times,
+        duration,
+        image_size,
     })
 }
 
 /// Plan /validate.
 pub fn validate(
     req: &ValidateRequest,
-    max_samples: usize,
-    max_output: usize,
+    limits: &Limits,
+    deadline: Deadline,
 ) -> Result<ValidateResponse, ApiError> {
-    let times = timing(req.samples, req.times.clone(), max_samples)?;
+    let times = timing(req.samples, req.times.clone(), limits.max_samples)?;
     let k_hat = Intrinsics::new(mat(&req.k_hat), "k_hat")?;
     let references = match &req.references {
+        Some(list) if list.len() > limits.max_references => {
+            return Err(ApiError::field(
+                "references",
+                format!(
+                    "at most {} reference calibrations per request, got {}",
+                    limits.max_references,
+                    list.len()
+                ),
+            ))
+        }
         Some(list) => list
             .iter()
             .enumerate()
@@ -359,10 +510,13 @@ pub fn validate(
         (None, None) => return Err(ApiError::field("g0", "give `g0` or `points`")),
         (Some(g), None) => Probe::Collineation(mat(g)),
         (None, Some(p)) => {
-            if times.len().saturating_mul(p.len()) > max_output {
+            if times.len().saturating_mul(p.len()) > limits.max_output {
                 return Err(ApiError::field(
                     "samples",
-                    format!("samples × points exceeds the output limit of {max_output}"),
+                    format!(
+                        "samples × points exceeds the output limit of {}",
+                        limits.max_output
+                    ),
                 ));
             }
             Probe::Points(FeatureInput {
@@ -380,15 +534,14 @@ pub fn validate(
             })
         }
     };
-    let report = sensitivity::validate(
-        &probe,
-        &k_hat,
-        &references,
+    let comparison = sensitivity::Comparison {
         motion,
-        tol,
-        &times,
-        req.tolerance_px.unwrap_or(1e-3),
-    )?;
+        tolerance: tol,
+        times: &times,
+        tolerance_px: req.tolerance_px.unwrap_or(1e-3),
+        deadline,
+    };
+    let report = sensitivity::validate(&probe, &k_hat, &references, &comparison)?;
     Ok(ValidateResponse {
         motion: wire_motion(report.motion),
         invariant: report.invariant,
@@ -427,36 +580,34 @@ fn sample_count(samples: Option<u64>, times: Option<&[f64]>) -> usize {
     )
 }
 
-/// Run `f` inline when it is small, on the blocking pool when it is large.
-///
-/// `f` plans and renders: a large response takes as long to write as to compute (a
-/// 40 MB /feature-trajectories answer, about 100 ms), and written on the worker it would
-/// hold up every other connection of that worker as long. Large work first waits for its
-/// share of the server's work budget (`server/budget.rs`), and keeps it until its answer
-/// is sent, which bounds the memory the large answers hold at once.
-async fn compute(
-    current: Current,
-    work: usize,
-    f: impl FnOnce() -> Result<Response, ApiError> + Send + 'static,
-) -> Result<Response, ApiError> {
-    if work <= BLOCKING_WORK {
+/// The work of a /validate request: every sample of every probe point, planned once with
+/// K̂ and once with each reference (25 grid points probe a `g0`).
+fn validate_work(req: &ValidateRequest) -> usize {
+    let references = req.references.as_ref().map_or(4, Vec::len);
+    sample_count(req.samples, req.times.as_deref())
+        .saturating_mul(req.points.as_ref().map_or(25, Vec::len))
+        .saturating_mul(references.saturating_add(1))
+}
+
+/// Run `f` inline when it is small, on the blocking pool when it is `large`, so that a
+/// long computation never holds up the async workers (and with them `/healthz`). `f`
+/// stops by itself at the request's deadline ([`Deadline`]).
+async fn compute<T: Send + 'static>(
+    large: bool,
+    f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
+) -> Result<T, ApiError> {
+    if !large {
         return f();
     }
-    let budget = current.with(|state| state.large_work.clone())?;
-    let permit = budget
-        .reserve(work)
-        .await
-        .map_err(|_| ApiError::overloaded(1))?;
-    // A panic in `f` is a 500, as one on the worker is (`server/observe.rs`); a task the
-    // runtime cancelled (shutting down) is a 503.
-    let response = tokio::task::spawn_blocking(f).await.unwrap_or_else(|e| {
-        Err(if e.is_panic() {
-            bare_status(StatusCode::INTERNAL_SERVER_ERROR)
-        } else {
-            ApiError::overloaded(1)
-        })
-    })?;
-    Ok(Budget::hold(response, permit))
+    match tokio::task::spawn_blocking(f).await {
+        Ok(result) => result,
+        Err(e) if e.is_panic() => {
+            tracing::error!("a request panicked on the blocking pool: {e}");
+            Err(bare_status(StatusCode::INTERNAL_SERVER_ERROR))
+        }
+        // Cancelled: the runtime is shutting down.
+        Err(_) => Err(ApiError::overloaded(1)),
+    }
 }
 
 /// Plan the optimal collineation path G(t) for an initial collineation G0.
@@ -475,15 +626,18 @@ async fn compute(
     security((), ("bearer" = []))
 )]
 pub async fn post_collineation_path(
-    State(current): State<Current>,
+    State(state): State<Arc<AppState>>,
+    RequestDeadline(deadline): RequestDeadline,
     accept: Accept,
     ApiJson(req): ApiJson<CollineationPathRequest>,
 ) -> Result<Response, ApiError> {
     let repr = negotiate::choose(&accept, req.k.is_some())?;
-    let max = current.limits()?.max_samples;
-    let work = sample_count(req.samples, req.times.as_deref());
-    compute(current, work, move || {
-        negotiate::render_path(repr, &collineation_path(&req, max)?)
+    let limits = state.limits;
+    let large = sample_count(req.samples, req.times.as_deref()).saturating_mul(PATH_SAMPLE_BYTES)
+        > LARGE_ANSWER_BYTES;
+    compute(large, move || {
+        let answer = collineation_path(&req, &limits, deadline)?;
+        Ok(negotiate::render_path(repr, answer, large))
     })
     .await
 }
@@ -504,17 +658,20 @@ pub async fn post_collineation_path(
     security((), ("bearer" = []))
 )]
 pub async fn post_feature_trajectories(
-    State(current): State<Current>,
+    State(state): State<Arc<AppState>>,
+    RequestDeadline(deadline): RequestDeadline,
     accept: Accept,
     ApiJson(req): ApiJson<FeatureTrajectoriesRequest>,
 ) -> Result<Response, ApiError> {
     let repr = negotiate::choose(&accept, true)?;
-    let limits = current.limits()?;
-    let (max_s, max_o) = (limits.max_samples, limits.max_output);
-    let work = sample_count(req.samples, req.times.as_deref()).saturating_mul(req.points.len());
-    let image_size = req.image_size.map(|s| s.0);
-    compute(current, work, move || {
-        negotiate::render_features(repr, &feature_trajectories(&req, max_s, max_o)?, image_size)
+    let limits = state.limits;
+    let large = sample_count(req.samples, req.times.as_deref())
+        .saturating_mul(req.points.len())
+        .saturating_mul(FEATURE_SAMPLE_BYTES)
+        > LARGE_ANSWER_BYTES;
+    compute(large, move || {
+        let answer = feature_trajectories(&req, &limits, deadline)?;
+        negotiate::render_features(repr, answer, large)
     })
     .await
 }
@@ -533,18 +690,15 @@ pub async fn post_feature_trajectories(
     security((), ("bearer" = []))
 )]
 pub async fn post_validate(
-    State(current): State<Current>,
+    State(state): State<Arc<AppState>>,
+    RequestDeadline(deadline): RequestDeadline,
     accept: Accept,
     ApiJson(req): ApiJson<ValidateRequest>,
 ) -> Result<Response, ApiError> {
     negotiate::choose_json_only(&accept)?;
-    let limits = current.limits()?;
-    let (max_s, max_o) = (limits.max_samples, limits.max_output);
-    let work = sample_count(req.samples, req.times.as_deref())
-        .saturating_mul(req.points.as_ref().map_or(25, |p| p.len()))
-        .saturating_mul(5);
-    compute(current, work, move || {
-        Ok(negotiate::json(&validate(&req, max_s, max_o)?))
+    let limits = state.limits;
+    compute(validate_work(&req) > LARGE_VALIDATION, move || {
+        Ok(negotiate::json(&validate(&req, &limits, deadline)?))
     })
     .await
 }
@@ -552,46 +706,18 @@ pub async fn post_validate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::server::{run_in, AppState, Limits};
-    use std::sync::atomic::AtomicBool;
-    use std::sync::Arc;
+    use std::time::{Duration, Instant};
 
     #[tokio::test]
-    async fn large_work_that_panics_is_a_500_and_gives_its_budget_back() {
-        let state = Arc::new(AppState {
-            limits: Limits {
-                max_body_bytes: 1,
-                max_samples: 2,
-                max_output: 1,
-            },
-            metrics: Arc::new(crate::server::metrics::Metrics::new()),
-            ready: AtomicBool::new(true),
-            large_work: Budget::new(BLOCKING_WORK * 2),
-            large_bodies: Budget::new(1),
-        });
-        let large = BLOCKING_WORK * 2;
-        let panicked = run_in(
-            state.clone(),
-            compute(Current, large, || -> Result<Response, ApiError> {
-                panic!("a bug in the core")
-            }),
-        )
+    async fn large_work_that_panics_is_a_500() {
+        let panicked = compute(true, || -> Result<(), ApiError> {
+            panic!("a bug in the core")
+        })
         .await;
         assert_eq!(
-            panicked.map(|_| ()).unwrap_err().status,
+            panicked.unwrap_err().status,
             StatusCode::INTERNAL_SERVER_ERROR
         );
-        // The whole budget is free again: another large request runs.
-        let ok = tokio::time::timeout(
-            std::time::Duration::from_secs(5),
-            run_in(
-                state,
-                compute(Current, large, || Ok(Response::new("done".into()))),
-            ),
-        )
-        .await
-        .expect("the budget was given back");
-        assert_eq!(ok.unwrap().status(), StatusCode::OK);
     }
 
     #[test]
@@ -600,5 +726,67 @@ mod tests {
         assert_eq!(sample_count(Some(7), Some(&[0.5])), 1, "times decide");
         assert_eq!(sample_count(Some(7), None), 7);
         assert_eq!(sample_count(None, None), DEFAULT_SAMPLES as usize);
+    }
+
+    fn k_hat() -> Matrix3 {
+        Matrix3([[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]])
+    }
+
+    #[test]
+    fn the_work_of_a_validation_counts_its_references() {
+        let req = |references: Option<usize>| ValidateRequest {
+            g0: None,
+            points: None,
+            k_hat: k_hat(),
+            references: references.map(|n| vec![k_hat(); n]),
+            motion: MotionRequest::Auto,
+            samples: Some(11),
+            times: None,
+            tolerance_px: None,
+            tolerance: None,
+        };
+        assert_eq!(validate_work(&req(None)), 11 * 25 * 5);
+        assert_eq!(validate_work(&req(Some(19_000))), 11 * 25 * 19_001);
+    }
+
+    #[test]
+    fn a_validation_stops_at_its_deadline() {
+        let limits = Limits {
+            max_body_bytes: 1 << 20,
+            body_budget_bytes: 1 << 20,
+            max_samples: 10_000,
+            max_output: 1_000_000,
+            max_references: 1_000_000,
+            request_timeout: Duration::from_secs(10),
+        };
+        let g0 = Matrix3([
+            [0.4603, 0.4145, -597.3284],
+            [-0.2476, 0.6107, -376.0835],
+            [-0.0001, 0.0006, -1.5281],
+        ]);
+        let req = ValidateRequest {
+            g0: Some(g0),
+            points: None,
+            k_hat: k_hat(),
+            references: Some(vec![k_hat(); 100_000]),
+            motion: MotionRequest::Auto,
+            samples: Some(11),
+            times: None,
+            tolerance_px: None,
+            tolerance: None,
+        };
+        let start = Instant::now();
+        let e = validate(
+            &req,
+            &limits,
+            Deadline::at(start + Duration::from_millis(50)),
+        )
+        .unwrap_err();
+        assert_eq!(e.status, StatusCode::SERVICE_UNAVAILABLE);
+        assert!(
+            start.elapsed() < Duration::from_secs(2),
+            "{:?}",
+            start.elapsed()
+        );
     }
 }

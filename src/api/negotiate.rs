@@ -1,4 +1,5 @@
-//! Content negotiation: JSON (default), `image/svg+xml` and `text/csv` (issue 7).
+//! Content negotiation: JSON (default), `image/svg+xml` and `text/csv`, and the
+//! responses of each.
 
 use std::convert::Infallible;
 
@@ -10,8 +11,9 @@ use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 
 use super::errors::ApiError;
+use super::handlers::{FeatureAnswer, PathAnswer};
 use super::render;
-use super::types::{CollineationPathResponse, FeatureTrajectoriesResponse};
+use super::stream::Spliced;
 
 /// The representation chosen for a response.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -163,7 +165,7 @@ pub(crate) fn unsigned_zero(v: f64) -> f64 {
 }
 
 /// serde_json's compact output, but for −0.0, written `0.0` ([`unsigned_zero`]).
-struct Compact;
+pub(crate) struct Compact;
 
 impl serde_json::ser::Formatter for Compact {
     fn write_f64<W: ?Sized + std::io::Write>(
@@ -193,45 +195,52 @@ pub fn json_sized<T: Serialize>(body: &T, capacity: usize) -> Response {
     }
 }
 
-/// Expected JSON size of a path response (at most 24 bytes a number, plus keys),
-/// a little over the real size so that the buffer never grows.
-pub fn path_capacity(body: &CollineationPathResponse) -> usize {
-    2048 + body.samples.len() * (18 * 24 + 60)
-        + body.camera.as_ref().map_or(0, |c| c.len() * (9 * 24 + 60))
+/// A spliced JSON answer (`api/stream.rs`) as a response: written whole into one
+/// buffer, or `streamed` piece by piece as the socket takes it.
+pub fn json_body<F>(answer: Spliced<F>, streamed: bool) -> Response
+where
+    F: FnMut(usize, usize, &mut Vec<u8>) + Send + 'static,
+{
+    let body = if streamed {
+        answer.into_body()
+    } else {
+        Body::from(answer.collect_all())
+    };
+    let mut r = (StatusCode::OK, body).into_response();
+    r.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/json"),
+    );
+    r
 }
 
-/// Expected JSON size of a trajectories response, likewise.
-pub fn features_capacity(body: &FeatureTrajectoriesResponse) -> usize {
-    4096 + body.samples.points.len() * 4 * 21 + body.beta.len() * 60
-}
-
-pub fn render_path(
-    repr: Representation,
-    body: &CollineationPathResponse,
-) -> Result<Response, ApiError> {
-    Ok(match repr {
-        Representation::Json => json_sized(body, path_capacity(body)),
+pub fn render_path(repr: Representation, answer: PathAnswer, streamed: bool) -> Response {
+    match repr {
+        Representation::Json => answer.json(streamed),
         Representation::Csv => with_type(
-            render::path_csv(body).into_bytes(),
+            render::path_csv(&answer.response()).into_bytes(),
             "text/csv; charset=utf-8",
         ),
-        Representation::Svg => with_type(render::camera_svg(body).into_bytes(), "image/svg+xml"),
-    })
+        Representation::Svg => with_type(
+            render::camera_svg(&answer.response()).into_bytes(),
+            "image/svg+xml",
+        ),
+    }
 }
 
 pub fn render_features(
     repr: Representation,
-    body: &FeatureTrajectoriesResponse,
-    image_size: Option<[f64; 2]>,
+    answer: FeatureAnswer,
+    streamed: bool,
 ) -> Result<Response, ApiError> {
     Ok(match repr {
-        Representation::Json => json_sized(body, features_capacity(body)),
+        Representation::Json => answer.json(streamed),
         Representation::Csv => with_type(
-            render::features_csv(body).into_bytes(),
+            render::features_csv(&answer.response()?).into_bytes(),
             "text/csv; charset=utf-8",
         ),
         Representation::Svg => with_type(
-            render::trajectories_svg(body, image_size).into_bytes(),
+            render::trajectories_svg(&answer.response()?, answer.image_size()).into_bytes(),
             "image/svg+xml",
         ),
     })

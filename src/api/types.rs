@@ -592,13 +592,15 @@ pub struct FeatureSamples {
     pub velocities: Vec<[f64; 2]>,
 }
 
+/// One sample of [`FeatureSamples`] as it is written: a [`FeatureSampleWire`] that
+/// borrows its points.
 #[derive(Serialize)]
-struct SampleView<'a> {
-    t: f64,
+pub struct SampleView<'a> {
+    pub t: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
-    time_s: Option<f64>,
-    points: &'a [[f64; 2]],
-    velocities: &'a [[f64; 2]],
+    pub time_s: Option<f64>,
+    pub points: &'a [[f64; 2]],
+    pub velocities: &'a [[f64; 2]],
 }
 
 impl Serialize for FeatureSamples {

@@ -230,10 +230,15 @@ impl Times {
 
     /// The times, in order.
     pub fn iter(&self) -> impl ExactSizeIterator<Item = f64> + Clone + '_ {
-        (0..self.len()).map(move |i| match &self.0 {
+        (0..self.len()).map(move |i| self.at(i))
+    }
+
+    /// The `i`-th time (`i < len()`; past the end, 1).
+    pub fn at(&self, i: usize) -> f64 {
+        match &self.0 {
             Spacing::Even(n) => i as f64 / (n - 1) as f64,
-            Spacing::List(times) => times[i],
-        })
+            Spacing::List(times) => times.get(i).copied().unwrap_or(1.0),
+        }
     }
 
     pub fn len(&self) -> usize {

@@ -18,6 +18,9 @@ pub enum GeometryError {
     /// The requested computation needs the intrinsics `k`.
     #[error("k: {0}")]
     NeedsIntrinsics(String),
+    /// The caller's deadline passed before the computation ended.
+    #[error("the computation did not end before the request's deadline")]
+    DeadlinePassed,
 }
 
 impl GeometryError {
@@ -41,6 +44,7 @@ impl GeometryError {
             Self::Invalid { field, .. } | Self::Degenerate { field, .. } => field,
             Self::Undecidable(_) => "motion",
             Self::NeedsIntrinsics(_) => "k",
+            Self::DeadlinePassed => "",
         }
     }
 
@@ -49,6 +53,7 @@ impl GeometryError {
         match self {
             Self::Invalid { message, .. } | Self::Degenerate { message, .. } => message,
             Self::Undecidable(m) | Self::NeedsIntrinsics(m) => m,
+            Self::DeadlinePassed => "the computation did not end before the request's deadline",
         }
     }
 }

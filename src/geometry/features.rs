@@ -11,6 +11,7 @@ use std::borrow::Cow;
 use super::collineation::{
     CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
 };
+use super::deadline::Deadline;
 use super::error::{GeometryError, Result};
 use super::estimation::{
     self, dehomogenize, estimate_homography, fundamental_8point, plane_homography,
@@ -511,55 +512,118 @@ impl FeaturePlan {
         image_size: Option<[f64; 2]>,
     ) -> Result<Trajectories> {
         let n = self.desired_h.len();
-        let per = duration_s.map_or(1.0, |d| 1.0 / d);
         let mut points = Vec::with_capacity(times.len() * n);
         let mut velocities = Vec::with_capacity(times.len() * n);
+        let visibility = self.sweep(times, duration_s, image_size, Deadline::NONE, |p, v| {
+            points.extend_from_slice(p);
+            velocities.extend_from_slice(v);
+        })?;
+        Ok(Trajectories {
+            times: times.iter().collect(),
+            point_count: n,
+            points,
+            velocities,
+            visibility,
+        })
+    }
+
+    /// Every sample computed and checked, none kept: whether the trajectories exist at
+    /// every requested time, and their visibility. What an answer written piece by
+    /// piece knows before its first byte ([`FeaturePlan::sample_at`] then gives each
+    /// sample again, the same to the bit).
+    pub fn check(
+        &self,
+        times: &Times,
+        duration_s: Option<f64>,
+        image_size: Option<[f64; 2]>,
+        deadline: Deadline,
+    ) -> Result<Option<Visibility>> {
+        self.sweep(times, duration_s, image_size, deadline, |_, _| {})
+    }
+
+    /// The number of points sampled.
+    pub fn point_count(&self) -> usize {
+        self.desired_h.len()
+    }
+
+    /// sᵢ*(t) = hᵢ/hᵢ,₃ with hᵢ = G(t) x*ᵢ + βᵢ e(t), and its derivative (MATH.md, the
+    /// image trajectories), of every point at one `t`, appended to `points` and
+    /// `velocities`; `per` scales the velocities (1 / duration).
+    pub fn sample_at(
+        &self,
+        t: f64,
+        per: f64,
+        points: &mut Vec<[f64; 2]>,
+        velocities: &mut Vec<[f64; 2]>,
+    ) -> Result<()> {
+        let s = self.path.sample(t);
         let e0 = self.epipole.unwrap_or_else(Vec3::zeros);
+        let (q, q_dot) = (timing_q(t), timing_q_dot(t));
+        let e = e0 * (1.0 - q);
+        let e_dot = e0 * (-q_dot);
+        let (g, gd) = (&s.g, &s.g_dot);
+        for (i, (x, &b)) in self.desired_h.iter().zip(&self.beta).enumerate() {
+            // h = G x* + β e(t), ḣ = Ġ x* + β ė (x* has third coordinate 1).
+            let hx = g.m11 * x.x + g.m12 * x.y + g.m13 + b * e.x;
+            let hy = g.m21 * x.x + g.m22 * x.y + g.m23 + b * e.y;
+            let hz = g.m31 * x.x + g.m32 * x.y + g.m33 + b * e.z;
+            let dx = gd.m11 * x.x + gd.m12 * x.y + gd.m13 + b * e_dot.x;
+            let dy = gd.m21 * x.x + gd.m22 * x.y + gd.m23 + b * e_dot.y;
+            let dz = gd.m31 * x.x + gd.m32 * x.y + gd.m33 + b * e_dot.z;
+            let near_focal_plane = hz.abs() <= 1e-12 * (hx.abs() + hy.abs() + hz.abs());
+            if near_focal_plane || hz.is_nan() {
+                return Err(GeometryError::degenerate(
+                    "points",
+                    format!("points[{i}] reaches the camera's focal plane at t = {t}: no image position exists there"),
+                ));
+            }
+            let iz = 1.0 / hz;
+            let (x_t, y_t) = (hx * iz, hy * iz);
+            let vx = (dx - x_t * dz) * iz * per;
+            let vy = (dy - y_t * dz) * iz * per;
+            if !(x_t + y_t + vx + vy).is_finite() {
+                return Err(GeometryError::degenerate(
+                    "points",
+                    format!("points[{i}] has no finite image position at t = {t}"),
+                ));
+            }
+            points.push([x_t, y_t]);
+            velocities.push([vx, vy]);
+        }
+        Ok(())
+    }
+
+    /// Every sample, in order, handed to `sink`, with the visibility of all of them.
+    fn sweep(
+        &self,
+        times: &Times,
+        duration_s: Option<f64>,
+        image_size: Option<[f64; 2]>,
+        deadline: Deadline,
+        mut sink: impl FnMut(&[[f64; 2]], &[[f64; 2]]),
+    ) -> Result<Option<Visibility>> {
+        let n = self.desired_h.len();
+        let per = duration_s.map_or(1.0, |d| 1.0 / d);
+        let (mut points, mut velocities) = (Vec::with_capacity(n), Vec::with_capacity(n));
         let mut margin = f64::INFINITY;
         let mut exits: Vec<Option<f64>> = vec![None; if image_size.is_some() { n } else { 0 }];
         for t in times.iter() {
-            let s = self.path.sample(t);
-            let (q, q_dot) = (timing_q(t), timing_q_dot(t));
-            let e = e0 * (1.0 - q);
-            let e_dot = e0 * (-q_dot);
-            let (g, gd) = (&s.g, &s.g_dot);
-            for (i, (x, &b)) in self.desired_h.iter().zip(&self.beta).enumerate() {
-                // h = G x* + β e(t), ḣ = Ġ x* + β ė (x* has third coordinate 1).
-                let hx = g.m11 * x.x + g.m12 * x.y + g.m13 + b * e.x;
-                let hy = g.m21 * x.x + g.m22 * x.y + g.m23 + b * e.y;
-                let hz = g.m31 * x.x + g.m32 * x.y + g.m33 + b * e.z;
-                let dx = gd.m11 * x.x + gd.m12 * x.y + gd.m13 + b * e_dot.x;
-                let dy = gd.m21 * x.x + gd.m22 * x.y + gd.m23 + b * e_dot.y;
-                let dz = gd.m31 * x.x + gd.m32 * x.y + gd.m33 + b * e_dot.z;
-                let near_focal_plane = hz.abs() <= 1e-12 * (hx.abs() + hy.abs() + hz.abs());
-                if near_focal_plane || hz.is_nan() {
-                    return Err(GeometryError::degenerate(
-                        "points",
-                        format!("points[{i}] reaches the camera's focal plane at t = {t}: no image position exists there"),
-                    ));
-                }
-                let iz = 1.0 / hz;
-                let (x_t, y_t) = (hx * iz, hy * iz);
-                let vx = (dx - x_t * dz) * iz * per;
-                let vy = (dy - y_t * dz) * iz * per;
-                if !(x_t + y_t + vx + vy).is_finite() {
-                    return Err(GeometryError::degenerate(
-                        "points",
-                        format!("points[{i}] has no finite image position at t = {t}"),
-                    ));
-                }
-                if let Some([w, hgt]) = image_size {
+            deadline.check()?;
+            points.clear();
+            velocities.clear();
+            self.sample_at(t, per, &mut points, &mut velocities)?;
+            if let Some([w, hgt]) = image_size {
+                for (i, &[x_t, y_t]) in points.iter().enumerate() {
                     let m = x_t.min(w - x_t).min(y_t).min(hgt - y_t);
                     margin = margin.min(m);
                     if m < 0.0 && exits[i].is_none() {
                         exits[i] = Some(t);
                     }
                 }
-                points.push([x_t, y_t]);
-                velocities.push([vx, vy]);
             }
+            sink(&points, &velocities);
         }
-        let visibility = image_size.map(|_| {
+        Ok(image_size.map(|_| {
             let exits: Vec<(usize, f64)> = exits
                 .iter()
                 .enumerate()
@@ -570,14 +634,7 @@ impl FeaturePlan {
                 min_margin_px: margin,
                 exits,
             }
-        });
-        Ok(Trajectories {
-            times: times.iter().collect(),
-            point_count: n,
-            points,
-            velocities,
-            visibility,
-        })
+        }))
     }
 }
 

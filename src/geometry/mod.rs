@@ -6,6 +6,7 @@
 //! collineation G = K H K⁻¹ maps desired-image pixels to current-image pixels.
 
 pub mod collineation;
+pub mod deadline;
 pub mod decomposition;
 pub mod error;
 pub mod estimation;
@@ -18,6 +19,7 @@ pub use collineation::{
     classify, CameraPose, CollineationPath, InitialCollineation, Intrinsics, Motion, MotionRequest,
     PathSample, SelectionHints, Times,
 };
+pub use deadline::Deadline;
 pub use decomposition::{Candidate, Decomposition, SelectionReason};
 pub use error::GeometryError;
 

@@ -7,6 +7,7 @@
 use super::collineation::{
     CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
 };
+use super::deadline::Deadline;
 use super::error::{GeometryError, Result};
 use super::estimation::Point;
 use super::features::{self, FeatureInput, FeaturePlan};
@@ -164,16 +165,32 @@ fn plan_with(
     }
 }
 
+/// How the plans are made and compared.
+#[derive(Debug, Clone, Copy)]
+pub struct Comparison<'a> {
+    pub motion: MotionRequest,
+    /// Relative tolerance of `auto`.
+    pub tolerance: f64,
+    pub times: &'a Times,
+    /// Pixel deviation up to which the plan counts as invariant.
+    pub tolerance_px: f64,
+    pub deadline: Deadline,
+}
+
 /// Plan with `k_hat` and with every reference; compare.
 pub fn validate(
     probe: &Probe<'_>,
     k_hat: &Intrinsics,
     references: &[Intrinsics],
-    motion: MotionRequest,
-    tolerance: f64,
-    times: &Times,
-    tolerance_px: f64,
+    comparison: &Comparison<'_>,
 ) -> Result<Report> {
+    let Comparison {
+        motion,
+        tolerance,
+        times,
+        tolerance_px,
+        deadline,
+    } = *comparison;
     if !(tolerance_px.is_finite() && tolerance_px >= 0.0) {
         return Err(GeometryError::invalid(
             "tolerance_px",
@@ -196,6 +213,7 @@ pub fn validate(
     let mut rotation_part_change: f64 = 0.0;
     let mut failures = 0;
     for r in references {
+        deadline.check()?;
         match plan_with(probe, r, motion, tolerance, times, &grid_points) {
             Ok(p) => {
                 let max_g = base

@@ -1,20 +1,22 @@
-//! The serving ceiling for the load test (issue 6): the same stack (tokio, axum, the
-//! service's connection workers, its own JSON extractor and wire types, serde_json
-//! straight to bytes) parsing the same requests and answering responses of the same
-//! shape and size, without computing any geometry. `bench/load.sh` runs it beside
-//! servopath and reports the ratio.
+//! The serving ceiling of the load test: servopath's own stack (its accept loop, every
+//! layer, admission, the JSON extractor, the wire types, serde_json straight to bytes)
+//! parsing the same requests and answering JSON of the same shape and size, without
+//! computing any geometry. `bench/load.sh` runs it beside servopath and prints the ratio.
 //!
 //!     cargo run --release --example ceiling -- 127.0.0.1:8090
 
-mod support;
+use std::sync::Arc;
 
 use axum::extract::State;
 use axum::response::Response;
 use axum::routing::post;
 use axum::Router;
-use servopath::api::errors::{ApiError, ApiJson};
-use servopath::api::negotiate::{features_capacity, json_sized, path_capacity};
+use servopath::api::errors::ApiError;
+use servopath::api::extract::ApiJson;
+use servopath::api::negotiate::json;
+use servopath::api::state::AppState;
 use servopath::api::types::*;
+use servopath::config::Config;
 
 /// Scales a short decimal to a number with all 17 digits, as a computed one has.
 const DIGITS: f64 = 1.000_000_000_123_456_7;
@@ -84,7 +86,7 @@ fn decomposition() -> DecompositionWire {
 }
 
 async fn collineation(
-    State(()): State<()>,
+    State(_): State<Arc<AppState>>,
     ApiJson(req): ApiJson<CollineationPathRequest>,
 ) -> Result<Response, ApiError> {
     let n = sample_count(req.samples, &req.times);
@@ -129,11 +131,11 @@ async fn collineation(
         camera,
         warnings: Vec::new(),
     };
-    Ok(json_sized(&body, path_capacity(&body)))
+    Ok(json(&body))
 }
 
 async fn features(
-    State(()): State<()>,
+    State(_): State<Arc<AppState>>,
     ApiJson(req): ApiJson<FeatureTrajectoriesRequest>,
 ) -> Result<Response, ApiError> {
     let n = sample_count(req.samples, &req.times);
@@ -170,7 +172,7 @@ async fn features(
         decomposition: Some(decomposition()),
         warnings: Vec::new(),
     };
-    Ok(json_sized(&body, features_capacity(&body)))
+    Ok(json(&body))
 }
 
 #[tokio::main]
@@ -178,9 +180,15 @@ async fn main() -> std::io::Result<()> {
     let addr = std::env::args()
         .nth(1)
         .unwrap_or_else(|| "127.0.0.1:8090".into());
-    let app = Router::new()
+    let config = Config::default();
+    let state = AppState::new(config.limits(), None);
+    let routes = Router::new()
         .route("/collineation-path", post(collineation))
         .route("/feature-trajectories", post(features))
-        .with_state(());
-    support::serve("ceiling", &addr, app).await
+        .route_layer(servopath::server::admission(&config))
+        .with_state(state.clone());
+    let app = servopath::server::with_layers(routes, &state, &config);
+    let listener = tokio::net::TcpListener::bind(&addr).await?;
+    println!("ceiling listening on http://{}", listener.local_addr()?);
+    servopath::server::serve_app(listener, &config, app, state, std::future::pending()).await
 }

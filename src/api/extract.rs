@@ -1,0 +1,278 @@
+//! The extractors of the planning handlers: the JSON body, with problem+json for every
+//! rejection, and the request's deadline.
+
+use std::sync::Arc;
+
+use axum::extract::{FromRequest, FromRequestParts, Request};
+use axum::http::request::Parts;
+use axum::http::{header, HeaderValue, StatusCode};
+use http_body_util::{BodyExt, LengthLimitError};
+use serde::de::DeserializeOwned;
+
+use super::errors::{bare_status, ApiError};
+use super::state::AppState;
+use super::types::FieldError;
+use crate::geometry::Deadline;
+
+/// A JSON body extractor whose every rejection is problem+json: 415 for another
+/// Content-Type or for a Content-Encoding, 413 past the body limit, 503 while the body
+/// budget is spent, 400 for malformed JSON, 422 naming the field for a schema mismatch
+/// (wrong type, wrong array length, missing or unknown field).
+#[derive(Debug, Clone)]
+pub struct ApiJson<T>(pub T);
+
+/// The moment a handler's long work gives up: the request timeout after the handler
+/// began (the timeout layer answers 503 then; this stops the work nobody waits for).
+#[derive(Debug, Clone, Copy)]
+pub struct RequestDeadline(pub Deadline);
+
+impl FromRequestParts<Arc<AppState>> for RequestDeadline {
+    type Rejection = std::convert::Infallible;
+
+    async fn from_request_parts(
+        _: &mut Parts,
+        state: &Arc<AppState>,
+    ) -> Result<Self, Self::Rejection> {
+        Ok(Self(state.deadline_from_now()))
+    }
+}
+
+fn is_json(content_type: Option<&HeaderValue>) -> bool {
+    let Some(ct) = content_type.and_then(|v| v.to_str().ok()) else {
+        return false;
+    };
+    let essence = ct.split(';').next().unwrap_or("").trim();
+    let (kind, subtype) = essence.split_once('/').unwrap_or((essence, ""));
+    let tail = subtype.len().saturating_sub(5);
+    kind.eq_ignore_ascii_case("application")
+        && (subtype.eq_ignore_ascii_case("json")
+            || subtype.as_bytes()[tail..].eq_ignore_ascii_case(b"+json"))
+}
+
+/// The field a serde error is about: the path, or the name inside "missing field `x`".
+fn field_of(path: &str, message: &str) -> String {
+    let named = ["missing field `", "unknown field `"].iter().find_map(|p| {
+        message
+            .split_once(p)
+            .and_then(|(_, rest)| rest.split_once('`'))
+            .map(|(f, _)| f.to_string())
+    });
+    match (path, named) {
+        ("." | "", Some(f)) => f,
+        ("." | "", None) => "body".to_string(),
+        (p, Some(f)) if message.starts_with("missing field") => format!("{p}.{f}"),
+        (p, _) => p.to_string(),
+    }
+}
+
+/// Parse a JSON body into `T` with problem+json errors.
+///
+/// A valid body is parsed once, without path tracking (which allocates a string for
+/// every key); only a body that fails is parsed again to name the field at fault.
+pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    match serde_json::from_slice(bytes) {
+        Ok(value) => Ok(value),
+        Err(_) => parse_json_tracked(bytes),
+    }
+}
+
+/// [`parse_json`] with the path of every value tracked, for the error message.
+fn parse_json_tracked<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let message = inner.to_string();
+        // A literal beyond the f64 range (1e400) is a non-finite number: 422, like NaN would be.
+        let out_of_range = message.starts_with("number out of range");
+        match inner.classify() {
+            serde_json::error::Category::Data => {
+                let field = field_of(&path, &message);
+                ApiError {
+                    errors: vec![FieldError {
+                        field: field.clone(),
+                        message: message.clone(),
+                    }],
+                    ..ApiError::new(
+                        StatusCode::UNPROCESSABLE_ENTITY,
+                        "schema-mismatch",
+                        "Body does not match the schema",
+                        format!("{field}: {message}"),
+                    )
+                }
+            }
+            _ if out_of_range => ApiError {
+                errors: vec![FieldError {
+                    field: field_of(&path, &message),
+                    message: "not a finite number".into(),
+                }],
+                ..ApiError::new(
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                    "non-finite-number",
+                    "Non-finite number",
+                    format!(
+                        "{}: the number is outside the finite range of a double ({message})",
+                        field_of(&path, &message)
+                    ),
+                )
+            },
+            _ => ApiError::new(
+                StatusCode::BAD_REQUEST,
+                "malformed-json",
+                "Malformed JSON",
+                format!("the body is not valid JSON: {message}"),
+            ),
+        }
+    })?;
+    de.end().map_err(|e| {
+        ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "malformed-json",
+            "Malformed JSON",
+            format!("trailing characters after the JSON value: {e}"),
+        )
+    })?;
+    Ok(value)
+}
+
+/// The content coding of a body, when it is one other than `identity` (RFC 9110 §8.4).
+fn content_coding(value: Option<&HeaderValue>) -> Option<String> {
+    let value = value?;
+    let codings = String::from_utf8_lossy(value.as_bytes());
+    codings
+        .split(',')
+        .map(str::trim)
+        .any(|c| !c.is_empty() && !c.eq_ignore_ascii_case("identity"))
+        .then(|| codings.trim().to_string())
+}
+
+/// Whether reading a body failed on the body limit layer's count.
+fn is_length_limit(e: &(dyn std::error::Error + 'static)) -> bool {
+    let mut cause = Some(e);
+    while let Some(c) = cause {
+        if c.is::<LengthLimitError>() {
+            return true;
+        }
+        cause = c.source();
+    }
+    false
+}
+
+/// Bodies over this size are parsed on the blocking pool.
+const LARGE_BODY: usize = 64 * 1024;
+
+impl<T: DeserializeOwned + Send + 'static> FromRequest<Arc<AppState>> for ApiJson<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &Arc<AppState>) -> Result<Self, Self::Rejection> {
+        if !is_json(req.headers().get(header::CONTENT_TYPE)) {
+            return Err(ApiError::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported-media-type",
+                "Unsupported media type",
+                "send the body as JSON with `Content-Type: application/json`",
+            ));
+        }
+        if let Some(coding) = content_coding(req.headers().get(header::CONTENT_ENCODING)) {
+            return Err(ApiError::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported-content-encoding",
+                "Unsupported content encoding",
+                format!(
+                    "the body is sent with `Content-Encoding: {coding}`; servopath reads \
+                     uncompressed bodies only: send it without a content encoding"
+                ),
+            ));
+        }
+        // The body holds a share of the body budget for each byte as it arrives (not
+        // for the length it declares), until it has been parsed.
+        let mut body = req.into_body();
+        let mut bytes = Vec::new();
+        let mut held = None;
+        while let Some(frame) = body.frame().await {
+            let frame = frame.map_err(|e| {
+                let inner = e.into_inner();
+                if is_length_limit(inner.as_ref()) {
+                    bare_status(StatusCode::PAYLOAD_TOO_LARGE)
+                } else {
+                    ApiError::new(
+                        StatusCode::BAD_REQUEST,
+                        "unreadable-body",
+                        "Unreadable body",
+                        format!("failed to read the request body: {inner}"),
+                    )
+                }
+            })?;
+            let Ok(data) = frame.into_data() else {
+                continue;
+            };
+            let share = state
+                .take_body_bytes(data.len())
+                .ok_or_else(|| ApiError::overloaded(1))?;
+            match &mut held {
+                None => held = Some(share),
+                Some(h) => h.merge(share),
+            }
+            bytes.extend_from_slice(&data);
+        }
+        let bytes_len = bytes.len();
+        let parse = move || {
+            // A byte order mark, as some Windows tools write, is no part of the JSON
+            // text (RFC 8259 §8.1 lets a parser ignore it).
+            let text = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
+            let parsed = parse_json(text).map(ApiJson);
+            drop(held);
+            parsed
+        };
+        if bytes_len <= LARGE_BODY {
+            return parse();
+        }
+        // Parsing a large body takes milliseconds: not on an async worker.
+        tokio::task::spawn_blocking(parse)
+            .await
+            .unwrap_or_else(|_| Err(bare_status(StatusCode::INTERNAL_SERVER_ERROR)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn field_names_come_from_path_or_message() {
+        assert_eq!(field_of(".", "missing field `g0` at line 1"), "g0");
+        assert_eq!(
+            field_of(".", "unknown field `sampels`, expected one of"),
+            "sampels"
+        );
+        assert_eq!(field_of("samples", "invalid type: string"), "samples");
+        assert_eq!(
+            field_of("points[2]", "missing field `desired`"),
+            "points[2].desired"
+        );
+    }
+
+    #[test]
+    fn json_media_types() {
+        let is = |ct: &str| is_json(Some(&HeaderValue::from_str(ct).unwrap()));
+        for yes in [
+            "application/json",
+            "Application/JSON; charset=utf-8",
+            "application/problem+json",
+            "application/VND.servopath+JSON",
+        ] {
+            assert!(is(yes), "{yes}");
+        }
+        for no in [
+            "text/json",
+            "application/jsonx",
+            "application/json+x",
+            "application",
+            "json",
+            "",
+        ] {
+            assert!(!is(no), "{no}");
+        }
+        assert!(!is_json(None));
+    }
+}
