@@ -4,17 +4,17 @@ WORKDIR /src
 # 1. Dependencies only: build against placeholder sources so this layer is reused until
 #    Cargo.toml or Cargo.lock change.
 COPY Cargo.toml Cargo.lock ./
-RUN mkdir -p src benches examples \
+RUN mkdir -p src benches bench \
  && echo 'fn main() {}' > src/main.rs \
  && touch src/lib.rs \
  && echo 'fn main() {}' > benches/core.rs \
- && echo 'fn main() {}' > examples/ceiling.rs \
+ && echo 'fn main() {}' > bench/ceiling.rs \
  && cargo build --release --locked --bin servopath \
- && rm -rf src benches examples
+ && rm -rf src benches bench
 # 2. The service itself, with the same command CI runs.
 COPY src ./src
 COPY benches ./benches
-COPY examples ./examples
+COPY bench/ceiling.rs ./bench/ceiling.rs
 RUN touch src/main.rs src/lib.rs \
  && cargo build --release --locked --bin servopath \
  && cp target/release/servopath /servopath

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Instructions per request, servopath against the ceiling (issue 6): a measure that,
+# Instructions per request, servopath against the ceiling: a measure that,
 # unlike requests/s on a shared 2-core machine, reads the same on every run.
 #
 #   bench/instructions.sh        # N=500 requests per case, one connection

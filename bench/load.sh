@@ -1,22 +1,22 @@
 #!/usr/bin/env bash
-# Load test (issue 6): servopath against a serving ceiling on the same stack, in one run.
+# Load test: servopath against its serving ceiling (bench/ceiling.rs: the same stack and
+# layers, JSON answers of the same shape and size, no geometry), in one run.
 #
-#   bench/load.sh                      # 3 rounds of 5 s per case (about 4 minutes)
+#   bench/load.sh                       # 3 alternating rounds of 5 s per figure
 #   DURATION=10s ROUNDS=5 bench/load.sh
 #
-# Builds the release binary and the `ceiling` example, starts both on loopback, drives
-# each endpoint with real requests (bench/requests/load_*.json) at 1 and 64 connections
-# with oha (installed from crates.io when missing), and prints requests/s, mean, p50, p99,
-# the server's CPU time per request (user + system, from /proc: steadier than req/s),
-# the share of the machine's time the hypervisor stole during each run (from /proc/stat:
-# what makes req/s and p99 drift), how much of the p99 fell in moments when the
-# connections were served unevenly (bench/tail.py), peak RSS and the ratio servopath /
-# ceiling. Everything stays on 127.0.0.1 and stops by itself.
-#
-# A third server, `prerendered` (examples/prerendered.rs), is the ceiling without its
-# serialization: it parses each request as the ceiling does and answers a body rendered
-# once at startup. Its rows show what the rest of the stack can serve once the JSON is
-# written: the difference to the ceiling is what writing it costs.
+# Each server runs alone on CPU $SERVER_CPU (as the deployment's `cpu: "1"`), oha on
+# the other CPUs ($LOAD_CPUS). For each endpoint and server it measures, round after
+# round, alternating the servers:
+#   - requests/s at 64 connections (saturated);
+#   - p50 at one connection;
+#   - p99 at a fixed offered rate below saturation (oha -q with latency correction):
+#     $RATE_COLLINEATION req/s on /collineation-path, $RATE_FEATURES on
+#     /feature-trajectories;
+# and prints the medians, the server's CPU time per request, peak RSS, and the ratios
+# servopath / ceiling against the targets (≥ 0.85 of the requests/s, ≤ 1.5 × the p99,
+# ≤ 1.2 × the p50). /validate has no ceiling and gets its own rows. Everything stays on
+# 127.0.0.1 and stops by itself.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . bench/lib.sh
@@ -24,22 +24,23 @@ DURATION=${DURATION:-5s}
 ROUNDS=${ROUNDS:-3}
 PORT=${PORT:-18181}
 CEILING_PORT=${CEILING_PORT:-18182}
-PRERENDERED_PORT=${PRERENDERED_PORT:-18183}
+SERVER_CPU=${SERVER_CPU:-0}
+LOAD_CPUS=${LOAD_CPUS:-1-$(( $(nproc) - 1 ))}
+RATE_COLLINEATION=${RATE_COLLINEATION:-3000}
+RATE_FEATURES=${RATE_FEATURES:-300}
 OUT=$(mktemp -d)
 
 need_oha
-cargo build --release --quiet --bin servopath --example ceiling --example prerendered
+cargo build --release --quiet --bin servopath --example ceiling
 
 # The defaults (log level info, concurrency limit 256 > 64 connections), as deployed.
-./target/release/servopath --bind "127.0.0.1:$PORT" > "$OUT/servopath.log" 2>&1 &
+taskset -c "$SERVER_CPU" ./target/release/servopath --bind "127.0.0.1:$PORT" > "$OUT/servopath.log" 2>&1 &
 SERVO=$!
-./target/release/examples/ceiling "127.0.0.1:$CEILING_PORT" > "$OUT/ceiling.log" 2>&1 &
+taskset -c "$SERVER_CPU" ./target/release/examples/ceiling "127.0.0.1:$CEILING_PORT" > "$OUT/ceiling.log" 2>&1 &
 CEIL=$!
-./target/release/examples/prerendered "127.0.0.1:$PRERENDERED_PORT" > "$OUT/prerendered.log" 2>&1 &
-PRE=$!
-trap 'kill $SERVO $CEIL $PRE 2>/dev/null || true' EXIT
-wait_up "$PORT" "$CEILING_PORT" "$PRERENDERED_PORT"
-still_running $SERVO $CEIL $PRE
+trap 'kill $SERVO $CEIL 2>/dev/null || true' EXIT
+wait_up "$PORT" "$CEILING_PORT"
+still_running $SERVO $CEIL
 
 # The ceiling must answer a response of the same shape and size: show both sizes.
 size() { # port path body
@@ -49,86 +50,107 @@ size() { # port path body
 for case in collineation-path:load_collineation feature-trajectories:load_features; do
   path=/${case%%:*}; body=bench/requests/${case#*:}.json
   a=$(size "$PORT" "$path" "$body"); b=$(size "$CEILING_PORT" "$path" "$body")
-  c=$(size "$PRERENDERED_PORT" "$path" "$body")
-  echo "response size $path: servopath $a B, ceiling $b B ($(python3 -c "print(f'{$b/$a:.3f}')") of it), prerendered $c B"
+  echo "response size $path: servopath $a B, ceiling $b B"
 done
 
-run() { # name port path body connections round
-  local pid=$SERVO
-  [ "$2" = "$CEILING_PORT" ] && pid=$CEIL
-  [ "$2" = "$PRERENDERED_PORT" ] && pid=$PRE
-  oha_run "$OUT/$1-$5-$6" "$pid" "$5" "$4" "http://127.0.0.1:$2$3"
+# One oha run: PREFIX.json (oha's report) and PREFIX.cpu (the server's CPU ticks).
+run() { # prefix pid url body oha-options...
+  local prefix=$1 pid=$2 url=$3 body=$4 before
+  shift 4
+  still_running "$pid"
+  before=$(cpu_ticks "$pid")
+  taskset -c "$LOAD_CPUS" oha -z "$DURATION" -m POST -H 'content-type: application/json' \
+    -D "$body" --no-tui -j "$@" "$url" > "$prefix.json" 2> "$prefix.stderr"
+  echo $(( $(cpu_ticks "$pid") - before )) > "$prefix.cpu"
 }
 
-# The machine's speed drifts over a minute; servopath and the ceiling alternate, ROUNDS
-# times each, and the report takes the median of each figure and the ratio of medians.
-for c in 1 64; do
-  for r in $(seq "$ROUNDS"); do
-    run servopath-collineation "$PORT" /collineation-path bench/requests/load_collineation.json "$c" "$r"
-    run ceiling-collineation "$CEILING_PORT" /collineation-path bench/requests/load_collineation.json "$c" "$r"
-    run prerendered-collineation "$PRERENDERED_PORT" /collineation-path bench/requests/load_collineation.json "$c" "$r"
-    run servopath-features "$PORT" /feature-trajectories bench/requests/load_features.json "$c" "$r"
-    run ceiling-features "$CEILING_PORT" /feature-trajectories bench/requests/load_features.json "$c" "$r"
-    run prerendered-features "$PRERENDERED_PORT" /feature-trajectories bench/requests/load_features.json "$c" "$r"
-    run servopath-validate "$PORT" /validate bench/requests/load_validate.json "$c" "$r"
+cases="collineation:/collineation-path:load_collineation:$RATE_COLLINEATION"
+cases="$cases features:/feature-trajectories:load_features:$RATE_FEATURES"
+for r in $(seq "$ROUNDS"); do
+  for entry in $cases; do
+    IFS=: read -r case path body rate <<< "$entry"
+    body=bench/requests/$body.json
+    for who in servopath ceiling; do
+      if [ "$who" = servopath ]; then pid=$SERVO; port=$PORT; else pid=$CEIL; port=$CEILING_PORT; fi
+      url="http://127.0.0.1:$port$path"
+      run "$OUT/$who-$case-saturated-$r" "$pid" "$url" "$body" -c 64
+      run "$OUT/$who-$case-single-$r" "$pid" "$url" "$body" -c 1
+      run "$OUT/$who-$case-rate-$r" "$pid" "$url" "$body" -c 64 -q "$rate" --latency-correction
+    done
   done
+  url="http://127.0.0.1:$PORT/validate"
+  run "$OUT/servopath-validate-saturated-$r" "$SERVO" "$url" bench/requests/load_validate.json -c 64
+  run "$OUT/servopath-validate-single-$r" "$SERVO" "$url" bench/requests/load_validate.json -c 1
 done
 
 rss() { awk '/VmHWM/ {printf "%.1f", $2/1024}' "/proc/$1/status"; }
 echo
-echo "peak RSS: servopath $(rss $SERVO) MiB, ceiling $(rss $CEIL) MiB, prerendered $(rss $PRE) MiB"
-python3 - "$OUT" "$ROUNDS" "$(getconf CLK_TCK)" <<'PY'
+echo "peak RSS: servopath $(rss $SERVO) MiB, ceiling $(rss $CEIL) MiB"
+python3 - "$OUT" "$(getconf CLK_TCK)" "$RATE_COLLINEATION" "$RATE_FEATURES" <<'PY'
 import glob, json, os, statistics, sys
-out, rounds, tick = sys.argv[1], int(sys.argv[2]), 1e6 / int(sys.argv[3])
-def load(name):
-    """Medians over the rounds: requests/s, mean, p50 and p99 latency (ms), the server's
-    CPU time per request (µs, user + system), the share of the machine's time stolen by
-    the hypervisor during the run (%), the share (%) of the requests at or over the p99
-    that ended while the connections were served unevenly (bench/tail.py), and the status
-    codes seen."""
-    rps, mean, p50, p99, cpu, steal, uneven, codes = [], [], [], [], [], [], [], {}
+out, tick = sys.argv[1], 1e6 / int(sys.argv[2])
+rates = {"collineation": int(sys.argv[3]), "features": int(sys.argv[4])}
+med = statistics.median
+
+def runs(name):
+    """Every round's report of one server, case and kind of run, with the server's CPU
+    time per request (µs)."""
+    found = []
     for path in sorted(glob.glob(os.path.join(out, name + "-*.json"))):
         with open(path) as f:
             d = json.load(f)
-        lat = d.get("latencyPercentiles", {})
-        rps.append(d["summary"]["requestsPerSec"])
-        mean.append(d["summary"].get("average", float("nan")) * 1e3)
-        p50.append(lat.get("p50", float("nan")) * 1e3)
-        p99.append(lat.get("p99", float("nan")) * 1e3)
         n = sum(d.get("statusCodeDistribution", {}).values())
         with open(path[: -len(".json")] + ".cpu") as f:
-            cpu.append(int(f.read()) * tick / n if n else float("nan"))
-        with open(path[: -len(".json")] + ".steal") as f:
-            stolen, total = (int(x) for x in f.read().split())
-            steal.append(100 * stolen / total if total else float("nan"))
-        with open(path[: -len(".json")] + ".tail") as f:
-            uneven.append(float(f.read().split()[2]))
-        for k, v in d.get("statusCodeDistribution", {}).items():
-            codes[k] = codes.get(k, 0) + v
-    med = statistics.median
-    return med(rps), med(mean), med(p50), med(p99), med(cpu), med(steal), med(uneven), codes
-print(f"medians of {rounds} rounds; cpu = the server's CPU time per request;"
-      " steal = the machine's time taken by the hypervisor; uneven = the share of the"
-      " requests at or over the p99 that ended while the connections were served unevenly"
-      " (bench/tail.py)")
-print(f"{'case':<34}{'conns':>6}{'req/s':>9}{'mean ms':>9}{'p50 ms':>9}{'p99 ms':>9}{'cpu µs':>9}"
-      f"{'steal %':>9}{'uneven %':>9}  status codes")
-for c in (1, 64):
-    for case in ("collineation", "features", "validate"):
-        for who in ("servopath", "ceiling", "prerendered"):
-            name = f"{who}-{case}-{c}"
-            if not glob.glob(os.path.join(out, name + "-*.json")):
-                continue
-            rps, mean, p50, p99, cpu, steal, uneven, codes = load(name)
-            uneven = f"{uneven:>9.0f}" if c > 1 else f"{'-':>9}"
-            print(f"{who + ' /' + case:<34}{c:>6}{rps:>9.0f}{mean:>9.3f}{p50:>9.3f}{p99:>9.3f}"
-                  f"{cpu:>9.1f}{steal:>9.1f}{uneven}  {codes}")
-        if glob.glob(os.path.join(out, f"ceiling-{case}-{c}-*.json")):
-            a, b = load(f"servopath-{case}-{c}"), load(f"ceiling-{case}-{c}")
-            print(f"{'  ratio servopath / ceiling':<34}{c:>6}{a[0] / b[0]:>9.2f}"
-                  f"{'':>27}{b[4] / a[4]:>9.2f}  (cpu: ceiling / servopath)")
-        if glob.glob(os.path.join(out, f"prerendered-{case}-{c}-*.json")):
-            b, p = load(f"ceiling-{case}-{c}"), load(f"prerendered-{case}-{c}")
-            print(f"{'  ratio prerendered / ceiling':<34}{c:>6}{p[0] / b[0]:>9.2f}"
-                  f"{'':>27}{b[4] / p[4]:>9.2f}  (cpu: ceiling / prerendered)")
+            cpu = int(f.read()) * tick / n if n else float("nan")
+        found.append((d, cpu))
+    return found
+
+def figure(name, key):
+    got = runs(name)
+    if not got:
+        return None
+    pick = {
+        "rps": lambda d: d["summary"]["requestsPerSec"],
+        "p50": lambda d: d["latencyPercentiles"]["p50"] * 1e3,
+        "p99": lambda d: d["latencyPercentiles"]["p99"] * 1e3,
+        "codes": lambda d: d.get("statusCodeDistribution", {}),
+    }[key]
+    if key == "codes":
+        codes = {}
+        for d, _ in got:
+            for k, v in pick(d).items():
+                codes[k] = codes.get(k, 0) + v
+        return codes
+    return med(pick(d) for d, _ in got)
+
+def cpu(name):
+    return med(c for _, c in runs(name))
+
+print(f"medians of the rounds; cpu = the server's CPU time per request (user + system)")
+print(f"{'case':<26}{'req/s @64':>11}{'p50 ms @1':>11}{'p99 ms @rate':>14}{'cpu µs':>9}  status codes")
+for case in ("collineation", "features", "validate"):
+    for who in ("servopath", "ceiling"):
+        base = f"{who}-{case}"
+        rps = figure(f"{base}-saturated", "rps")
+        if rps is None:
+            continue
+        p50 = figure(f"{base}-single", "p50")
+        p99 = figure(f"{base}-rate", "p99")
+        p99 = f"{p99:>14.3f}" if p99 is not None else f"{'-':>14}"
+        codes = figure(f"{base}-saturated", "codes")
+        print(f"{who + ' /' + case:<26}{rps:>11.0f}{p50:>11.3f}{p99}"
+              f"{cpu(base + '-saturated'):>9.1f}  {codes}")
+    if case in rates:
+        s, c = f"servopath-{case}", f"ceiling-{case}"
+        rps = figure(f"{s}-saturated", "rps") / figure(f"{c}-saturated", "rps")
+        p50 = figure(f"{s}-single", "p50") / figure(f"{c}-single", "p50")
+        p99 = figure(f"{s}-rate", "p99") / figure(f"{c}-rate", "p99")
+        ok = lambda good: "ok" if good else "MISSED"
+        print(f"  servopath / ceiling: req/s {rps:.2f} (≥ 0.85 {ok(rps >= 0.85)}), "
+              f"p50 {p50:.2f} (≤ 1.2 {ok(p50 <= 1.2)}), "
+              f"p99 at {rates[case]} req/s {p99:.2f} (≤ 1.5 {ok(p99 <= 1.5)})")
+        saturated = figure(f"{c}-saturated", "rps")
+        if rates[case] > 0.8 * saturated:
+            print(f"  note: {rates[case]} req/s offered is over 0.8 × the ceiling's saturated "
+                  f"{saturated:.0f} req/s: the p99 there measures the queue")
 PY

@@ -7,7 +7,9 @@ use std::time::Duration;
 
 use serde_json::{json, Value};
 use servopath::config::Config;
-use support::http::{field, finish, half_sent_request, post_raw, post_with, problem};
+use support::http::{
+    field, finish, half_sent_request, json_post, oneshot, post_raw, post_with, problem,
+};
 use support::server::{spawn, spawn_binary, spawn_default, TestServer};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
@@ -283,10 +285,10 @@ async fn every_row_of_the_error_table() {
 /// an array longer than its type (a point with three coordinates, a matrix with four
 /// rows), with the length found, like an array that is too short; and a motion that is
 /// not a string.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test]
 async fn valid_json_of_the_wrong_shape_is_a_schema_error_naming_the_field() {
-    let server = spawn_default().await;
-    let c = reqwest::Client::new();
+    // No socket needed: the app answers in process.
+    let config = Config::default();
     let g0 = rotation_g0();
     let k = json!([[800, 0, 320], [0, 800, 240], [0, 0, 1]]);
     let p = |a: Value, b: Value| json!({"initial": a, "desired": b});
@@ -347,7 +349,8 @@ async fn valid_json_of_the_wrong_shape_is_a_schema_error_naming_the_field() {
         ),
     ];
     for (path, body, expected_field, len) in cases {
-        let (s, v) = problem(post_raw(&c, server.url(path), &body.to_string()).await).await;
+        let a = oneshot(&config, json_post(path, &body.to_string())).await;
+        let (s, v) = (a.status, a.problem());
         assert_eq!(
             (s, field(&v).as_str()),
             (422, expected_field),
@@ -362,10 +365,11 @@ async fn valid_json_of_the_wrong_shape_is_a_schema_error_naming_the_field() {
         );
     }
     // A motion of the wrong type is a schema error too; null is "not given".
-    let url = server.url("/collineation-path");
+    let url = "/collineation-path";
     for motion in [json!(1), json!(true), json!([]), json!({})] {
         let body = json!({"g0": g0, "motion": motion});
-        let (s, v) = problem(post_raw(&c, url.clone(), &body.to_string()).await).await;
+        let a = oneshot(&config, json_post(url, &body.to_string())).await;
+        let (s, v) = (a.status, a.problem());
         assert_eq!((s, field(&v).as_str()), (422, "motion"), "{body}: {v}");
         let detail = v["detail"].as_str().unwrap();
         assert!(detail.contains("invalid type"), "{body}: {v}");
@@ -374,22 +378,21 @@ async fn valid_json_of_the_wrong_shape_is_a_schema_error_naming_the_field() {
             "{body}: {v}"
         );
     }
-    let r = post_raw(&c, url, &json!({"g0": g0, "motion": null}).to_string()).await;
-    assert_eq!(r.status(), 200);
-    let v: Value = r.json().await.unwrap();
+    let r = oneshot(
+        &config,
+        json_post(url, &json!({"g0": g0, "motion": null}).to_string()),
+    )
+    .await;
+    assert_eq!(r.status, 200);
+    let v = r.json();
     assert_eq!(
         v["motion"], "rotation",
         "null asks for auto, which finds the rotation"
     );
     // The right lengths still plan.
-    let r = post_raw(
-        &c,
-        server.url("/feature-trajectories"),
-        &json!({"points": square, "image_size": [640, 480]}).to_string(),
-    )
-    .await;
-    assert_eq!(r.status(), 200);
-    server.stop().await;
+    let body = json!({"points": square, "image_size": [640, 480]}).to_string();
+    let r = oneshot(&config, json_post("/feature-trajectories", &body)).await;
+    assert_eq!(r.status, 200);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -445,50 +448,47 @@ async fn request_timeout_answers_503() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test]
 async fn bearer_token_guards_the_planning_endpoints_only() {
-    let server = spawn(Config {
+    let config = Config {
         auth_token: Some("s3cret-token".into()),
         ..Config::default()
-    })
-    .await;
-    let c = reqwest::Client::new();
+    };
     let body = json!({"g0": rotation_g0()}).to_string();
+    let with_auth = |path: &str, auth: &str| {
+        let mut request = json_post(path, &body);
+        request
+            .headers_mut()
+            .insert("authorization", auth.parse().unwrap());
+        request
+    };
     for path in ["/collineation-path", "/feature-trajectories", "/validate"] {
-        let r = post_raw(&c, server.url(path), &body).await;
-        assert_eq!(r.headers()["www-authenticate"], "Bearer");
-        assert_eq!(problem(r).await.0, 401);
-        let r = c
-            .post(server.url(path))
-            .header("content-type", "application/json")
-            .bearer_auth("s3cret-tokeN")
-            .body(body.clone())
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(problem(r).await.0, 401);
+        let r = oneshot(&config, json_post(path, &body)).await;
+        assert_eq!(r.headers["www-authenticate"], "Bearer");
+        assert_eq!((r.status, &r.problem()["status"]), (401, &json!(401)));
+        for wrong in ["Bearer s3cret-tokeN", "Basic s3cret-token", "Bearer"] {
+            let r = oneshot(&config, with_auth(path, wrong)).await;
+            assert_eq!(r.status, 401, "{wrong}");
+        }
     }
-    let r = c
-        .post(server.url("/collineation-path"))
-        .header("content-type", "application/json")
-        .bearer_auth("s3cret-token")
-        .body(body.clone())
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 200);
+    // The scheme's name in any case (RFC 9110 §11.1).
+    for right in [
+        "Bearer s3cret-token",
+        "bearer s3cret-token",
+        "BEARER s3cret-token",
+    ] {
+        let r = oneshot(&config, with_auth("/collineation-path", right)).await;
+        assert_eq!(r.status, 200, "{right}");
+    }
     for path in ["/healthz", "/readyz", "/metrics", "/openapi.json"] {
-        assert_eq!(
-            c.get(server.url(path)).send().await.unwrap().status(),
-            200,
-            "{path}"
-        );
+        let get = axum::http::Request::get(path)
+            .body(axum::body::Body::empty())
+            .unwrap();
+        assert_eq!(oneshot(&config, get).await.status, 200, "{path}");
     }
-    server.stop().await;
     // Off: open.
-    let server = spawn_default().await;
-    assert_eq!(plan_status(&c, &server, &body).await, 200);
-    server.stop().await;
+    let r = oneshot(&Config::default(), json_post("/collineation-path", &body)).await;
+    assert_eq!(r.status, 200);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

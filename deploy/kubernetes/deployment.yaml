@@ -18,7 +18,9 @@ spec:
         prometheus.io/port: "8080"
         prometheus.io/path: /metrics
     spec:
-      # Longer than SERVOPATH_SHUTDOWN_GRACE_S: requests in flight finish after SIGTERM.
+      # Longer than SERVOPATH_SHUTDOWN_DELAY_S + SERVOPATH_SHUTDOWN_GRACE_S: after
+      # SIGTERM /readyz fails while requests are still served (the endpoint is removed
+      # meanwhile), then the requests in flight finish.
       terminationGracePeriodSeconds: 40
       automountServiceAccountToken: false
       securityContext:
@@ -40,6 +42,8 @@ spec:
               value: "0.0.0.0:8080"
             - name: SERVOPATH_LOG_FORMAT
               value: json
+            - name: SERVOPATH_SHUTDOWN_DELAY_S
+              value: "5"
             - name: SERVOPATH_SHUTDOWN_GRACE_S
               value: "30"
             - name: SERVOPATH_CONCURRENCY_LIMIT
@@ -70,14 +74,10 @@ spec:
               memory: 32Mi
             limits:
               cpu: "1"
-              # Under load servopath holds about 10 MiB; one answer at the default
-              # SERVOPATH_MAX_OUTPUT (1,000,000 samples × points, an 80 MB JSON body)
-              # peaks at about 113 MiB, and the work budget lets one such run at a time
-              # (144 MiB measured with four sent at once). Lower SERVOPATH_MAX_OUTPUT
-              # with this limit: about 120 bytes per sample × point. Request bodies
-              # over 64 KiB being read hold at most SERVOPATH_BODY_BUDGET_BYTES
-              # (64 MiB; 256 clients sending 1 MiB slowly peaked at 74 MiB), smaller
-              # ones at most 64 KiB × SERVOPATH_CONCURRENCY_LIMIT (16 MiB).
+              # Large JSON answers are written 64 KiB at a time as the client reads
+              # them (200 clients not reading 7 MB answers: 36 MiB peak); request
+              # bodies hold at most SERVOPATH_BODY_BUDGET_BYTES (64 MiB) at once; CSV
+              # and SVG answers are held whole, up to SERVOPATH_MAX_OUTPUT.
               memory: 256Mi
           securityContext:
             allowPrivilegeEscalation: false

@@ -1,0 +1,108 @@
+//! Large JSON answers are written piece by piece (`src/api/stream.rs`); they must be, byte
+//! for byte, the JSON serde writes for the whole answer, and arrive in pieces.
+
+mod support;
+
+use axum::body::Body;
+use http_body_util::BodyExt;
+use serde_json::{json, Value};
+use servopath::api::handlers::{collineation_path, feature_trajectories};
+use servopath::api::negotiate::json;
+use servopath::api::types::{CollineationPathRequest, FeatureTrajectoriesRequest};
+use servopath::config::Config;
+use servopath::geometry::Deadline;
+use support::http::{json_post, oneshot};
+use support::json::{mat_json, points_json};
+use support::scene::{Class, Rng, Scene};
+
+/// The frames of a body, in order.
+async fn frames(body: Body) -> Vec<bytes::Bytes> {
+    let mut body = body;
+    let mut out = Vec::new();
+    while let Some(frame) = body.frame().await {
+        if let Ok(data) = frame.unwrap().into_data() {
+            out.push(data);
+        }
+    }
+    out
+}
+
+/// Requests of every motion class, with and without K, duration and image size.
+fn requests(rng: &mut Rng) -> (Vec<Value>, Vec<Value>) {
+    let (mut paths, mut features) = (Vec::new(), Vec::new());
+    for class in [Class::Rotation, Class::Translation, Class::General] {
+        for with_k in [false, true] {
+            let scene = Scene::visible(rng, class);
+            let mut path =
+                json!({"g0": mat_json(&(scene.collineation_at(0.0) * 3.0)), "samples": 3000});
+            let xs = scene.points(rng, 12, 0);
+            let mut feature = json!({"points": points_json(&scene, &xs), "samples": 700});
+            if with_k {
+                for body in [&mut path, &mut feature] {
+                    body["k"] = mat_json(&scene.k);
+                    body["duration_s"] = json!(2.5);
+                }
+                feature["image_size"] = json!([640, 480]);
+            }
+            if class == Class::General && !with_k {
+                continue; // a general motion needs K
+            }
+            paths.push(path);
+            features.push(feature);
+        }
+    }
+    (paths, features)
+}
+
+#[tokio::test]
+async fn streamed_answers_are_the_bytes_of_the_whole_answer() {
+    let limits = Config::default().limits();
+    let mut rng = Rng::new(2024);
+    let (paths, features) = requests(&mut rng);
+    for body in &paths {
+        let req: CollineationPathRequest = serde_json::from_value(body.clone()).unwrap();
+        let whole = json(
+            &collineation_path(&req, &limits, Deadline::NONE)
+                .unwrap()
+                .response(),
+        );
+        let whole = frames(whole.into_body()).await.concat();
+        let answer = collineation_path(&req, &limits, Deadline::NONE).unwrap();
+        let pieces = frames(answer.json(true).into_body()).await;
+        assert!(pieces.len() > 2, "{} pieces", pieces.len());
+        assert_eq!(pieces.concat(), whole, "{body}");
+        let answer = collineation_path(&req, &limits, Deadline::NONE).unwrap();
+        let one = frames(answer.json(false).into_body()).await;
+        assert_eq!(one.concat(), whole);
+    }
+    for body in &features {
+        let req: FeatureTrajectoriesRequest = serde_json::from_value(body.clone()).unwrap();
+        let answer = feature_trajectories(&req, &limits, Deadline::NONE).unwrap();
+        let whole = frames(json(&answer.response().unwrap()).into_body())
+            .await
+            .concat();
+        let pieces = frames(answer.json(true).into_body()).await;
+        assert!(pieces.len() > 2, "{} pieces", pieces.len());
+        assert_eq!(pieces.concat(), whole, "{body}");
+    }
+}
+
+#[tokio::test]
+async fn large_answers_are_streamed_and_small_ones_are_not() {
+    let config = Config::default();
+    let mut rng = Rng::new(7);
+    let scene = Scene::visible(&mut rng, Class::General);
+    let g0 = mat_json(&scene.collineation_at(0.0));
+    let k = mat_json(&scene.k);
+    for (samples, streamed) in [(11, false), (10_000, true)] {
+        let body = json!({"g0": g0, "k": k, "samples": samples}).to_string();
+        let r = oneshot(&config, json_post("/collineation-path", &body)).await;
+        assert_eq!(r.status, 200);
+        assert_eq!(
+            r.headers.get("content-length").is_none(),
+            streamed,
+            "{samples}"
+        );
+        assert_eq!(r.json()["samples"].as_array().unwrap().len(), samples);
+    }
+}
