@@ -108,7 +108,7 @@ bodies = {
         "samples": 41,
         "image_size": [640, 480],
     },
-    # Load test (issue 6).
+    # Load test.
     "load_collineation.json": {"g0": g0_rounded(), "k": K, "motion": "general", "normal_hint": [0, 0, 1], "samples": 101},
     "load_features.json": {"points": points(50), "k": K, "normal_hint": [0, 0, 1], "samples": 101},
     "load_validate.json": {"g0": g0_rounded(), "k_hat": K, "samples": 11},

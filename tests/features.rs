@@ -1,4 +1,4 @@
-//! Issue 3: feature trajectories against projected ground truth.
+//! Feature trajectories against projected ground truth.
 
 mod support;
 
@@ -414,4 +414,79 @@ fn gross_outliers_on_a_non_coplanar_target_are_flagged() {
         let mask = plan.inliers.clone();
         check_against_truth(&scene, &xs, &plan, Some(&mask), 1e-6);
     }
+}
+
+/// docs/MATH.md, eq. (26): the printed β takes its sign from the first components of two
+/// cross products, which vanish together for a point on the epipole's image row. There,
+/// a hundredth of a pixel of noise decides the printed sign; least squares over all
+/// components (the service's β) keeps it.
+#[test]
+fn printed_eq26_loses_the_sign_of_beta_on_the_epipoles_row() {
+    use servopath::geometry::paper;
+    let mut rng = Rng::new(26_26);
+    let (mut printed_wrong, mut ls_wrong, mut draws) = (0, 0, 0);
+    let mut scenes = 0;
+    while scenes < 10 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let e = scene.epipole();
+        let row = e.y / e.z;
+        if !(row > 0.0 && row < scene.height) {
+            continue; // the epipole's row is not in the image
+        }
+        // Points seen on the epipole's row in the initial image, off the plane and in
+        // front of both cameras.
+        let r0 = scene.r0_matrix();
+        let mut xs: Vec<V3> = scene.points(&mut rng, 4, 0);
+        while xs.len() < 8 {
+            let x0 = V3::new(rng.range(0.2, 0.8) * scene.width, row, 1.0);
+            let depth = rng.range(0.6, 1.4) * scene.distance;
+            let in_initial = scene.k.try_inverse().unwrap() * x0 * depth;
+            let x = r0.transpose() * (in_initial - scene.b0);
+            let off_plane = (scene.distance - scene.normal.dot(&x)).abs() > 0.05 * scene.distance;
+            if x.z > 0.2 * scene.distance && scene.normal.dot(&x) > 0.0 && off_plane {
+                xs.push(x);
+            }
+        }
+        scenes += 1;
+        let g_initial = scene.collineation_at(0.0);
+        let (initial, desired) = matches(&scene, &xs);
+        for _ in 0..10 {
+            draws += 1;
+            let noisy: Points = initial
+                .iter()
+                .map(|p| p + Vector2::new(rng.gauss(), rng.gauss()) * 0.01)
+                .collect();
+            let k = Intrinsics::new(scene.k, "k").unwrap();
+            let mut inp = input(&noisy, &desired, Some(&k));
+            inp.g0 = Some(g_initial);
+            inp.epipole = Some(e);
+            let plan = features::plan(&inp).unwrap();
+            for i in 4..xs.len() {
+                let truth = (scene.distance - scene.normal.dot(&xs[i])) / xs[i].z;
+                let d = desired[i];
+                let x0 = noisy[i];
+                let printed = paper::eq26_beta(
+                    &g_initial,
+                    &e,
+                    &V3::new(d.x, d.y, 1.0),
+                    &V3::new(x0.x, x0.y, 1.0),
+                );
+                printed_wrong += (printed.signum() != truth.signum()) as usize;
+                let ls = plan.beta[i] * (plan.epipole.unwrap().norm() / e.norm());
+                ls_wrong += (ls.signum() != truth.signum()) as usize;
+            }
+        }
+    }
+    let points = draws * 4;
+    println!(
+        "eq. (26) as printed: wrong sign {printed_wrong} of {points}; least squares {ls_wrong}"
+    );
+    assert!(
+        printed_wrong >= points / 5,
+        "printed eq. (26) had the wrong sign {printed_wrong} times of {points}"
+    );
+    assert_eq!(
+        ls_wrong, 0,
+        "least squares had the wrong sign {ls_wrong} times"
+    );
 }

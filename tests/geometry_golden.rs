@@ -1,4 +1,7 @@
-//! Issue 2: public reference vectors (shared/testdata/decomposition-vectors.md).
+//! Golden vectors from public test suites: OpenCV's calib3d homography-decomposition
+//! regression (`modules/calib3d/test/test_homography_decomp.cpp`, also in COLMAP's
+//! `homography_matrix_test.cc`), its guard against improper rotations (OpenCV issue
+//! 4978), and ViSP's homography tutorial. The numbers are quoted as published.
 #![allow(clippy::excessive_precision)] // the reference numbers are quoted as published
 
 use nalgebra::{Matrix3, Rotation3, Vector3};

@@ -1,4 +1,5 @@
-//! Issue 2: the optimal collineation path against a physical ground truth.
+//! The optimal collineation path against a physical ground truth, and the printed
+//! paper's errors (docs/MATH.md).
 
 mod support;
 
@@ -468,4 +469,31 @@ fn times_are_read_as_spaced_or_as_given() {
     let given = Times::from_list(list.clone()).unwrap();
     assert_eq!(given.iter().collect::<Vec<_>>(), list);
     assert_eq!(given.len(), 4);
+}
+
+/// docs/MATH.md, Section 5's first line: with eq. (1), x ∝ K H K⁻¹ x*; the printed
+/// K⁺ H K does not map the desired image of a plane point to its initial image.
+#[test]
+fn printed_section5_collineation_maps_no_point_and_the_corrected_one_does() {
+    let mut rng = Rng::new(55);
+    for _ in 0..SCENES {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let h = scene.r0_matrix() + scene.b0 / scene.distance * scene.normal.transpose();
+        let xs = scene.points(&mut rng, 6, 0);
+        let ok = paper::section5_collineation(&scene.k, &h, Printing::Corrected).unwrap();
+        let bad = paper::section5_collineation(&scene.k, &h, Printing::AsPrinted).unwrap();
+        let mut bad_error: f64 = 0.0;
+        for x in &xs {
+            let desired = scene.project(x, 1.0);
+            let initial = scene.project(x, 0.0);
+            let star = V3::new(desired[0], desired[1], 1.0);
+            let pixel = |g: &M3| {
+                let p = g * star;
+                ((p.x / p.z - initial[0]).powi(2) + (p.y / p.z - initial[1]).powi(2)).sqrt()
+            };
+            assert!(pixel(&ok) < 1e-6, "corrected: {} px", pixel(&ok));
+            bad_error = bad_error.max(pixel(&bad));
+        }
+        assert!(bad_error > 1.0, "printed: {bad_error} px");
+    }
 }

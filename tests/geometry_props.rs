@@ -1,4 +1,4 @@
-//! Issue 2: property tests of the path for random valid and invalid inputs.
+//! Property tests of the path for random valid and invalid inputs.
 
 mod support;
 

@@ -1,4 +1,4 @@
-//! Issue 4: the three endpoints over loopback, on ground-truth scenes.
+//! The three endpoints over loopback, on ground-truth scenes.
 
 mod support;
 

@@ -1,4 +1,4 @@
-//! Issue 4: the error table, limits, auth, request ids, metrics, docs, the spec and
+//! The error table, limits, auth, request ids, metrics, docs, the spec and
 //! graceful shutdown, over loopback.
 
 mod support;

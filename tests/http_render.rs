@@ -1,4 +1,4 @@
-//! Issue 7: SVG pictures and CSV tables by content negotiation.
+//! SVG pictures and CSV tables by content negotiation.
 
 mod support;
 

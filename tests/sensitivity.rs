@@ -1,4 +1,4 @@
-//! Issue 4 (/validate core): the dependence on K̂ is measured, not assumed.
+//! The core of /validate: the dependence on K̂ is measured, not assumed.
 
 mod support;
 

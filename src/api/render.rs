@@ -1,4 +1,4 @@
-//! Pictures and tables of a plan (issue 7): the image trajectories of the points (the
+//! Pictures and tables of a plan: the image trajectories of the points (the
 //! paper's Figure 3) and the camera trajectory in F* (Figure 2) as SVG, and both as CSV.
 
 use std::fmt::Write as _;

@@ -1,4 +1,4 @@
-//! Wire types of the HTTP contract (`shared/spec/API.md`). Field names here are public:
+//! Wire types of the HTTP contract (`docs/API.md`). Field names here are public:
 //! add fields, never rename one. Requests refuse unknown fields.
 
 use std::borrow::Cow;

@@ -1,5 +1,5 @@
 //! The optimal collineation path (Sections 3–5 of the paper), in the one formulation of
-//! MATH.md that covers all three cases:
+//! docs/MATH.md that covers all three cases:
 //!
 //! G(0) = G0/λ = M + Φ0,  G(t) = M^(1−q(t)) + (1 − q(t)) Φ0,
 //! Ġ(t) = −q̇(t) (log(M) M^(1−q(t)) + Φ0).
@@ -88,7 +88,7 @@ impl Intrinsics {
 ///
 /// G0 is kept divided by the power of two (`2^unit_exponent`) that brings its largest
 /// entry into [1, 2). Dividing by a power of two is exact, so the plan of an ordinary G0
-/// is the same to the last digit; but a G0 given as 10³⁰⁰ · H or 10⁻³⁰⁰ · H (API.md:
+/// is the same to the last digit; but a G0 given as 10³⁰⁰ · H or 10⁻³⁰⁰ · H (docs/API.md:
 /// "any scale") would otherwise overflow or underflow its determinant and singular
 /// values, and be refused as singular. The power of two goes back into λ
 /// ([`CollineationPath::scale`]).
@@ -311,7 +311,7 @@ pub struct CollineationPath {
     warnings: Vec<String>,
 }
 
-/// Decide the motion class of G0 without K (MATH.md, `motion = auto`): `Some(class)`,
+/// Decide the motion class of G0 without K (docs/MATH.md, `motion = auto`): `Some(class)`,
 /// or `None` when G0 is neither ∝ I, nor a pure translation, nor a pure rotation within
 /// `tol` (then only K can make it a general motion).
 pub fn classify(g0: &InitialCollineation, tol: f64) -> Option<Motion> {
@@ -409,7 +409,7 @@ pub fn eq19_roots(g0: &Mat3) -> Roots {
 }
 
 /// α0 for a pure translation (Proposition 2, eq. (19) 2α³ − T0α² + D0 = 0): of the
-/// roots, the one for which G0 − αI is closest to rank one (MATH.md item 3). Returns
+/// roots, the one for which G0 − αI is closest to rank one (docs/MATH.md item 3). Returns
 /// (α0, σ₂(G0 − α0 I)/σ₁(G0)).
 ///
 /// The root is then refined by a linear identity: for G0 = α(I + e mᵀ) every off-diagonal
@@ -465,7 +465,7 @@ pub fn check_tolerance(tol: f64) -> Result<f64> {
 }
 
 impl CollineationPath {
-    /// Scale and split G0 (MATH.md "One formula for all three cases") and prepare the
+    /// Scale and split G0 (docs/MATH.md "One formula for all three cases") and prepare the
     /// path. `k` is needed for `general` and for camera poses; `tol` is the relative
     /// tolerance of `auto`.
     pub fn plan(

@@ -1,7 +1,7 @@
 //! Decomposition of a Euclidean homography H = R + (b/d*) n*ᵀ (eq. (2)) into its
 //! candidate solutions, after Faugeras & Lustman by the SVD of H (the construction of
 //! Ma, Soatto, Košecká & Sastry, *An Invitation to 3-D Vision*, §5.3.3), with the
-//! visibility test and the selection rules of MATH.md item 4.
+//! visibility test and the selection rules of docs/MATH.md item 4.
 
 use smallvec::{smallvec, SmallVec};
 
@@ -163,7 +163,7 @@ pub struct Evidence<'a> {
 const TIE: f64 = 1e-6;
 
 /// Decompose, drop the candidates that put the reference points behind the desired
-/// camera (n*ᵀ K̂⁻¹ x*ᵢ > 0, MATH.md item 4) and select: normal hint, then epipole,
+/// camera (n*ᵀ K̂⁻¹ x*ᵢ > 0, docs/MATH.md item 4) and select: normal hint, then epipole,
 /// then the normal closest to the optical axis.
 pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
     let all = all_solutions(h)?;

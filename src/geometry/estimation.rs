@@ -1,4 +1,4 @@
-//! Estimation from matched points (MATH.md, "Estimating from matched points"):
+//! Estimation from matched points (docs/MATH.md, "Estimating from matched points"):
 //! normalized DLT (Hartley) and Levenberg–Marquardt refinement of the homography,
 //! the normalized 8-point fundamental matrix with rank 2 enforced, the homography of a
 //! virtual plane through three points given the epipole, and MSAC.

@@ -1,9 +1,9 @@
-//! Feature trajectories in the image (Section 6 of the paper, MATH.md "Features"):
+//! Feature trajectories in the image (Section 6 of the paper, docs/MATH.md "Features"):
 //!
 //! hᵢ(t) = G(t) x*ᵢ + βᵢ e(t),  e(t) = (1 − q) e0,  sᵢ*(t) = (hᵢ₁/hᵢ₃, hᵢ₂/hᵢ₃)  (eqs. (24)–(27))
 //!
 //! with G0, the plane and e0 taken from the request or estimated from matched points,
-//! and βᵢ by least squares over all components of (G(0)x*ᵢ + βᵢe0) × x0ᵢ = 0 (MATH.md
+//! and βᵢ by least squares over all components of (G(0)x*ᵢ + βᵢe0) × x0ᵢ = 0 (docs/MATH.md
 //! item 5, in place of eq. (26)).
 
 use std::borrow::Cow;
@@ -546,7 +546,7 @@ impl FeaturePlan {
         self.desired_h.len()
     }
 
-    /// sᵢ*(t) = hᵢ/hᵢ,₃ with hᵢ = G(t) x*ᵢ + βᵢ e(t), and its derivative (MATH.md, the
+    /// sᵢ*(t) = hᵢ/hᵢ,₃ with hᵢ = G(t) x*ᵢ + βᵢ e(t), and its derivative (docs/MATH.md, the
     /// image trajectories), of every point at one `t`, appended to `points` and
     /// `velocities`; `per` scales the velocities (1 / duration).
     pub fn sample_at(

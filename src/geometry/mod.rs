@@ -1,6 +1,6 @@
 //! The geometry core: plain Rust on nalgebra, no HTTP, no serde, no I/O.
 //!
-//! Conventions are those of `shared/spec/MATH.md`: F* is the desired camera frame,
+//! Conventions are those of `docs/MATH.md`: F* is the desired camera frame,
 //! a point X* of F* has coordinates X = R X* + b in the current frame F, the reference
 //! plane is n*ᵀX* = d*, the Euclidean homography is H = R + (b/d*) n*ᵀ and the pixel
 //! collineation G = K H K⁻¹ maps desired-image pixels to current-image pixels.
@@ -34,8 +34,8 @@ pub type Vec3 = nalgebra::Vector3<f64>;
 ///
 /// A request's points are copied a few times while G0 and βᵢ are computed (normalized,
 /// made homogeneous, sorted to find duplicates). Up to this many points those copies
-/// live on the stack (issue 6: no per-request allocation beyond the response); past it
-/// they spill to the heap, where they cost nothing next to the response they go with.
+/// live on the stack; past it they spill to the heap, where they cost nothing next to
+/// the response they go with.
 pub const INLINE_POINTS: usize = 64;
 
 /// A per-point working array: on the stack up to [`INLINE_POINTS`] entries.

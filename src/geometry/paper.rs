@@ -1,7 +1,8 @@
-//! The paper's closed forms, as printed and as corrected (MATH.md, "Where the printed
-//! paper is wrong"). The service plans with [`super::CollineationPath`]; these exist so
-//! that the tests can hold the unified formula against Propositions 1 and 2 and pin the
-//! printed errors of eqs. (13) and (21) against a physical ground truth.
+//! The paper's closed forms, as printed and as corrected (`docs/MATH.md`, "Where the
+//! printed paper is wrong"). The service plans with [`super::CollineationPath`]; these
+//! exist so that the tests can hold the unified formula against Propositions 1 and 2 and
+//! pin the printed errors of eqs. (13), (19), (21), (26) and Section 5 against a
+//! physical ground truth.
 
 use super::rotation::exp_so3;
 use super::{timing_q, Mat3, Vec3};
@@ -11,7 +12,7 @@ use super::{timing_q, Mat3, Vec3};
 pub enum Printing {
     /// As printed in the paper.
     AsPrinted,
-    /// As corrected in MATH.md.
+    /// As corrected in docs/MATH.md.
     Corrected,
 }
 
@@ -75,5 +76,25 @@ pub fn proposition3(
     Some(match printing {
         Printing::AsPrinted => phi0 * (1.0 - q) + (g_initial + phi0) * gamma,
         Printing::Corrected => phi0 * (1.0 - q) + (g_initial - phi0) * gamma,
+    })
+}
+
+/// βᵢ by eq. (26): sign(−[G0 x*ᵢ ∧ x0ᵢ]₁ / [e0 ∧ x0ᵢ]₁) ‖G0 x*ᵢ ∧ x0ᵢ‖ / ‖e0 ∧ x0ᵢ‖. Its
+/// sign rests on the first components alone, which vanish together for a point on the
+/// epipole's image row; there image noise decides it (docs/MATH.md, eq. (26)). The service
+/// takes βᵢ by least squares over all three components instead.
+pub fn eq26_beta(g_initial: &Mat3, e0: &Vec3, desired: &Vec3, initial: &Vec3) -> f64 {
+    let a = (g_initial * desired).cross(initial);
+    let b = e0.cross(initial);
+    (-a.x / b.x).signum() * a.norm() / b.norm()
+}
+
+/// The pixel collineation of a Euclidean homography `h`, Section 5's first line:
+/// printed K⁺ H K; corrected K H K⁺ (with eq. (1), x ∝ K H K⁻¹ x*).
+pub fn section5_collineation(k: &Mat3, h: &Mat3, printing: Printing) -> Option<Mat3> {
+    let k_inv = k.try_inverse()?;
+    Some(match printing {
+        Printing::AsPrinted => k_inv * h * k,
+        Printing::Corrected => k * h * k_inv,
     })
 }

@@ -1,7 +1,7 @@
 //! SO(3) helpers (Section 3.1 of the paper) and the rotation part of a collineation.
 //!
 //! nalgebra 0.35 returns a wrong axis at exactly φ = π from `Rotation3::scaled_axis()`
-//! (MATH.md, "Numerical hazards"), so the logarithm here goes through a unit quaternion
+//! (docs/MATH.md, "Numerical hazards"), so the logarithm here goes through a unit quaternion
 //! computed by Shepperd's method, which is exact at and near π.
 
 use super::error::{GeometryError, Result};
@@ -123,7 +123,7 @@ pub fn log_so3(r: &Mat3) -> (Vec3, bool) {
 ///
 /// M^s = I + sin(sφ) U + (1 − cos(sφ)) U²,   U = K[u]K⁻¹, R0 = e^(φ[u])
 ///
-/// which is eq. (12) of the paper with {g} = φU (MATH.md, "One formula for all cases").
+/// which is eq. (12) of the paper with {g} = φU (docs/MATH.md, "One formula for all cases").
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimilarRotation {
     /// φ in [0, π].

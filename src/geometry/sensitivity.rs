@@ -1,4 +1,4 @@
-//! How the plan depends on the calibration K̂ (MATH.md item 6). Proposition 3 claims the
+//! How the plan depends on the calibration K̂ (docs/MATH.md item 6). Proposition 3 claims the
 //! general path does not depend on K̂; that holds only under eqs. (3)–(5), which no
 //! decomposition returns. This module measures instead of assuming: it plans with K̂
 //! and with each reference calibration and compares the normalized G(t) and the image
