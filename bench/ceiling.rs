@@ -80,7 +80,7 @@ fn decomposition() -> DecompositionWire {
         normal: scaled(NORMAL, 1.0),
         ambiguous: false,
         selected: 0,
-        reason: "normal_hint".into(),
+        reason: DecompositionReason::NormalHint,
         candidates: vec![c(1.0), c(-0.47)],
     }
 }
@@ -152,12 +152,12 @@ async fn features(
     let body = FeatureTrajectoriesResponse {
         motion: Motion::General,
         g0: filler_matrix(1.0),
-        g0_source: "estimated",
-        plane: "coplanar",
+        g0_source: G0Source::Estimated,
+        plane: PlaneKind::Coplanar,
         plane_points: None,
         scale: filler(1.0, 5),
         epipole: Some(filler_vector(3.0)),
-        epipole_source: Some("decomposition"),
+        epipole_source: Some(EpipoleSource::Decomposition),
         beta: vec![0.0; m],
         residual_px: (0..m).map(|i| filler(1e-7, i)).collect(),
         inliers: vec![true; m],

@@ -60,7 +60,7 @@ run() { # prefix pid url body oha-options...
   still_running "$pid"
   before=$(cpu_ticks "$pid")
   taskset -c "$LOAD_CPUS" oha -z "$DURATION" -m POST -H 'content-type: application/json' \
-    -D "$body" --no-tui -j "$@" "$url" > "$prefix.json" 2> "$prefix.stderr"
+    -D "$body" --no-tui --output-format json "$@" "$url" > "$prefix.json" 2> "$prefix.stderr"
   echo $(( $(cpu_ticks "$pid") - before )) > "$prefix.cpu"
 }
 

@@ -14,8 +14,8 @@ pub mod defaults {
     pub const MAX_BODY_BYTES: usize = 1 << 20;
     /// 64 bodies of the largest size.
     pub const BODY_BUDGET_BYTES: usize = 64 << 20;
-    /// A 100 s plan at 1 kHz needs 100,001; the work limit still applies.
-    pub const MAX_SAMPLES: usize = 10_000;
+    /// A 100 s plan at 1 kHz; the work limit (samples × points) still applies.
+    pub const MAX_SAMPLES: usize = 100_001;
     pub const MAX_OUTPUT: usize = 1_000_000;
     pub const MAX_REFERENCES: usize = 1_000;
     pub const REQUEST_TIMEOUT_S: f64 = 10.0;

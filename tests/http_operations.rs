@@ -183,10 +183,10 @@ async fn every_row_of_the_error_table() {
         (
             json!({"g0": g0, "times": [0.0, 1.0], "samples": 3}),
             "times",
-            "not both",
+            "give one of",
         ),
         (json!({"g0": g0, "samples": 1}), "samples", "at least 2"),
-        (json!({"g0": g0, "samples": 10001}), "samples", "at most"),
+        (json!({"g0": g0, "samples": 100_002}), "samples", "at most"),
         (json!({"g0": g0, "motion": "general"}), "k", "intrinsics"),
         (
             json!({"g0": g0, "motion": "sideways"}),

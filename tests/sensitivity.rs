@@ -21,10 +21,11 @@ fn rotation_and_translation_are_exactly_invariant_general_is_not() {
             tolerance: 1e-6,
             times: &times,
             tolerance_px: 1e-3,
+            normal_hint: None,
             deadline: Deadline::NONE,
         };
         let report = validate(&probe, &k, &refs, &comparison).unwrap();
-        assert_eq!(report.probe, "grid");
+        assert_eq!(report.probe, servopath::geometry::sensitivity::Probed::Grid);
         match class {
             Class::General => {
                 assert_eq!(report.motion, Motion::General);

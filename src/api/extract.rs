@@ -49,18 +49,53 @@ fn is_json(content_type: Option<&HeaderValue>) -> bool {
             || subtype.as_bytes()[tail..].eq_ignore_ascii_case(b"+json"))
 }
 
+/// How much of the caller's input a message quotes, at most, in characters.
+const QUOTED: usize = 100;
+
+/// `text` with every backquoted part longer than [`QUOTED`] characters cut short (serde
+/// quotes the caller's unknown keys and values whole: a 900 KB `motion` would come back
+/// twice).
+pub(crate) fn shorten(text: &str) -> String {
+    let mut out = String::with_capacity(text.len().min(4 * QUOTED));
+    for (i, part) in text.split('`').enumerate() {
+        if i > 0 {
+            out.push('`');
+        }
+        if i % 2 == 1 && part.chars().count() > QUOTED {
+            out.extend(part.chars().take(QUOTED));
+            out.push('…');
+        } else {
+            out.push_str(part);
+        }
+    }
+    out
+}
+
 /// The field a serde error is about: the path, or the name inside "missing field `x`".
 fn field_of(path: &str, message: &str) -> String {
-    let named = ["missing field `", "unknown field `"].iter().find_map(|p| {
-        message
-            .split_once(p)
-            .and_then(|(_, rest)| rest.split_once('`'))
-            .map(|(f, _)| f.to_string())
-    });
+    let field = field_of_whole(path, message);
+    if field.chars().count() > QUOTED {
+        let mut short: String = field.chars().take(QUOTED).collect();
+        short.push('…');
+        short
+    } else {
+        field
+    }
+}
+
+fn field_of_whole(path: &str, message: &str) -> String {
+    let named = ["missing field `", "unknown field `", "duplicate field `"]
+        .iter()
+        .find_map(|p| {
+            message
+                .split_once(p)
+                .and_then(|(_, rest)| rest.split_once('`'))
+                .map(|(f, _)| f.to_string())
+        });
     match (path, named) {
         ("." | "", Some(f)) => f,
         ("." | "", None) => "body".to_string(),
-        (p, Some(f)) if message.starts_with("missing field") => format!("{p}.{f}"),
+        (p, Some(f)) if !message.starts_with("unknown field") => format!("{p}.{f}"),
         (p, _) => p.to_string(),
     }
 }
@@ -82,7 +117,7 @@ fn parse_json_tracked<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> 
     let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
-        let message = inner.to_string();
+        let message = shorten(&inner.to_string());
         // A literal beyond the f64 range (1e400) is a non-finite number: 422, like NaN would be.
         let out_of_range = message.starts_with("number out of range");
         match inner.classify() {
@@ -178,10 +213,10 @@ impl<T: DeserializeOwned + Send + 'static> FromRequest<Arc<AppState>> for ApiJso
                 StatusCode::UNSUPPORTED_MEDIA_TYPE,
                 "unsupported-content-encoding",
                 "Unsupported content encoding",
-                format!(
+                shorten(&format!(
                     "the body is sent with `Content-Encoding: {coding}`; servopath reads \
                      uncompressed bodies only: send it without a content encoding"
-                ),
+                )),
             ));
         }
         // The body holds a share of the body budget for each byte as it arrives (not
@@ -249,6 +284,29 @@ mod tests {
         assert_eq!(
             field_of("points[2]", "missing field `desired`"),
             "points[2].desired"
+        );
+        assert_eq!(field_of(".", "duplicate field `g0` at line 1"), "g0");
+        assert_eq!(
+            field_of("robust", "duplicate field `threshold_px`"),
+            "robust.threshold_px"
+        );
+    }
+
+    #[test]
+    fn quoted_input_is_cut_short() {
+        let long = "x".repeat(900_000);
+        let message = format!("unknown variant `{long}`, expected one of `auto`, `rotation`");
+        let short = shorten(&message);
+        assert!(short.len() < 400, "{}", short.len());
+        assert!(
+            short.ends_with("…`, expected one of `auto`, `rotation`"),
+            "{short}"
+        );
+        assert_eq!(
+            field_of(".", &format!("unknown field `{long}`"))
+                .chars()
+                .count(),
+            101
         );
     }
 

@@ -14,7 +14,7 @@ use super::negotiate::{self, Accept};
 use super::state::{AppState, Limits};
 use super::stream::{write_json, Spliced};
 use super::types::*;
-use crate::geometry::decomposition::Decomposition;
+use crate::geometry::decomposition::{Decomposition, SelectionReason};
 use crate::geometry::features::{self, FeatureInput, FeaturePlan, DEFAULT_COPLANAR_TOLERANCE_PX};
 use crate::geometry::sensitivity::{self, Probe};
 use crate::geometry::{
@@ -86,37 +86,91 @@ fn wire_motion(m: core::Motion) -> Motion {
     }
 }
 
-/// Timing: `samples` or `times`, within the sample limit.
-pub(crate) fn timing(
-    samples: Option<u64>,
-    times: Option<Vec<f64>>,
-    max_samples: usize,
-) -> Result<Times, ApiError> {
-    match (samples, times) {
-        (Some(_), Some(_)) => Err(ApiError::field(
-            "times",
-            "give either `samples` or `times`, not both",
-        )),
-        (_, Some(times)) => {
-            if times.len() > max_samples {
-                return Err(ApiError::field(
-                    "times",
-                    format!("at most {max_samples} times per request"),
-                ));
-            }
-            Ok(Times::from_list(times)?)
-        }
-        (samples, None) => {
-            let n = samples.unwrap_or(DEFAULT_SAMPLES);
-            if n > max_samples as u64 {
-                return Err(ApiError::field(
-                    "samples",
-                    format!("at most {max_samples} samples per request, got {n}"),
-                ));
-            }
-            Ok(Times::evenly(n as usize)?)
-        }
+/// The timing fields of a request.
+pub(crate) struct Timing<'a> {
+    pub samples: Option<u64>,
+    pub times: Option<&'a [f64]>,
+    pub times_s: Option<&'a [f64]>,
+    pub duration_s: Option<f64>,
+}
+
+impl Timing<'_> {
+    /// How many samples it asks for, before validation (for [`compute`]'s choice).
+    fn count(&self) -> usize {
+        self.times.or(self.times_s).map_or_else(
+            || usize::try_from(self.samples.unwrap_or(DEFAULT_SAMPLES)).unwrap_or(usize::MAX),
+            <[f64]>::len,
+        )
     }
+}
+
+/// The sample times: `samples`, `times` (unit t) or `times_s` (seconds, with
+/// `duration_s`), one of them, within the sample limit.
+pub(crate) fn timing(timing: &Timing<'_>, max_samples: usize) -> Result<Times, ApiError> {
+    let given = [
+        ("samples", timing.samples.is_some()),
+        ("times", timing.times.is_some()),
+        ("times_s", timing.times_s.is_some()),
+    ];
+    let mut named = given
+        .iter()
+        .filter(|(_, given)| *given)
+        .map(|(name, _)| *name);
+    if let (Some(first), Some(second)) = (named.next(), named.next()) {
+        return Err(ApiError::field(
+            second,
+            format!("give one of `samples`, `times` and `times_s`: `{first}` is given too"),
+        ));
+    }
+    let too_many =
+        |field: &str| ApiError::field(field, format!("at most {max_samples} times per request"));
+    if let Some(times) = timing.times {
+        if times.len() > max_samples {
+            return Err(too_many("times"));
+        }
+        return Ok(Times::from_list(times.to_vec())?);
+    }
+    if let Some(seconds) = timing.times_s {
+        if seconds.len() > max_samples {
+            return Err(too_many("times_s"));
+        }
+        let duration = features::check_duration(timing.duration_s)?.ok_or_else(|| {
+            ApiError::field(
+                "times_s",
+                "times in seconds need `duration_s`, the whole motion's",
+            )
+        })?;
+        if let Some((i, s)) = seconds
+            .iter()
+            .enumerate()
+            .find(|(_, s)| !(0.0..=duration).contains(*s))
+        {
+            return Err(ApiError::field(
+                format!("times_s[{i}]"),
+                format!("{s:?} is outside [0, duration_s] = [0, {duration:?}]"),
+            ));
+        }
+        // The last second is the end exactly, whatever the division rounds to.
+        let times = seconds
+            .iter()
+            .map(|s| {
+                if *s == duration {
+                    1.0
+                } else {
+                    (s / duration).min(1.0)
+                }
+            })
+            .collect();
+        return Ok(Times::from_list(times)?);
+    }
+    let n = timing.samples.unwrap_or(DEFAULT_SAMPLES);
+    if n > max_samples as u64 {
+        return Err(ApiError::field(
+            "samples",
+            format!("at most {max_samples} samples per request, got {n}"),
+        ));
+    }
+    Ok(Times::evenly(n as usize)?)
 }
 
 fn intrinsics(k: Option<&Matrix3>, field: &str) -> Result<Option<Intrinsics>, ApiError> {
@@ -139,7 +193,12 @@ fn decomposition_wire(d: &Decomposition) -> DecompositionWire {
         normal: wire_vec(&c.normal),
         ambiguous: d.ambiguous,
         selected: d.selected,
-        reason: d.reason.as_str().into(),
+        reason: match d.reason {
+            SelectionReason::Unique => DecompositionReason::Unique,
+            SelectionReason::NormalHint => DecompositionReason::NormalHint,
+            SelectionReason::Epipole => DecompositionReason::Epipole,
+            SelectionReason::ClosestToOpticalAxis => DecompositionReason::ClosestToOpticalAxis,
+        },
         candidates: d
             .candidates
             .iter()
@@ -242,7 +301,7 @@ pub fn collineation_path(
     limits: &Limits,
     deadline: Deadline,
 ) -> Result<PathAnswer, ApiError> {
-    let times = timing(req.samples, req.times.clone(), limits.max_samples)?;
+    let times = timing(&path_timing(req), limits.max_samples)?;
     let duration = features::check_duration(req.duration_s)?;
     let k = intrinsics(req.k.as_ref(), "k")?;
     let g0 = InitialCollineation::new(mat(&req.g0))?;
@@ -251,8 +310,14 @@ pub fn collineation_path(
         .as_ref()
         .map(|v| vec_of(v, "normal_hint"))
         .transpose()?;
+    let epipole = req
+        .epipole
+        .as_ref()
+        .map(|v| vec_of(v, "epipole"))
+        .transpose()?;
     let hints = SelectionHints {
         normal,
+        epipole,
         ..Default::default()
     };
     let path = CollineationPath::plan(
@@ -374,7 +439,7 @@ pub fn feature_trajectories(
     limits: &Limits,
     deadline: Deadline,
 ) -> Result<FeatureAnswer, ApiError> {
-    let times = timing(req.samples, req.times.clone(), limits.max_samples)?;
+    let times = timing(&feature_timing(req), limits.max_samples)?;
     let max_output = limits.max_output;
     if times.len().saturating_mul(req.points.len()) > max_output {
         return Err(ApiError::field(
@@ -430,15 +495,26 @@ pub fn feature_trajectories(
     let head = FeatureTrajectoriesResponse {
         motion: wire_motion(plan.path.motion()),
         g0: wire_mat(plan.path.initial()),
-        g0_source: plan.g0_source.as_str(),
-        plane: plan.plane.as_str(),
+        g0_source: match plan.g0_source {
+            features::Source::Given => G0Source::Given,
+            _ => G0Source::Estimated,
+        },
+        plane: match plan.plane {
+            features::Plane::Given => PlaneKind::Given,
+            features::Plane::Coplanar => PlaneKind::Coplanar,
+            features::Plane::Virtual(_) => PlaneKind::Virtual,
+        },
         plane_points: match plan.plane {
             features::Plane::Virtual(p) => Some(Triple(p)),
             _ => None,
         },
         scale: plan.path.scale(),
         epipole: plan.epipole.as_ref().map(wire_vec),
-        epipole_source: plan.epipole_source.map(|s| s.as_str()),
+        epipole_source: plan.epipole_source.map(|s| match s {
+            features::Source::Given => EpipoleSource::Given,
+            features::Source::Estimated => EpipoleSource::Estimated,
+            features::Source::Decomposition => EpipoleSource::Decomposition,
+        }),
         // β stays in the plan too, which samples with it; the rest is moved.
         beta: plan.beta.clone(),
         residual_px: std::mem::take(&mut plan.residual_px),
@@ -477,7 +553,7 @@ pub fn validate(
     limits: &Limits,
     deadline: Deadline,
 ) -> Result<ValidateResponse, ApiError> {
-    let times = timing(req.samples, req.times.clone(), limits.max_samples)?;
+    let times = timing(&validate_timing(req), limits.max_samples)?;
     let k_hat = Intrinsics::new(mat(&req.k_hat), "k_hat")?;
     let references = match &req.references {
         Some(list) if list.len() > limits.max_references => {
@@ -499,17 +575,17 @@ pub fn validate(
     };
     let tol = tolerance(req.tolerance)?;
     let motion = motion_request(req.motion);
+    let normal_hint = req
+        .normal_hint
+        .as_ref()
+        .map(|v| vec_of(v, "normal_hint"))
+        .transpose()?;
     let (initial, desired) = req.points.as_deref().map(points_of).unwrap_or_default();
     let probe = match (&req.g0, &req.points) {
-        (Some(_), Some(_)) => {
-            return Err(ApiError::field(
-                "points",
-                "give either `g0` or `points`, not both",
-            ))
-        }
-        (None, None) => return Err(ApiError::field("g0", "give `g0` or `points`")),
+        (None, None) => return Err(ApiError::field("g0", "give `g0`, `points`, or both")),
         (Some(g), None) => Probe::Collineation(mat(g)),
-        (None, Some(p)) => {
+        // With points, they are the probe; a given G0 is the one they are planned with.
+        (g0, Some(p)) => {
             if times.len().saturating_mul(p.len()) > limits.max_output {
                 return Err(ApiError::field(
                     "samples",
@@ -522,11 +598,11 @@ pub fn validate(
             Probe::Points(FeatureInput {
                 initial: &initial,
                 desired: &desired,
-                g0: None,
+                g0: g0.as_ref().map(mat),
                 epipole: None,
                 k: None,
                 motion,
-                normal_hint: None,
+                normal_hint,
                 tolerance: tol,
                 plane_points: None,
                 robust_threshold_px: None,
@@ -539,6 +615,7 @@ pub fn validate(
         tolerance: tol,
         times: &times,
         tolerance_px: req.tolerance_px.unwrap_or(1e-3),
+        normal_hint,
         deadline,
     };
     let report = sensitivity::validate(&probe, &k_hat, &references, &comparison)?;
@@ -547,7 +624,10 @@ pub fn validate(
         invariant: report.invariant,
         max_deviation_px: report.max_deviation_px,
         max_deviation_g: report.max_deviation_g,
-        probe: report.probe.to_string(),
+        probe: match report.probe {
+            sensitivity::Probed::Points => ProbeKind::Points,
+            sensitivity::Probed::Grid => ProbeKind::Grid,
+        },
         cases: report
             .cases
             .iter()
@@ -571,20 +651,39 @@ pub fn validate(
     })
 }
 
-/// How many samples a request asks for, before validation (for [`compute`]'s choice): its
-/// `times`, else its `samples`, else the default.
-fn sample_count(samples: Option<u64>, times: Option<&[f64]>) -> usize {
-    times.map_or_else(
-        || usize::try_from(samples.unwrap_or(DEFAULT_SAMPLES)).unwrap_or(usize::MAX),
-        <[f64]>::len,
-    )
+fn path_timing(req: &CollineationPathRequest) -> Timing<'_> {
+    Timing {
+        samples: req.samples,
+        times: req.times.as_deref(),
+        times_s: req.times_s.as_deref(),
+        duration_s: req.duration_s,
+    }
+}
+
+fn feature_timing(req: &FeatureTrajectoriesRequest) -> Timing<'_> {
+    Timing {
+        samples: req.samples,
+        times: req.times.as_deref(),
+        times_s: req.times_s.as_deref(),
+        duration_s: req.duration_s,
+    }
+}
+
+fn validate_timing(req: &ValidateRequest) -> Timing<'_> {
+    Timing {
+        samples: req.samples,
+        times: req.times.as_deref(),
+        times_s: None,
+        duration_s: None,
+    }
 }
 
 /// The work of a /validate request: every sample of every probe point, planned once with
 /// K̂ and once with each reference (25 grid points probe a `g0`).
 fn validate_work(req: &ValidateRequest) -> usize {
     let references = req.references.as_ref().map_or(4, Vec::len);
-    sample_count(req.samples, req.times.as_deref())
+    validate_timing(req)
+        .count()
         .saturating_mul(req.points.as_ref().map_or(25, Vec::len))
         .saturating_mul(references.saturating_add(1))
 }
@@ -622,8 +721,7 @@ async fn compute<T: Send + 'static>(
             content((CollineationPathResponse = "application/json"), (String = "image/svg+xml"), (String = "text/csv"))),
         (status = 422, description = "Invalid or degenerate input", body = Problem, content_type = "application/problem+json"),
         PlanningProblems,
-    ),
-    security((), ("bearer" = []))
+    )
 )]
 pub async fn post_collineation_path(
     State(state): State<Arc<AppState>>,
@@ -633,8 +731,7 @@ pub async fn post_collineation_path(
 ) -> Result<Response, ApiError> {
     let repr = negotiate::choose(&accept, req.k.is_some())?;
     let limits = state.limits;
-    let large = sample_count(req.samples, req.times.as_deref()).saturating_mul(PATH_SAMPLE_BYTES)
-        > LARGE_ANSWER_BYTES;
+    let large = path_timing(&req).count().saturating_mul(PATH_SAMPLE_BYTES) > LARGE_ANSWER_BYTES;
     compute(large, move || {
         let answer = collineation_path(&req, &limits, deadline)?;
         Ok(negotiate::render_path(repr, answer, large))
@@ -654,8 +751,7 @@ pub async fn post_collineation_path(
             content((FeatureTrajectoriesResponse = "application/json"), (String = "image/svg+xml"), (String = "text/csv"))),
         (status = 422, description = "Invalid or degenerate input, or output over the limit", body = Problem, content_type = "application/problem+json"),
         PlanningProblems,
-    ),
-    security((), ("bearer" = []))
+    )
 )]
 pub async fn post_feature_trajectories(
     State(state): State<Arc<AppState>>,
@@ -665,7 +761,8 @@ pub async fn post_feature_trajectories(
 ) -> Result<Response, ApiError> {
     let repr = negotiate::choose(&accept, true)?;
     let limits = state.limits;
-    let large = sample_count(req.samples, req.times.as_deref())
+    let large = feature_timing(&req)
+        .count()
         .saturating_mul(req.points.len())
         .saturating_mul(FEATURE_SAMPLE_BYTES)
         > LARGE_ANSWER_BYTES;
@@ -686,8 +783,7 @@ pub async fn post_feature_trajectories(
         (status = 200, description = "Deviations per reference calibration and checks", body = ValidateResponse),
         (status = 422, description = "Invalid or degenerate input", body = Problem, content_type = "application/problem+json"),
         PlanningProblems,
-    ),
-    security((), ("bearer" = []))
+    )
 )]
 pub async fn post_validate(
     State(state): State<Arc<AppState>>,
@@ -720,12 +816,44 @@ mod tests {
         );
     }
 
+    fn timed<'a>(
+        samples: Option<u64>,
+        times: Option<&'a [f64]>,
+        times_s: Option<&'a [f64]>,
+    ) -> Timing<'a> {
+        Timing {
+            samples,
+            times,
+            times_s,
+            duration_s: Some(10.0),
+        }
+    }
+
     #[test]
     fn the_work_of_a_request_counts_its_times_else_its_samples() {
-        assert_eq!(sample_count(None, Some(&[0.0; 600])), 600);
-        assert_eq!(sample_count(Some(7), Some(&[0.5])), 1, "times decide");
-        assert_eq!(sample_count(Some(7), None), 7);
-        assert_eq!(sample_count(None, None), DEFAULT_SAMPLES as usize);
+        assert_eq!(timed(None, Some(&[0.0; 600]), None).count(), 600);
+        assert_eq!(timed(None, None, Some(&[0.0; 30])).count(), 30);
+        assert_eq!(
+            timed(Some(7), Some(&[0.5]), None).count(),
+            1,
+            "times decide"
+        );
+        assert_eq!(timed(Some(7), None, None).count(), 7);
+        assert_eq!(timed(None, None, None).count(), DEFAULT_SAMPLES as usize);
+    }
+
+    #[test]
+    fn times_in_seconds_are_scaled_by_the_duration() {
+        let times = timing(&timed(None, None, Some(&[0.0, 5.0, 10.0])), 100).unwrap();
+        assert_eq!(times.iter().collect::<Vec<_>>(), [0.0, 0.5, 1.0]);
+        let e = timing(&timed(None, None, Some(&[10.5])), 100).unwrap_err();
+        assert_eq!(e.errors[0].field, "times_s[0]");
+        let e = timing(&timed(Some(3), None, Some(&[1.0])), 100).unwrap_err();
+        assert_eq!(e.errors[0].field, "times_s");
+        let mut no_duration = timed(None, None, Some(&[1.0]));
+        no_duration.duration_s = None;
+        let e = timing(&no_duration, 100).unwrap_err();
+        assert_eq!(e.errors[0].field, "times_s");
     }
 
     fn k_hat() -> Matrix3 {
@@ -744,6 +872,7 @@ mod tests {
             times: None,
             tolerance_px: None,
             tolerance: None,
+            normal_hint: None,
         };
         assert_eq!(validate_work(&req(None)), 11 * 25 * 5);
         assert_eq!(validate_work(&req(Some(19_000))), 11 * 25 * 19_001);
@@ -774,6 +903,7 @@ mod tests {
             times: None,
             tolerance_px: None,
             tolerance: None,
+            normal_hint: None,
         };
         let start = Instant::now();
         let e = validate(

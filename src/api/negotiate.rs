@@ -70,48 +70,53 @@ impl<S: Send + Sync> FromRequestParts<S> for Accept {
     }
 }
 
-/// q-value of `media` under one Accept media range, if it matches.
-fn q_for(range: &str, media: &str) -> Option<f32> {
-    let mut parts = range.split(';');
-    let pattern = parts.next()?.trim();
-    let q = parts
-        .filter_map(|p| {
-            p.trim()
-                .strip_prefix("q=")
-                .and_then(|v| v.trim().parse::<f32>().ok())
-        })
-        .next()
-        .unwrap_or(1.0);
+/// The q-value of `media` under `accept`: that of the most specific media range that
+/// matches it (RFC 9110 §12.5.1: `text/csv` over `text/*` over `*/*`), or none when no
+/// range matches. A range whose q is not a number in [0, 1] is ignored.
+fn q_of(accept: &Accept, media: &str) -> Option<f32> {
     let (kind, _) = media.split_once('/')?;
-    let exact = pattern.eq_ignore_ascii_case(media);
-    let any = pattern == "*/*";
-    let any_of_kind = pattern
-        .strip_suffix("/*")
-        .is_some_and(|k| k.eq_ignore_ascii_case(kind));
-    // Exact ranges rank above wildcards at equal q.
-    let specificity = if exact {
-        0.002
-    } else if any {
-        0.0
-    } else {
-        0.001
-    };
-    (exact || any || any_of_kind).then_some(q + specificity * (q > 0.0) as u8 as f32)
+    let mut best: Option<(u8, f32)> = None;
+    for range in accept.ranges() {
+        let mut parts = range.split(';');
+        let pattern = parts.next().unwrap_or("").trim();
+        let q = match parts.find_map(|p| {
+            let (name, value) = p.split_once('=')?;
+            name.trim().eq_ignore_ascii_case("q").then(|| value.trim())
+        }) {
+            None => 1.0,
+            Some(v) => match v.parse::<f32>() {
+                Ok(q) if (0.0..=1.0).contains(&q) => q,
+                _ => continue,
+            },
+        };
+        let specificity = if pattern.eq_ignore_ascii_case(media) {
+            3
+        } else if pattern
+            .strip_suffix("/*")
+            .is_some_and(|k| k.eq_ignore_ascii_case(kind))
+        {
+            2
+        } else if pattern == "*/*" {
+            1
+        } else {
+            continue;
+        };
+        if best.is_none_or(|(s, _)| specificity > s) {
+            best = Some((specificity, q));
+        }
+    }
+    best.map(|(_, q)| q)
 }
 
-/// The representation of `offered` that `accept` prefers (the first offered when there
-/// is no `Accept`), without allocating.
+/// The representation of `offered` that `accept` prefers: the highest q above 0, the
+/// first offered among equals (and when there is no `Accept`).
 fn choose_from(accept: &Accept, offered: &[Representation]) -> Result<Representation, ApiError> {
     if accept.ranges().next().is_none() {
         return Ok(offered[0]);
     }
     let mut best: Option<(f32, Representation)> = None;
     for &r in offered {
-        let q = accept
-            .ranges()
-            .filter_map(|range| q_for(range, r.media()))
-            .fold(None, |a: Option<f32>, q| Some(a.map_or(q, |a| a.max(q))));
-        if let Some(q) = q.filter(|q| *q > 0.0) {
+        if let Some(q) = q_of(accept, r.media()).filter(|q| *q > 0.0) {
             if best.is_none_or(|(b, _)| q > b) {
                 best = Some((q, r));
             }
@@ -279,6 +284,34 @@ mod tests {
         assert!(choose(&h("image/png"), true).is_err());
         assert!(choose(&h("image/svg+xml"), false).is_err());
         assert!(choose(&h("application/json;q=0"), true).is_err());
+    }
+
+    #[test]
+    fn the_most_specific_range_decides_and_q_0_refuses() {
+        assert!(choose(&h("text/*;q=0.9, text/csv;q=0"), true).is_err());
+        assert_eq!(
+            choose(&h("*/*;q=0.1, text/csv;q=0"), true).unwrap(),
+            Representation::Json
+        );
+        assert_eq!(
+            choose(&h("text/csv;q=0.2, */*;q=0.9"), true).unwrap(),
+            Representation::Json,
+            "*/* gives JSON 0.9; the specific range gives CSV only 0.2"
+        );
+        assert_eq!(
+            choose(&h("text/csv;q=1, */*;q=0"), true).unwrap(),
+            Representation::Csv
+        );
+        assert_eq!(
+            choose(&h("image/svg+xml;q=0.5, text/csv;q=0.5"), true).unwrap(),
+            Representation::Svg,
+            "among equals, the first offered"
+        );
+        assert_eq!(
+            choose(&h("text/csv;q=banana, application/json"), true).unwrap(),
+            Representation::Json,
+            "a range with a malformed q is ignored"
+        );
     }
 
     #[test]

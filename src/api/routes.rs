@@ -23,7 +23,7 @@ use super::state::AppState;
 use super::types::Health;
 
 /// Liveness: the process answers.
-#[utoipa::path(get, path = "/healthz", tag = "operations", responses((status = 200, body = Health)))]
+#[utoipa::path(get, path = "/healthz", tag = "operations", responses((status = 200, description = "The process answers", body = Health)))]
 async fn healthz() -> Json<Health> {
     Json(Health {
         status: "ok".into(),
@@ -32,7 +32,7 @@ async fn healthz() -> Json<Health> {
 
 /// Readiness: 503 once shutdown has begun.
 #[utoipa::path(get, path = "/readyz", tag = "operations", responses(
-    (status = 200, body = Health),
+    (status = 200, description = "Ready for requests", body = Health),
     (status = 503, description = "Shutting down", body = super::types::Problem, content_type = "application/problem+json")
 ))]
 async fn readyz(State(state): State<Arc<AppState>>) -> Response {
@@ -104,7 +104,9 @@ fn ops_routes() -> OpenApiRouter<Arc<AppState>> {
 
 /// The OpenAPI document of every route, generated from the handlers' types.
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    planning_routes().merge(ops_routes()).split_for_parts().1
+    let mut doc = planning_routes().merge(ops_routes()).split_for_parts().1;
+    super::docs::finish(&mut doc);
+    doc
 }
 
 /// Every route, with `state`. `admission` wraps the planning routes alone, inside the
@@ -119,9 +121,8 @@ where
         + 'static,
     <L::Service as tower::Service<Request>>::Future: Send + 'static,
 {
-    let (planning_router, mut api) = planning_routes().split_for_parts();
-    let (ops, ops_api) = ops_routes().split_for_parts();
-    api.merge(ops_api);
+    let (planning_router, _) = planning_routes().split_for_parts();
+    let (ops, _) = ops_routes().split_for_parts();
     let planning_router =
         planning_router
             .route_layer(admission)
@@ -133,7 +134,7 @@ where
         .merge(planning_router)
         .merge(ops)
         .with_state(state)
-        .merge(SwaggerUi::new("/docs").url("/openapi.json", api))
+        .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi()))
         .fallback(|| async { bare_status(StatusCode::NOT_FOUND) })
 }
 

@@ -8,7 +8,7 @@ use std::marker::PhantomData;
 use serde::de::{self, IgnoredAny, SeqAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize};
 use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
-use utoipa::openapi::{RefOr, Schema};
+use utoipa::openapi::{Ref, RefOr, Schema};
 use utoipa::{PartialSchema, ToSchema};
 
 macro_rules! fixed_array_schema {
@@ -95,13 +95,21 @@ macro_rules! exact_array_deserialize {
 
 /// One row of a [`Matrix3`], three numbers exactly.
 #[derive(Clone, Copy, Default)]
-struct Row([f64; 3]);
+pub struct MatrixRow([f64; 3]);
 
-exact_array_deserialize!(Row);
+exact_array_deserialize!(MatrixRow);
+
+fixed_array_schema!(
+    MatrixRow,
+    3,
+    number(),
+    "one row of a 3 × 3 matrix",
+    [0.0, 800.0, 240.0]
+);
 
 impl<'de> Deserialize<'de> for Matrix3 {
     fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        exact_array::<D, Row, 3>(deserializer).map(|rows| Matrix3(rows.map(|r| r.0)))
+        exact_array::<D, MatrixRow, 3>(deserializer).map(|rows| Matrix3(rows.map(|r| r.0)))
     }
 }
 
@@ -110,16 +118,33 @@ impl<'de> Deserialize<'de> for Matrix3 {
 #[serde(transparent)]
 pub struct Matrix3(pub [[f64; 3]; 3]);
 
-fixed_array_schema!(
-    Matrix3,
-    3,
-    ArrayBuilder::new()
-        .items(number())
-        .min_items(Some(3))
-        .max_items(Some(3)),
-    "3 × 3 matrix, row-major, finite numbers",
-    [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]
-);
+/// Three [`MatrixRow`]s, by reference: generators that type fixed-length arrays as
+/// tuples give `[[n, n, n], [n, n, n], [n, n, n]]`.
+impl PartialSchema for Matrix3 {
+    fn schema() -> RefOr<Schema> {
+        ArrayBuilder::new()
+            .items(Ref::from_schema_name(MatrixRow::name()))
+            .min_items(Some(3))
+            .max_items(Some(3))
+            .description(Some("3 × 3 matrix, row-major, finite numbers"))
+            .examples([serde_json::json!([
+                [800.0, 0.0, 320.0],
+                [0.0, 800.0, 240.0],
+                [0.0, 0.0, 1.0]
+            ])])
+            .into()
+    }
+}
+
+impl ToSchema for Matrix3 {
+    fn name() -> Cow<'static, str> {
+        Cow::Borrowed("Matrix3")
+    }
+
+    fn schemas(schemas: &mut Vec<(String, RefOr<Schema>)>) {
+        schemas.push((MatrixRow::name().into(), MatrixRow::schema()));
+    }
+}
 
 /// A 3-vector: a homogeneous pixel point (epipole) or a direction.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -139,12 +164,70 @@ exact_array_deserialize!(Point2);
 
 fixed_array_schema!(Point2, 2, number(), "pixel position [x, y]", [320.0, 240.0]);
 
+/// A non-negative integer as JSON Schema has it: `3` or `3.0` (an integral number),
+/// not `3.5` or `-1`.
+#[derive(Clone, Copy, Default)]
+struct Integral(u64);
+
+impl<'de> Deserialize<'de> for Integral {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct Whole;
+
+        impl Visitor<'_> for Whole {
+            type Value = Integral;
+
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a non-negative integer")
+            }
+
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Integral, E> {
+                Ok(Integral(v))
+            }
+
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<Integral, E> {
+                u64::try_from(v)
+                    .map(Integral)
+                    .map_err(|_| E::invalid_value(de::Unexpected::Signed(v), &self))
+            }
+
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<Integral, E> {
+                // Integral values up to 2⁵³, where every integer is still a double.
+                if v.fract() == 0.0 && (0.0..=9_007_199_254_740_992.0).contains(&v) {
+                    Ok(Integral(v as u64))
+                } else {
+                    Err(E::invalid_value(de::Unexpected::Float(v), &self))
+                }
+            }
+        }
+
+        deserializer.deserialize_any(Whole)
+    }
+}
+
+/// An optional count (`samples`), integral floats included ([`Integral`]).
+fn optional_count<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Option<u64>, D::Error> {
+    Option::<Integral>::deserialize(deserializer).map(|v| v.map(|i| i.0))
+}
+
 /// Three point indices.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(transparent)]
 pub struct Triple(pub [usize; 3]);
 
-exact_array_deserialize!(Triple);
+impl<'de> Deserialize<'de> for Triple {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let indices = exact_array::<D, Integral, 3>(deserializer)?;
+        let index = |i: Integral| {
+            usize::try_from(i.0)
+                .map_err(|_| de::Error::invalid_value(de::Unexpected::Unsigned(i.0), &"an index"))
+        };
+        Ok(Triple([
+            index(indices[0])?,
+            index(indices[1])?,
+            index(indices[2])?,
+        ]))
+    }
+}
 
 fixed_array_schema!(
     Triple,
@@ -231,11 +314,7 @@ pub enum Motion {
 /// POST /collineation-path.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "g0": [[0.4603, 0.4145, -597.3284], [-0.2476, 0.6107, -376.0835], [-0.0001, 0.0006, -1.5281]],
-    "k": [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]],
-    "samples": 11
-}))]
+#[schema(example = json!({"g0": [[1.02907148295, -0.408981197189, -3.25408642429], [0.492005321712, 0.889666052474, -88.3357367903], [0.000489787468433, 3.63637641446e-05, 1.05891407332]], "k": [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]], "normal_hint": [0, 0, 1], "samples": 3}))]
 pub struct CollineationPathRequest {
     /// Initial collineation G0 (x0 ∝ G0 x*), any scale and sign.
     pub g0: Matrix3,
@@ -246,15 +325,72 @@ pub struct CollineationPathRequest {
     pub k: Option<Matrix3>,
     /// Number of evenly spaced samples on [0, 1], both ends included (default 11).
     #[schema(minimum = 2)]
+    #[serde(default, deserialize_with = "optional_count")]
     pub samples: Option<u64>,
     /// Explicit sample times in [0, 1] (instead of `samples`).
     pub times: Option<Vec<f64>>,
+    /// Explicit sample times in seconds, in [0, `duration_s`] (instead of `samples` or
+    /// `times`; needs `duration_s`).
+    pub times_s: Option<Vec<f64>>,
     /// Duration of the motion in seconds: adds `time_s`, rates become per second.
     pub duration_s: Option<f64>,
     /// Rough normal n* of the plane in F*, to choose among decompositions.
     pub normal_hint: Option<Vector3>,
+    /// The epipole in the initial image (homogeneous pixels, any scale), to choose among
+    /// decompositions: the one whose K b0 points at it.
+    pub epipole: Option<Vector3>,
     /// Relative tolerance of `auto` (default 1e-6).
     pub tolerance: Option<f64>,
+}
+
+/// How the decomposition was chosen among its candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DecompositionReason {
+    /// Only one physically valid candidate.
+    Unique,
+    /// The candidate whose normal is closest to `normal_hint`.
+    NormalHint,
+    /// The candidate whose K̂ b0 points at the epipole.
+    Epipole,
+    /// Nothing outside G0 settles it: the normal closest to the optical axis.
+    ClosestToOpticalAxis,
+}
+
+/// Where G0 came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum G0Source {
+    Given,
+    Estimated,
+}
+
+/// Where the epipole came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum EpipoleSource {
+    Given,
+    Estimated,
+    /// K̂ b0/d* of the decomposition.
+    Decomposition,
+}
+
+/// The reference plane Π: given with G0, the target's own, or virtual (through three
+/// points of a non-coplanar target).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PlaneKind {
+    Given,
+    Coplanar,
+    Virtual,
+}
+
+/// What /validate compared: the caller's points, or a grid of points of Π.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ProbeKind {
+    Points,
+    Grid,
 }
 
 /// One candidate decomposition (R0, b0/d*, n*).
@@ -278,9 +414,7 @@ pub struct DecompositionWire {
     pub ambiguous: bool,
     /// Index of the chosen candidate.
     pub selected: usize,
-    /// `unique`, `normal_hint`, `epipole` or `closest_to_optical_axis`.
-    #[schema(value_type = String)]
-    pub reason: Cow<'static, str>,
+    pub reason: DecompositionReason,
     /// All physically valid candidates.
     pub candidates: Vec<CandidateWire>,
 }
@@ -291,6 +425,7 @@ pub struct PathSampleWire {
     pub t: f64,
     /// t · duration_s, when a duration is given.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub time_s: Option<f64>,
     /// q(t) = 3t² − 2t³.
     pub q: f64,
@@ -305,6 +440,7 @@ pub struct PathSampleWire {
 pub struct CameraWire {
     pub t: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub time_s: Option<f64>,
     /// Rotation vector of R(t).
     pub rotation: Vector3,
@@ -325,9 +461,11 @@ pub struct CollineationPathResponse {
     /// How far G0 is from its motion class (relative, 0 for exact input).
     pub fit_residual: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub decomposition: Option<DecompositionWire>,
     pub samples: Vec<PathSampleWire>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub camera: Option<Vec<CameraWire>>,
     /// Things the caller should know (half-turn, ambiguous decomposition, …).
     pub warnings: Vec<String>,
@@ -359,16 +497,7 @@ fn default_threshold() -> f64 {
 /// POST /feature-trajectories.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "points": [
-        {"initial": [262.2, 142.9], "desired": [200.0, 150.0]},
-        {"initial": [420.5, 160.1], "desired": [440.0, 150.0]},
-        {"initial": [431.8, 331.4], "desired": [440.0, 330.0]},
-        {"initial": [248.3, 318.7], "desired": [200.0, 330.0]}
-    ],
-    "samples": 5,
-    "image_size": [640, 480]
-}))]
+#[schema(example = json!({"points": [{"initial": [98.384115, 85.092257], "desired": [160.0, 120.0]}, {"initial": [227.023638, 144.151223], "desired": [320.0, 120.0]}, {"initial": [340.134584, 196.080951], "desired": [480.0, 120.0]}, {"initial": [12.312654, 270.056258], "desired": [160.0, 360.0]}, {"initial": [145.527932, 316.899173], "desired": [320.0, 360.0]}, {"initial": [262.769645, 358.125252], "desired": [480.0, 360.0]}], "k": [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]], "normal_hint": [0, 0, 1], "samples": 3, "image_size": [640, 480]}))]
 pub struct FeatureTrajectoriesRequest {
     /// Matched points (at least 4).
     pub points: Vec<PointPair>,
@@ -380,8 +509,11 @@ pub struct FeatureTrajectoriesRequest {
     #[serde(default)]
     pub motion: MotionRequest,
     #[schema(minimum = 2)]
+    #[serde(default, deserialize_with = "optional_count")]
     pub samples: Option<u64>,
     pub times: Option<Vec<f64>>,
+    /// Explicit sample times in seconds, in [0, `duration_s`] (needs `duration_s`).
+    pub times_s: Option<Vec<f64>>,
     pub duration_s: Option<f64>,
     pub normal_hint: Option<Vector3>,
     pub tolerance: Option<f64>,
@@ -400,6 +532,7 @@ pub struct FeatureTrajectoriesRequest {
 pub struct FeatureSampleWire {
     pub t: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub time_s: Option<f64>,
     /// sᵢ*(t) per point.
     pub points: Vec<Point2>,
@@ -429,29 +562,29 @@ pub struct FeatureTrajectoriesResponse {
     pub motion: Motion,
     /// The collineation used, in the scale where G(1) = I.
     pub g0: Matrix3,
-    /// `given` or `estimated`.
-    #[schema(value_type = String)]
-    pub g0_source: &'static str,
-    /// `given`, `coplanar` or `virtual`.
-    #[schema(value_type = String)]
-    pub plane: &'static str,
+    pub g0_source: G0Source,
+    pub plane: PlaneKind,
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub plane_points: Option<Triple>,
     /// λ with G0 = λ G(0), G0 the given or estimated collineation (an estimate has an arbitrary scale).
     pub scale: f64,
     /// e0 (null for pure rotation).
+    #[schema(required = true)]
     pub epipole: Option<Vector3>,
-    /// `given`, `estimated` or `decomposition` (null without an epipole).
-    #[schema(value_type = Option<String>)]
-    pub epipole_source: Option<&'static str>,
+    /// Null without an epipole.
+    #[schema(required = true)]
+    pub epipole_source: Option<EpipoleSource>,
     pub beta: Vec<f64>,
     pub residual_px: Vec<f64>,
     pub inliers: Vec<bool>,
     #[schema(value_type = Vec<FeatureSampleWire>)]
     pub samples: FeatureSamples,
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub visibility: Option<VisibilityWire>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub decomposition: Option<DecompositionWire>,
     pub warnings: Vec<String>,
 }
@@ -459,10 +592,7 @@ pub struct FeatureTrajectoriesResponse {
 /// POST /validate.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "g0": [[0.4603, 0.4145, -597.3284], [-0.2476, 0.6107, -376.0835], [-0.0001, 0.0006, -1.5281]],
-    "k_hat": [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]
-}))]
+#[schema(example = json!({"g0": [[1.02907148295, -0.408981197189, -3.25408642429], [0.492005321712, 0.889666052474, -88.3357367903], [0.000489787468433, 3.63637641446e-05, 1.05891407332]], "k_hat": [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]], "samples": 11, "normal_hint": [0, 0, 1]}))]
 pub struct ValidateRequest {
     pub g0: Option<Matrix3>,
     pub points: Option<Vec<PointPair>>,
@@ -473,12 +603,15 @@ pub struct ValidateRequest {
     #[serde(default)]
     pub motion: MotionRequest,
     #[schema(minimum = 2)]
+    #[serde(default, deserialize_with = "optional_count")]
     pub samples: Option<u64>,
     pub times: Option<Vec<f64>>,
     /// Pixel deviation up to which the plan counts as invariant (default 1e-3).
     pub tolerance_px: Option<f64>,
     /// Relative tolerance of `auto` (default 1e-6).
     pub tolerance: Option<f64>,
+    /// The caller's rough n* in F*, to choose between the decompositions of a general G0.
+    pub normal_hint: Option<Vector3>,
 }
 
 /// One reference calibration.
@@ -489,6 +622,7 @@ pub struct ValidateCase {
     pub max_deviation_g: f64,
     pub at_t: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub error: Option<String>,
 }
 
@@ -507,8 +641,7 @@ pub struct ValidateResponse {
     pub invariant: bool,
     pub max_deviation_px: f64,
     pub max_deviation_g: f64,
-    /// `points` or `grid`.
-    pub probe: String,
+    pub probe: ProbeKind,
     pub cases: Vec<ValidateCase>,
     pub checks: Vec<ValidateCheck>,
 }

@@ -18,6 +18,11 @@ use super::{all_finite, timing_q, timing_q_dot, Mat3, PointArray, Vec3};
 /// Smallest accepted σ_min/σ_max of G0.
 pub const MIN_RELATIVE_CONDITION: f64 = 1e-12;
 
+/// The largest magnitude of an entry of K, in pixels.
+pub const MAX_PIXELS: f64 = 1e8;
+/// The smallest focal length, in pixels.
+pub const MIN_FOCAL: f64 = 1e-6;
+
 /// Camera intrinsics K: upper triangular, last row (0, 0, 1), fx > 0, fy > 0, finite.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intrinsics {
@@ -50,6 +55,18 @@ impl Intrinsics {
             return Err(GeometryError::invalid(
                 field,
                 "the focal lengths fx = k[0][0] and fy = k[1][1] must be > 0",
+            ));
+        }
+        // Beyond these no camera lies, and the plan's arithmetic would leave the range
+        // of a double and be blamed on G0.
+        let pixels = [k[(0, 0)], k[(0, 1)], k[(0, 2)], k[(1, 1)], k[(1, 2)]];
+        if pixels.iter().any(|v| v.abs() > MAX_PIXELS) || k[(0, 0)].min(k[(1, 1)]) < MIN_FOCAL {
+            return Err(GeometryError::invalid(
+                field,
+                format!(
+                    "focal lengths, skew and principal point are in pixels: each must lie \
+                     within ±{MAX_PIXELS:e} px, and fx, fy at least {MIN_FOCAL:e} px"
+                ),
             ));
         }
         let k_inv = k
@@ -222,7 +239,7 @@ impl Times {
         {
             return Err(GeometryError::invalid(
                 format!("times[{i}]"),
-                format!("{t} is outside [0, 1]"),
+                format!("{t:?} is outside [0, 1]"),
             ));
         }
         Ok(Self(Spacing::List(times)))

@@ -574,7 +574,7 @@ impl FeaturePlan {
             if near_focal_plane || hz.is_nan() {
                 return Err(GeometryError::degenerate(
                     "points",
-                    format!("points[{i}] reaches the camera's focal plane at t = {t}: no image position exists there"),
+                    format!("points[{i}] reaches the camera's focal plane at t = {t:?}: no image position exists there"),
                 ));
             }
             let iz = 1.0 / hz;
@@ -584,7 +584,7 @@ impl FeaturePlan {
             if !(x_t + y_t + vx + vy).is_finite() {
                 return Err(GeometryError::degenerate(
                     "points",
-                    format!("points[{i}] has no finite image position at t = {t}"),
+                    format!("points[{i}] has no finite image position at t = {t:?}"),
                 ));
             }
             points.push([x_t, y_t]);

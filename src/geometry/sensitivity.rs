@@ -22,6 +22,13 @@ pub enum Probe<'a> {
     Points(FeatureInput<'a>),
 }
 
+/// What was compared: the caller's points, or the grid of points of Π.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Probed {
+    Points,
+    Grid,
+}
+
 /// One reference calibration and what it changed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Case {
@@ -49,8 +56,7 @@ pub struct Report {
     pub invariant: bool,
     pub max_deviation_px: f64,
     pub max_deviation_g: f64,
-    /// `points` or `grid`.
-    pub probe: &'static str,
+    pub probe: Probed,
     pub cases: Vec<Case>,
     pub checks: Vec<Check>,
 }
@@ -102,11 +108,13 @@ fn plan_with(
     tol: f64,
     times: &Times,
     grid_points: &[Vec3],
+    normal: Option<Vec3>,
 ) -> Result<Planned> {
     match probe {
         Probe::Collineation(g0) => {
             let g = InitialCollineation::new(*g0)?;
             let hints = SelectionHints {
+                normal,
                 desired_points: grid_points,
                 ..Default::default()
             };
@@ -174,6 +182,9 @@ pub struct Comparison<'a> {
     pub times: &'a Times,
     /// Pixel deviation up to which the plan counts as invariant.
     pub tolerance_px: f64,
+    /// The caller's rough n*, to choose among decompositions (a points probe carries
+    /// its own, in its input).
+    pub normal_hint: Option<Vec3>,
     pub deadline: Deadline,
 }
 
@@ -189,6 +200,7 @@ pub fn validate(
         tolerance,
         times,
         tolerance_px,
+        normal_hint,
         deadline,
     } = *comparison;
     if !(tolerance_px.is_finite() && tolerance_px >= 0.0) {
@@ -207,14 +219,30 @@ pub fn validate(
         Probe::Collineation(_) => grid(k_hat),
         Probe::Points(_) => Vec::new(),
     };
-    let base = plan_with(probe, k_hat, motion, tolerance, times, &grid_points)?;
+    let base = plan_with(
+        probe,
+        k_hat,
+        motion,
+        tolerance,
+        times,
+        &grid_points,
+        normal_hint,
+    )?;
     let per_sample = base.points.len() / times.len().max(1);
     let mut cases = Vec::with_capacity(references.len());
     let mut rotation_part_change: f64 = 0.0;
     let mut failures = 0;
     for r in references {
         deadline.check()?;
-        match plan_with(probe, r, motion, tolerance, times, &grid_points) {
+        match plan_with(
+            probe,
+            r,
+            motion,
+            tolerance,
+            times,
+            &grid_points,
+            normal_hint,
+        ) {
             Ok(p) => {
                 let max_g = base
                     .samples
@@ -349,8 +377,8 @@ pub fn validate(
         max_deviation_px,
         max_deviation_g,
         probe: match probe {
-            Probe::Collineation(_) => "grid",
-            Probe::Points(_) => "points",
+            Probe::Collineation(_) => Probed::Grid,
+            Probe::Points(_) => Probed::Points,
         },
         cases,
         checks,
