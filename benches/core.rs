@@ -136,10 +136,13 @@ fn bench_request(c: &mut Criterion) {
     group.bench_function("/collineation-path: plan, check and write JSON", |b| {
         b.iter(|| {
             let answer = collineation_path(black_box(&req), &limits, none).unwrap();
-            answer.json(false)
+            answer.json(false).unwrap()
         })
     });
-    let full = collineation_path(&req, &limits, none).unwrap().response();
+    let full = collineation_path(&req, &limits, none)
+        .unwrap()
+        .response()
+        .unwrap();
     write_json(&mut group, "/collineation-path: write JSON", &full);
     let body = read("load_features");
     let req: FeatureTrajectoriesRequest = serde_json::from_slice(&body).unwrap();

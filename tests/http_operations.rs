@@ -575,7 +575,9 @@ async fn request_ids_metrics_docs_and_spec() {
     // Fixed-size arrays keep their length in the schema.
     let m = &served["components"]["schemas"]["Matrix3"];
     assert_eq!(m["minItems"], 3);
-    assert_eq!(m["items"]["maxItems"], 3);
+    assert_eq!(m["items"]["$ref"], "#/components/schemas/MatrixRow");
+    let row = &served["components"]["schemas"]["MatrixRow"];
+    assert_eq!((&row["minItems"], &row["maxItems"]), (&json!(3), &json!(3)));
     assert!(
         served["paths"]["/feature-trajectories"]["post"]["responses"]["200"]["content"]
             ["image/svg+xml"]

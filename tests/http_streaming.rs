@@ -64,15 +64,16 @@ async fn streamed_answers_are_the_bytes_of_the_whole_answer() {
         let whole = json(
             &collineation_path(&req, &limits, Deadline::NONE)
                 .unwrap()
-                .response(),
+                .response()
+                .unwrap(),
         );
         let whole = frames(whole.into_body()).await.concat();
         let answer = collineation_path(&req, &limits, Deadline::NONE).unwrap();
-        let pieces = frames(answer.json(true).into_body()).await;
+        let pieces = frames(answer.json(true).unwrap().into_body()).await;
         assert!(pieces.len() > 2, "{} pieces", pieces.len());
         assert_eq!(pieces.concat(), whole, "{body}");
         let answer = collineation_path(&req, &limits, Deadline::NONE).unwrap();
-        let one = frames(answer.json(false).into_body()).await;
+        let one = frames(answer.json(false).unwrap().into_body()).await;
         assert_eq!(one.concat(), whole);
     }
     for body in &features {

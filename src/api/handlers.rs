@@ -234,6 +234,22 @@ pub struct PathAnswer {
     path: CollineationPath,
     times: Times,
     duration: Option<f64>,
+    deadline: Deadline,
+}
+
+/// Every number of a sample is finite.
+fn finite_sample(s: &PathSampleWire) -> bool {
+    s.g.0
+        .iter()
+        .chain(&s.g_dot.0)
+        .flatten()
+        .all(|v| v.is_finite())
+}
+
+fn finite_camera(c: &CameraWire) -> bool {
+    [c.rotation, c.translation, c.centre]
+        .iter()
+        .all(|v| v.0.iter().all(|x| x.is_finite()))
 }
 
 impl PathAnswer {
@@ -260,10 +276,11 @@ impl PathAnswer {
         })
     }
 
-    /// The whole answer, every sample in memory (for CSV and SVG).
-    pub fn response(&self) -> CollineationPathResponse {
+    /// The whole answer, every sample in memory (for CSV and SVG); 422 when a number
+    /// would not be finite.
+    pub fn response(&self) -> Result<CollineationPathResponse, ApiError> {
         let times = self.times.iter();
-        CollineationPathResponse {
+        let full = CollineationPathResponse {
             samples: times.clone().map(|t| self.sample(t)).collect(),
             camera: self
                 .head
@@ -271,27 +288,60 @@ impl PathAnswer {
                 .as_ref()
                 .map(|_| times.filter_map(|t| self.camera(t)).collect()),
             ..self.head.clone()
-        }
+        };
+        let finite = full.samples.iter().all(finite_sample)
+            && full.camera.iter().flatten().all(finite_camera);
+        finite_or_422(finite, "g0")?;
+        Ok(full)
     }
 
-    /// The JSON answer: in one buffer, or `streamed` piece by piece.
-    pub fn json(self, streamed: bool) -> Response {
+    /// Every sample computed, none kept: that each is finite, before an answer that is
+    /// written piece by piece begins.
+    fn check(&self) -> Result<(), ApiError> {
+        for t in self.times.iter() {
+            self.deadline.check()?;
+            let finite =
+                finite_sample(&self.sample(t)) && self.camera(t).is_none_or(|c| finite_camera(&c));
+            finite_or_422(finite, "g0")?;
+        }
+        Ok(())
+    }
+
+    /// The JSON answer: in one buffer, checked as it is written, or `streamed` piece by
+    /// piece once every sample has been checked.
+    pub fn json(self, streamed: bool) -> Result<Response, ApiError> {
         let mut template = Vec::with_capacity(1024);
         write_json(&mut template, &self.head);
         let len = self.times.len();
-        let spliced = Spliced::new(
-            template,
-            &["samples", "camera"],
-            len,
-            move |hole, k, out| {
+        let keys = ["samples", "camera"];
+        let per_sample = PATH_SAMPLE_BYTES;
+        if !streamed {
+            let finite = std::cell::Cell::new(true);
+            let spliced = Spliced::new(template, &keys, len, |hole, k, out| {
                 let t = self.times.at(k);
-                match hole {
-                    0 => write_json(out, &self.sample(t)),
-                    _ => write_json(out, &self.camera(t)),
+                if hole == 0 {
+                    let s = self.sample(t);
+                    finite.set(finite.get() && finite_sample(&s));
+                    write_json(out, &s);
+                } else {
+                    let c = self.camera(t);
+                    finite.set(finite.get() && c.as_ref().is_none_or(finite_camera));
+                    write_json(out, &c);
                 }
-            },
-        );
-        negotiate::json_body(spliced, streamed)
+            });
+            let bytes = spliced.collect_all(len * per_sample);
+            finite_or_422(finite.get(), "g0")?;
+            return Ok(negotiate::json_bytes(bytes));
+        }
+        self.check()?;
+        let spliced = Spliced::new(template, &keys, len, move |hole, k, out| {
+            let t = self.times.at(k);
+            match hole {
+                0 => write_json(out, &self.sample(t)),
+                _ => write_json(out, &self.camera(t)),
+            }
+        });
+        Ok(negotiate::json_body(spliced, true, 0))
     }
 }
 
@@ -327,19 +377,7 @@ pub fn collineation_path(
         &hints,
         tolerance(req.tolerance)?,
     )?;
-    let per = duration.map_or(1.0, |d| 1.0 / d);
-    let mut finite = path.scale().is_finite();
-    for t in times.iter() {
-        deadline.check()?;
-        let s = path.sample(t);
-        finite &= core::all_finite(&s.g) && core::all_finite(&(s.g_dot * per));
-        if let Some(p) = path.camera_pose(t) {
-            finite &= [p.rotation, p.translation, p.centre]
-                .iter()
-                .all(|v| v.iter().all(|x| x.is_finite()));
-        }
-    }
-    finite_or_422(finite, "g0")?;
+    finite_or_422(path.scale().is_finite(), "g0")?;
     let has_camera = k.is_some() && path.camera_pose(0.0).is_some();
     Ok(PathAnswer {
         head: CollineationPathResponse {
@@ -355,6 +393,7 @@ pub fn collineation_path(
         path,
         times,
         duration,
+        deadline,
     })
 }
 
@@ -409,6 +448,7 @@ impl FeatureAnswer {
         let mut template = Vec::with_capacity(1024);
         write_json(&mut template, &self.head);
         let n = self.plan.point_count();
+        let expected = self.times.len() * n * FEATURE_SAMPLE_BYTES;
         let (mut points, mut velocities) = (Vec::with_capacity(n), Vec::with_capacity(n));
         let per = self.duration.map_or(1.0, |d| 1.0 / d);
         let len = self.times.len();
@@ -429,7 +469,7 @@ impl FeatureAnswer {
                 },
             );
         });
-        negotiate::json_body(spliced, streamed)
+        negotiate::json_body(spliced, streamed, expected)
     }
 }
 
@@ -734,7 +774,7 @@ pub async fn post_collineation_path(
     let large = path_timing(&req).count().saturating_mul(PATH_SAMPLE_BYTES) > LARGE_ANSWER_BYTES;
     compute(large, move || {
         let answer = collineation_path(&req, &limits, deadline)?;
-        Ok(negotiate::render_path(repr, answer, large))
+        negotiate::render_path(repr, answer, large)
     })
     .await
 }

@@ -155,7 +155,11 @@ pub fn choose_json_only(accept: &Accept) -> Result<(), ApiError> {
 }
 
 fn with_type(body: Vec<u8>, media: &'static str) -> Response {
-    let mut r = (StatusCode::OK, Body::from(body)).into_response();
+    with_body_type(Body::from(body), media)
+}
+
+fn with_body_type(body: Body, media: &'static str) -> Response {
+    let mut r = (StatusCode::OK, body).into_response();
     r.headers_mut()
         .insert(header::CONTENT_TYPE, HeaderValue::from_static(media));
     r
@@ -201,36 +205,40 @@ pub fn json_sized<T: Serialize>(body: &T, capacity: usize) -> Response {
 }
 
 /// A spliced JSON answer (`api/stream.rs`) as a response: written whole into one
-/// buffer, or `streamed` piece by piece as the socket takes it.
-pub fn json_body<F>(answer: Spliced<F>, streamed: bool) -> Response
+/// buffer (of about `expected` bytes), or `streamed` piece by piece as the socket takes
+/// it.
+pub fn json_body<F>(answer: Spliced<F>, streamed: bool, expected: usize) -> Response
 where
     F: FnMut(usize, usize, &mut Vec<u8>) + Send + 'static,
 {
-    let body = if streamed {
-        answer.into_body()
+    if streamed {
+        with_body_type(answer.into_body(), "application/json")
     } else {
-        Body::from(answer.collect_all())
-    };
-    let mut r = (StatusCode::OK, body).into_response();
-    r.headers_mut().insert(
-        header::CONTENT_TYPE,
-        HeaderValue::from_static("application/json"),
-    );
-    r
+        json_bytes(answer.collect_all(expected))
+    }
 }
 
-pub fn render_path(repr: Representation, answer: PathAnswer, streamed: bool) -> Response {
-    match repr {
-        Representation::Json => answer.json(streamed),
+/// A JSON answer already written.
+pub fn json_bytes(bytes: Vec<u8>) -> Response {
+    with_type(bytes, "application/json")
+}
+
+pub fn render_path(
+    repr: Representation,
+    answer: PathAnswer,
+    streamed: bool,
+) -> Result<Response, ApiError> {
+    Ok(match repr {
+        Representation::Json => answer.json(streamed)?,
         Representation::Csv => with_type(
-            render::path_csv(&answer.response()).into_bytes(),
+            render::path_csv(&answer.response()?).into_bytes(),
             "text/csv; charset=utf-8",
         ),
         Representation::Svg => with_type(
-            render::camera_svg(&answer.response()).into_bytes(),
+            render::camera_svg(&answer.response()?).into_bytes(),
             "image/svg+xml",
         ),
-    }
+    })
 }
 
 pub fn render_features(

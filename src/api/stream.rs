@@ -70,9 +70,10 @@ impl<F: FnMut(usize, usize, &mut Vec<u8>)> Spliced<F> {
         }
     }
 
-    /// The whole answer in one buffer (for small answers: one write, a Content-Length).
-    pub fn collect_all(mut self) -> Vec<u8> {
-        let mut all = Vec::with_capacity(self.template.len() + 1024);
+    /// The whole answer in one buffer (for small answers: one write, a Content-Length),
+    /// allocated for `expected` bytes beyond the template.
+    pub fn collect_all(mut self, expected: usize) -> Vec<u8> {
+        let mut all = Vec::with_capacity(self.template.len() + expected);
         self.fill(&mut all, usize::MAX);
         all
     }
@@ -182,7 +183,7 @@ mod tests {
                 let pieces: Vec<Bytes> = spliced(n, camera).collect();
                 assert!(pieces.iter().all(|p| p.len() < PIECE + 1024));
                 assert_eq!(pieces.concat(), whole, "n = {n}, camera = {camera}");
-                assert_eq!(spliced(n, camera).collect_all(), whole);
+                assert_eq!(spliced(n, camera).collect_all(0), whole);
             }
         }
         assert!(
