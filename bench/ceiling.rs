@@ -12,7 +12,7 @@ use axum::response::Response;
 use axum::routing::post;
 use axum::Router;
 use servopath::api::errors::ApiError;
-use servopath::api::extract::ApiJson;
+use servopath::api::extract::ApiBody;
 use servopath::api::negotiate::json;
 use servopath::api::state::AppState;
 use servopath::api::types::*;
@@ -87,7 +87,7 @@ fn decomposition() -> DecompositionWire {
 
 async fn collineation(
     State(_): State<Arc<AppState>>,
-    ApiJson(req): ApiJson<CollineationPathRequest>,
+    ApiBody(req): ApiBody<CollineationPathRequest>,
 ) -> Result<Response, ApiError> {
     let n = sample_count(req.samples, &req.times);
     let step = |k: usize| k as f64 / (n.max(2) - 1) as f64;
@@ -136,7 +136,7 @@ async fn collineation(
 
 async fn features(
     State(_): State<Arc<AppState>>,
-    ApiJson(req): ApiJson<FeatureTrajectoriesRequest>,
+    ApiBody(req): ApiBody<FeatureTrajectoriesRequest>,
 ) -> Result<Response, ApiError> {
     let n = sample_count(req.samples, &req.times);
     let m = req.points.len();

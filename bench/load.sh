@@ -13,10 +13,11 @@
 #   - p99 at a fixed offered rate below saturation (oha -q with latency correction):
 #     $RATE_COLLINEATION req/s on /collineation-path, $RATE_FEATURES on
 #     /feature-trajectories;
+#   - servopath's requests/s at 64 connections answering CBOR (Accept: application/cbor);
 # and prints the medians, the server's CPU time per request, peak RSS, and the ratios
 # servopath / ceiling against the targets (≥ 0.85 of the requests/s, ≤ 1.5 × the p99,
-# ≤ 1.2 × the p50). /validate has no ceiling and gets its own rows. Everything stays on
-# 127.0.0.1 and stops by itself.
+# ≤ 1.2 × the p50) and CBOR / JSON (≥ 3 × the requests/s). /validate has no ceiling and
+# gets its own rows. Everything stays on 127.0.0.1 and stops by itself.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . bench/lib.sh
@@ -77,6 +78,8 @@ for r in $(seq "$ROUNDS"); do
       run "$OUT/$who-$case-single-$r" "$pid" "$url" "$body" -c 1
       run "$OUT/$who-$case-rate-$r" "$pid" "$url" "$body" -c 64 -q "$rate" --latency-correction
     done
+    run "$OUT/servopath-$case-cbor-$r" "$SERVO" "http://127.0.0.1:$PORT$path" "$body" -c 64 \
+      -H 'accept: application/cbor'
   done
   url="http://127.0.0.1:$PORT/validate"
   run "$OUT/servopath-validate-saturated-$r" "$SERVO" "$url" bench/requests/load_validate.json -c 64
@@ -149,6 +152,10 @@ for case in ("collineation", "features", "validate"):
         print(f"  servopath / ceiling: req/s {rps:.2f} (≥ 0.85 {ok(rps >= 0.85)}), "
               f"p50 {p50:.2f} (≤ 1.2 {ok(p50 <= 1.2)}), "
               f"p99 at {rates[case]} req/s {p99:.2f} (≤ 1.5 {ok(p99 <= 1.5)})")
+        cbor = figure(f"{s}-cbor", "rps") / figure(f"{s}-saturated", "rps")
+        print(f"  servopath CBOR / JSON: req/s {cbor:.2f} (≥ 3 {ok(cbor >= 3)}), "
+              f"{figure(f'{s}-cbor', 'rps'):.0f} req/s, "
+              f"cpu {cpu(s + '-cbor'):.1f} µs")
         saturated = figure(f"{c}-saturated", "rps")
         if rates[case] > 0.8 * saturated:
             print(f"  note: {rates[case]} req/s offered is over 0.8 × the ceiling's saturated "

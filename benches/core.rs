@@ -10,6 +10,7 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::Vector2;
 use scene::{matches, Class, Rng, Scene};
+use servopath::api::stream::Syntax;
 use servopath::geometry::estimation::{estimate_homography, fundamental_8point};
 use servopath::geometry::features::{self, FeatureInput, DEFAULT_COPLANAR_TOLERANCE_PX};
 use servopath::geometry::{
@@ -136,7 +137,7 @@ fn bench_request(c: &mut Criterion) {
     group.bench_function("/collineation-path: plan, check and write JSON", |b| {
         b.iter(|| {
             let answer = collineation_path(black_box(&req), &limits, none).unwrap();
-            answer.json(false).unwrap()
+            answer.serialized(Syntax::Json, false).unwrap()
         })
     });
     let full = collineation_path(&req, &limits, none)
@@ -161,7 +162,7 @@ fn bench_request(c: &mut Criterion) {
         |b| {
             b.iter(|| {
                 let answer = feature_trajectories(black_box(&req), &limits, none).unwrap();
-                answer.json(false)
+                answer.serialized(Syntax::Json, false).unwrap()
             })
         },
     );
@@ -190,8 +191,58 @@ fn write_json<T: serde::Serialize>(
     });
 }
 
+/// Writing a 100-point × 1,000-sample /feature-trajectories answer (about 8 MB of JSON)
+/// as JSON and as CBOR: the serializer alone, into a buffer already large enough.
+fn bench_answer_encoding(c: &mut Criterion) {
+    use servopath::api::handlers::feature_trajectories;
+    use servopath::api::stream::{write_cbor, write_json};
+    use servopath::api::types::FeatureTrajectoriesRequest;
+    let (scene, initial, desired) = points(100, 0);
+    let pairs: Vec<serde_json::Value> = initial
+        .iter()
+        .zip(&desired)
+        .map(|(a, b)| serde_json::json!({"initial": [a.x, a.y], "desired": [b.x, b.y]}))
+        .collect();
+    let k = scene.k;
+    let body = serde_json::json!({
+        "points": pairs,
+        "k": [[k.m11, k.m12, k.m13], [k.m21, k.m22, k.m23], [k.m31, k.m32, k.m33]],
+        "normal_hint": [scene.normal.x, scene.normal.y, scene.normal.z],
+        "samples": 1000,
+    });
+    let req: FeatureTrajectoriesRequest = serde_json::from_value(body).unwrap();
+    let limits = servopath::config::Config::default().limits();
+    let answer = feature_trajectories(&req, &limits, Deadline::NONE)
+        .unwrap()
+        .response()
+        .unwrap();
+    let mut group = c.benchmark_group("write a 100 × 1000 feature answer");
+    let mut out = Vec::new();
+    write_json(&mut out, &answer);
+    let capacity = out.len();
+    group.throughput(Throughput::Bytes(capacity as u64));
+    group.bench_function("JSON", |b| {
+        let mut out = Vec::with_capacity(capacity);
+        b.iter(|| {
+            out.clear();
+            write_json(&mut out, black_box(&answer));
+            out.len()
+        })
+    });
+    group.bench_function("CBOR", |b| {
+        let mut out = Vec::with_capacity(capacity);
+        b.iter(|| {
+            out.clear();
+            write_cbor(&mut out, black_box(&answer));
+            out.len()
+        })
+    });
+    group.finish();
+}
+
 criterion_group!(
     benches,
+    bench_answer_encoding,
     bench_path,
     bench_estimation,
     bench_pipeline,

@@ -1,5 +1,5 @@
-//! Large JSON answers are written piece by piece (`src/api/stream.rs`); they must be, byte
-//! for byte, the JSON serde writes for the whole answer, and arrive in pieces.
+//! Large answers are written piece by piece (`src/api/stream.rs`); they must be, byte for
+//! byte, the JSON or CBOR serde writes for the whole answer, and arrive in pieces.
 
 mod support;
 
@@ -7,7 +7,8 @@ use axum::body::Body;
 use http_body_util::BodyExt;
 use serde_json::{json, Value};
 use servopath::api::handlers::{collineation_path, feature_trajectories};
-use servopath::api::negotiate::json;
+use servopath::api::negotiate::whole;
+use servopath::api::stream::Syntax;
 use servopath::api::types::{CollineationPathRequest, FeatureTrajectoriesRequest};
 use servopath::config::Config;
 use servopath::geometry::Deadline;
@@ -59,32 +60,29 @@ async fn streamed_answers_are_the_bytes_of_the_whole_answer() {
     let limits = Config::default().limits();
     let mut rng = Rng::new(2024);
     let (paths, features) = requests(&mut rng);
-    for body in &paths {
-        let req: CollineationPathRequest = serde_json::from_value(body.clone()).unwrap();
-        let whole = json(
-            &collineation_path(&req, &limits, Deadline::NONE)
-                .unwrap()
-                .response()
-                .unwrap(),
-        );
-        let whole = frames(whole.into_body()).await.concat();
-        let answer = collineation_path(&req, &limits, Deadline::NONE).unwrap();
-        let pieces = frames(answer.json(true).unwrap().into_body()).await;
-        assert!(pieces.len() > 2, "{} pieces", pieces.len());
-        assert_eq!(pieces.concat(), whole, "{body}");
-        let answer = collineation_path(&req, &limits, Deadline::NONE).unwrap();
-        let one = frames(answer.json(false).unwrap().into_body()).await;
-        assert_eq!(one.concat(), whole);
-    }
-    for body in &features {
-        let req: FeatureTrajectoriesRequest = serde_json::from_value(body.clone()).unwrap();
-        let answer = feature_trajectories(&req, &limits, Deadline::NONE).unwrap();
-        let whole = frames(json(&answer.response().unwrap()).into_body())
-            .await
-            .concat();
-        let pieces = frames(answer.json(true).into_body()).await;
-        assert!(pieces.len() > 2, "{} pieces", pieces.len());
-        assert_eq!(pieces.concat(), whole, "{body}");
+    for syntax in [Syntax::Json, Syntax::Cbor] {
+        for body in &paths {
+            let req: CollineationPathRequest = serde_json::from_value(body.clone()).unwrap();
+            let plan = || collineation_path(&req, &limits, Deadline::NONE).unwrap();
+            let whole = whole(syntax, &plan().response().unwrap(), "g0").unwrap();
+            let whole = frames(whole.into_body()).await.concat();
+            let pieces = frames(plan().serialized(syntax, true).unwrap().into_body()).await;
+            assert!(pieces.len() > 2, "{} pieces", pieces.len());
+            assert_eq!(pieces.concat(), whole, "{syntax:?} {body}");
+            let one = frames(plan().serialized(syntax, false).unwrap().into_body()).await;
+            assert_eq!(one.concat(), whole, "{syntax:?} {body}");
+        }
+        for body in &features {
+            let req: FeatureTrajectoriesRequest = serde_json::from_value(body.clone()).unwrap();
+            let plan = || feature_trajectories(&req, &limits, Deadline::NONE).unwrap();
+            let whole = whole(syntax, &plan().response().unwrap(), "points").unwrap();
+            let whole = frames(whole.into_body()).await.concat();
+            let pieces = frames(plan().serialized(syntax, true).unwrap().into_body()).await;
+            assert!(pieces.len() > 2, "{} pieces", pieces.len());
+            assert_eq!(pieces.concat(), whole, "{syntax:?} {body}");
+            let one = frames(plan().serialized(syntax, false).unwrap().into_body()).await;
+            assert_eq!(one.concat(), whole, "{syntax:?} {body}");
+        }
     }
 }
 

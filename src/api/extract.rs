@@ -1,5 +1,5 @@
-//! The extractors of the planning handlers: the JSON body, with problem+json for every
-//! rejection, and the request's deadline.
+//! The extractors of the planning handlers: the body, JSON or CBOR, with problem+json
+//! for every rejection, and the request's deadline.
 
 use std::sync::Arc;
 
@@ -14,12 +14,13 @@ use super::state::AppState;
 use super::types::FieldError;
 use crate::geometry::Deadline;
 
-/// A JSON body extractor whose every rejection is problem+json: 415 for another
-/// Content-Type or for a Content-Encoding, 413 past the body limit, 503 while the body
-/// budget is spent, 400 for malformed JSON, 422 naming the field for a schema mismatch
-/// (wrong type, wrong array length, missing or unknown field).
+/// A body extractor, JSON or CBOR by its Content-Type, whose every rejection is
+/// problem+json: 415 for another Content-Type or for a Content-Encoding, 413 past the
+/// body limit, 503 while the body budget is spent, 400 for malformed JSON or CBOR, 422
+/// naming the field for a schema mismatch (wrong type, wrong array length, missing or
+/// unknown field).
 #[derive(Debug, Clone)]
-pub struct ApiJson<T>(pub T);
+pub struct ApiBody<T>(pub T);
 
 /// The moment a handler's long work gives up: the request timeout after the handler
 /// began (the timeout layer answers 503 then; this stops the work nobody waits for).
@@ -37,16 +38,33 @@ impl FromRequestParts<Arc<AppState>> for RequestDeadline {
     }
 }
 
-fn is_json(content_type: Option<&HeaderValue>) -> bool {
-    let Some(ct) = content_type.and_then(|v| v.to_str().ok()) else {
-        return false;
-    };
+/// The encodings a body may come in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Encoding {
+    Json,
+    Cbor,
+}
+
+/// The encoding a Content-Type names: `application/json` or any `+json`,
+/// `application/cbor` or any `+cbor`.
+fn encoding(content_type: Option<&HeaderValue>) -> Option<Encoding> {
+    let ct = content_type.and_then(|v| v.to_str().ok())?;
     let essence = ct.split(';').next().unwrap_or("").trim();
     let (kind, subtype) = essence.split_once('/').unwrap_or((essence, ""));
-    let tail = subtype.len().saturating_sub(5);
-    kind.eq_ignore_ascii_case("application")
-        && (subtype.eq_ignore_ascii_case("json")
-            || subtype.as_bytes()[tail..].eq_ignore_ascii_case(b"+json"))
+    if !kind.eq_ignore_ascii_case("application") {
+        return None;
+    }
+    let ends = |suffix: &str| {
+        let tail = subtype.len().saturating_sub(suffix.len());
+        subtype.is_char_boundary(tail) && subtype[tail..].eq_ignore_ascii_case(suffix)
+    };
+    if subtype.eq_ignore_ascii_case("json") || ends("+json") {
+        Some(Encoding::Json)
+    } else if subtype.eq_ignore_ascii_case("cbor") || ends("+cbor") {
+        Some(Encoding::Cbor)
+    } else {
+        None
+    }
 }
 
 /// How much of the caller's input a message quotes, at most, in characters.
@@ -121,21 +139,7 @@ fn parse_json_tracked<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> 
         // A literal beyond the f64 range (1e400) is a non-finite number: 422, like NaN would be.
         let out_of_range = message.starts_with("number out of range");
         match inner.classify() {
-            serde_json::error::Category::Data => {
-                let field = field_of(&path, &message);
-                ApiError {
-                    errors: vec![FieldError {
-                        field: field.clone(),
-                        message: message.clone(),
-                    }],
-                    ..ApiError::new(
-                        StatusCode::UNPROCESSABLE_ENTITY,
-                        "schema-mismatch",
-                        "Body does not match the schema",
-                        format!("{field}: {message}"),
-                    )
-                }
-            }
+            serde_json::error::Category::Data => schema_mismatch(&path, &message),
             _ if out_of_range => ApiError {
                 errors: vec![FieldError {
                     field: field_of(&path, &message),
@@ -170,6 +174,66 @@ fn parse_json_tracked<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> 
     Ok(value)
 }
 
+/// Parse a CBOR body into `T`, with the errors a JSON body of the same fault gets: 400
+/// for what is not CBOR, 422 naming the field for CBOR of the wrong shape.
+pub fn parse_cbor<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    let mut de = minicbor_serde::Deserializer::new(bytes);
+    let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let text = shorten(&inner.to_string());
+        // Bytes that are no CBOR (cut short, not UTF-8 where text must be, a stray
+        // break or a reserved initial byte) are a malformed body; every other complaint,
+        // serde's or the decoder's (a wrong type or length, a missing or unknown field),
+        // is about the shape.
+        let malformed = ["end of input", "invalid utf-8", "invalid char"]
+            .iter()
+            .any(|p| text.starts_with(p))
+            || ["unexpected type break", "unexpected type 0x"]
+                .iter()
+                .any(|p| text.contains(p));
+        let message = text
+            .strip_prefix("decode error: ")
+            .unwrap_or(&text)
+            .to_string();
+        if malformed {
+            malformed_cbor(&message)
+        } else {
+            schema_mismatch(&path, &message)
+        }
+    })?;
+    if de.decoder().position() != bytes.len() {
+        return Err(malformed_cbor("bytes after the end of the CBOR item"));
+    }
+    Ok(value)
+}
+
+/// 422 for a body of the wrong shape, naming the field at `path` (or in `message`).
+fn schema_mismatch(path: &str, message: &str) -> ApiError {
+    let field = field_of(path, message);
+    ApiError {
+        errors: vec![FieldError {
+            field: field.clone(),
+            message: message.to_string(),
+        }],
+        ..ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "schema-mismatch",
+            "Body does not match the schema",
+            format!("{field}: {message}"),
+        )
+    }
+}
+
+fn malformed_cbor(message: &str) -> ApiError {
+    ApiError::new(
+        StatusCode::BAD_REQUEST,
+        "malformed-cbor",
+        "Malformed CBOR",
+        format!("the body is not a valid CBOR item: {message}"),
+    )
+}
+
 /// The content coding of a body, when it is one other than `identity` (RFC 9110 §8.4).
 fn content_coding(value: Option<&HeaderValue>) -> Option<String> {
     let value = value?;
@@ -196,18 +260,19 @@ fn is_length_limit(e: &(dyn std::error::Error + 'static)) -> bool {
 /// Bodies over this size are parsed on the blocking pool.
 const LARGE_BODY: usize = 64 * 1024;
 
-impl<T: DeserializeOwned + Send + 'static> FromRequest<Arc<AppState>> for ApiJson<T> {
+impl<T: DeserializeOwned + Send + 'static> FromRequest<Arc<AppState>> for ApiBody<T> {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &Arc<AppState>) -> Result<Self, Self::Rejection> {
-        if !is_json(req.headers().get(header::CONTENT_TYPE)) {
+        let Some(encoding) = encoding(req.headers().get(header::CONTENT_TYPE)) else {
             return Err(ApiError::new(
                 StatusCode::UNSUPPORTED_MEDIA_TYPE,
                 "unsupported-media-type",
                 "Unsupported media type",
-                "send the body as JSON with `Content-Type: application/json`",
+                "send the body as JSON with `Content-Type: application/json`, or as CBOR \
+                 with `Content-Type: application/cbor`",
             ));
-        }
+        };
         if let Some(coding) = content_coding(req.headers().get(header::CONTENT_ENCODING)) {
             return Err(ApiError::new(
                 StatusCode::UNSUPPORTED_MEDIA_TYPE,
@@ -252,12 +317,14 @@ impl<T: DeserializeOwned + Send + 'static> FromRequest<Arc<AppState>> for ApiJso
         }
         let bytes_len = bytes.len();
         let parse = move || {
-            // A byte order mark, as some Windows tools write, is no part of the JSON
-            // text (RFC 8259 §8.1 lets a parser ignore it).
-            let text = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
-            let parsed = parse_json(text).map(ApiJson);
+            let parsed = match encoding {
+                // A byte order mark, as some Windows tools write, is no part of the JSON
+                // text (RFC 8259 §8.1 lets a parser ignore it).
+                Encoding::Json => parse_json(bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes)),
+                Encoding::Cbor => parse_cbor(&bytes),
+            };
             drop(held);
-            parsed
+            parsed.map(ApiBody)
         };
         if bytes_len <= LARGE_BODY {
             return parse();
@@ -312,7 +379,8 @@ mod tests {
 
     #[test]
     fn json_media_types() {
-        let is = |ct: &str| is_json(Some(&HeaderValue::from_str(ct).unwrap()));
+        let is =
+            |ct: &str| encoding(Some(&HeaderValue::from_str(ct).unwrap())) == Some(Encoding::Json);
         for yes in [
             "application/json",
             "Application/JSON; charset=utf-8",
@@ -331,6 +399,14 @@ mod tests {
         ] {
             assert!(!is(no), "{no}");
         }
-        assert!(!is_json(None));
+        assert_eq!(encoding(None), None);
+        for cbor in [
+            "application/cbor",
+            "Application/CBOR",
+            "application/vnd.x+cbor",
+        ] {
+            let v = HeaderValue::from_str(cbor).unwrap();
+            assert_eq!(encoding(Some(&v)), Some(Encoding::Cbor), "{cbor}");
+        }
     }
 }

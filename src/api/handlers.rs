@@ -9,10 +9,10 @@ use axum::response::Response;
 use nalgebra::Vector2;
 
 use super::errors::{bare_status, ApiError};
-use super::extract::{ApiJson, RequestDeadline};
+use super::extract::{ApiBody, RequestDeadline};
 use super::negotiate::{self, Accept};
 use super::state::{AppState, Limits};
-use super::stream::{write_json, Spliced};
+use super::stream::{self, Spliced, Syntax};
 use super::types::*;
 use crate::geometry::decomposition::{Decomposition, SelectionReason};
 use crate::geometry::features::{self, FeatureInput, FeaturePlan, DEFAULT_COPLANAR_TOLERANCE_PX};
@@ -307,41 +307,41 @@ impl PathAnswer {
         Ok(())
     }
 
-    /// The JSON answer: in one buffer, checked as it is written, or `streamed` piece by
-    /// piece once every sample has been checked.
-    pub fn json(self, streamed: bool) -> Result<Response, ApiError> {
+    /// The answer in `syntax`: in one buffer, checked as it is written, or `streamed`
+    /// piece by piece once every sample has been checked.
+    pub fn serialized(self, syntax: Syntax, streamed: bool) -> Result<Response, ApiError> {
         let mut template = Vec::with_capacity(1024);
-        write_json(&mut template, &self.head);
+        let head = stream::write(syntax, &mut template, &self.head);
+        finite_or_422(!head.non_finite, "g0")?;
         let len = self.times.len();
         let keys = ["samples", "camera"];
-        let per_sample = PATH_SAMPLE_BYTES;
         if !streamed {
             let finite = std::cell::Cell::new(true);
-            let spliced = Spliced::new(template, &keys, len, |hole, k, out| {
+            let spliced = Spliced::new(syntax, template, &keys, len, |key, k, out| {
                 let t = self.times.at(k);
-                if hole == 0 {
+                if key == 0 {
                     let s = self.sample(t);
                     finite.set(finite.get() && finite_sample(&s));
-                    write_json(out, &s);
+                    stream::write(syntax, out, &s)
                 } else {
                     let c = self.camera(t);
                     finite.set(finite.get() && c.as_ref().is_none_or(finite_camera));
-                    write_json(out, &c);
+                    stream::write(syntax, out, &c)
                 }
             });
-            let bytes = spliced.collect_all(len * per_sample);
-            finite_or_422(finite.get(), "g0")?;
-            return Ok(negotiate::json_bytes(bytes));
+            let (bytes, written) = spliced.collect_all(len * PATH_SAMPLE_BYTES);
+            finite_or_422(finite.get() && !written.non_finite, "g0")?;
+            return Ok(negotiate::answer_bytes(syntax, bytes));
         }
         self.check()?;
-        let spliced = Spliced::new(template, &keys, len, move |hole, k, out| {
+        let spliced = Spliced::new(syntax, template, &keys, len, move |key, k, out| {
             let t = self.times.at(k);
-            match hole {
-                0 => write_json(out, &self.sample(t)),
-                _ => write_json(out, &self.camera(t)),
+            match key {
+                0 => stream::write(syntax, out, &self.sample(t)),
+                _ => stream::write(syntax, out, &self.camera(t)),
             }
         });
-        Ok(negotiate::json_body(spliced, true, 0))
+        Ok(negotiate::streamed(syntax, spliced))
     }
 }
 
@@ -443,33 +443,36 @@ impl FeatureAnswer {
         self.image_size
     }
 
-    /// The JSON answer: in one buffer, or `streamed` piece by piece.
-    pub fn json(self, streamed: bool) -> Response {
+    /// The answer in `syntax`: in one buffer, or `streamed` piece by piece (every
+    /// sample was checked when the plan was: `FeaturePlan::check`).
+    pub fn serialized(self, syntax: Syntax, streamed: bool) -> Result<Response, ApiError> {
         let mut template = Vec::with_capacity(1024);
-        write_json(&mut template, &self.head);
+        let head = stream::write(syntax, &mut template, &self.head);
+        finite_or_422(!head.non_finite, "points")?;
         let n = self.plan.point_count();
-        let expected = self.times.len() * n * FEATURE_SAMPLE_BYTES;
         let (mut points, mut velocities) = (Vec::with_capacity(n), Vec::with_capacity(n));
         let per = self.duration.map_or(1.0, |d| 1.0 / d);
         let len = self.times.len();
-        let spliced = Spliced::new(template, &["samples"], len, move |_, k, out| {
+        let spliced = Spliced::new(syntax, template, &["samples"], len, move |_, k, out| {
             let t = self.times.at(k);
             points.clear();
             velocities.clear();
-            // Checked before the answer began (`FeaturePlan::check`): the same
-            // computation again, so it succeeds again.
+            // The same computation as the check's, so it succeeds again.
             let _ = self.plan.sample_at(t, per, &mut points, &mut velocities);
-            write_json(
-                out,
-                &SampleView {
-                    t,
-                    time_s: self.duration.map(|d| t * d),
-                    points: &points,
-                    velocities: &velocities,
-                },
-            );
+            let view = SampleView {
+                t,
+                time_s: self.duration.map(|d| t * d),
+                points: &points,
+                velocities: &velocities,
+            };
+            stream::write(syntax, out, &view)
         });
-        negotiate::json_body(spliced, streamed, expected)
+        if streamed {
+            return Ok(negotiate::streamed(syntax, spliced));
+        }
+        let (bytes, written) = spliced.collect_all(len * n * FEATURE_SAMPLE_BYTES);
+        finite_or_422(!written.non_finite, "points")?;
+        Ok(negotiate::answer_bytes(syntax, bytes))
     }
 }
 
@@ -754,11 +757,11 @@ async fn compute<T: Send + 'static>(
     post,
     path = "/collineation-path",
     tag = "planning",
-    request_body = CollineationPathRequest,
+    request_body(content((CollineationPathRequest = "application/json"), (CollineationPathRequest = "application/cbor"))),
     responses(
         (status = 200, description = "The path G(t), sampled: JSON, or with `Accept` an SVG of the camera \
-            trajectory in F* (needs `k`) or a CSV with one row per sample",
-            content((CollineationPathResponse = "application/json"), (String = "image/svg+xml"), (String = "text/csv"))),
+            trajectory in F* (needs `k`), a CSV with one row per sample, or the JSON answer's structure in CBOR",
+            content((CollineationPathResponse = "application/json"), (String = "image/svg+xml"), (String = "text/csv"), (CollineationPathResponse = "application/cbor"))),
         (status = 422, description = "Invalid or degenerate input", body = Problem, content_type = "application/problem+json"),
         PlanningProblems,
     )
@@ -767,7 +770,7 @@ pub async fn post_collineation_path(
     State(state): State<Arc<AppState>>,
     RequestDeadline(deadline): RequestDeadline,
     accept: Accept,
-    ApiJson(req): ApiJson<CollineationPathRequest>,
+    ApiBody(req): ApiBody<CollineationPathRequest>,
 ) -> Result<Response, ApiError> {
     let repr = negotiate::choose(&accept, req.k.is_some())?;
     let limits = state.limits;
@@ -784,11 +787,11 @@ pub async fn post_collineation_path(
     post,
     path = "/feature-trajectories",
     tag = "planning",
-    request_body = FeatureTrajectoriesRequest,
+    request_body(content((FeatureTrajectoriesRequest = "application/json"), (FeatureTrajectoriesRequest = "application/cbor"))),
     responses(
         (status = 200, description = "Trajectories, velocities, β: JSON, or with `Accept` an SVG of the image \
-            plane or a CSV with one row per sample and point",
-            content((FeatureTrajectoriesResponse = "application/json"), (String = "image/svg+xml"), (String = "text/csv"))),
+            plane, a CSV with one row per sample and point, or the JSON answer's structure in CBOR",
+            content((FeatureTrajectoriesResponse = "application/json"), (String = "image/svg+xml"), (String = "text/csv"), (FeatureTrajectoriesResponse = "application/cbor"))),
         (status = 422, description = "Invalid or degenerate input, or output over the limit", body = Problem, content_type = "application/problem+json"),
         PlanningProblems,
     )
@@ -797,7 +800,7 @@ pub async fn post_feature_trajectories(
     State(state): State<Arc<AppState>>,
     RequestDeadline(deadline): RequestDeadline,
     accept: Accept,
-    ApiJson(req): ApiJson<FeatureTrajectoriesRequest>,
+    ApiBody(req): ApiBody<FeatureTrajectoriesRequest>,
 ) -> Result<Response, ApiError> {
     let repr = negotiate::choose(&accept, true)?;
     let limits = state.limits;
@@ -818,9 +821,10 @@ pub async fn post_feature_trajectories(
     post,
     path = "/validate",
     tag = "planning",
-    request_body = ValidateRequest,
+    request_body(content((ValidateRequest = "application/json"), (ValidateRequest = "application/cbor"))),
     responses(
-        (status = 200, description = "Deviations per reference calibration and checks", body = ValidateResponse),
+        (status = 200, description = "Deviations per reference calibration and checks, in JSON or CBOR",
+            content((ValidateResponse = "application/json"), (ValidateResponse = "application/cbor"))),
         (status = 422, description = "Invalid or degenerate input", body = Problem, content_type = "application/problem+json"),
         PlanningProblems,
     )
@@ -829,12 +833,12 @@ pub async fn post_validate(
     State(state): State<Arc<AppState>>,
     RequestDeadline(deadline): RequestDeadline,
     accept: Accept,
-    ApiJson(req): ApiJson<ValidateRequest>,
+    ApiBody(req): ApiBody<ValidateRequest>,
 ) -> Result<Response, ApiError> {
-    negotiate::choose_json_only(&accept)?;
+    let syntax = negotiate::choose_data(&accept)?;
     let limits = state.limits;
     compute(validate_work(&req) > LARGE_VALIDATION, move || {
-        Ok(negotiate::json(&validate(&req, &limits, deadline)?))
+        negotiate::whole(syntax, &validate(&req, &limits, deadline)?, "k_hat")
     })
     .await
 }

@@ -1,5 +1,5 @@
-//! Content negotiation: JSON (default), `image/svg+xml` and `text/csv`, and the
-//! responses of each.
+//! Content negotiation: JSON (default), `image/svg+xml`, `text/csv` and
+//! `application/cbor`, and the responses of each.
 
 use std::convert::Infallible;
 
@@ -13,7 +13,7 @@ use serde::Serialize;
 use super::errors::ApiError;
 use super::handlers::{FeatureAnswer, PathAnswer};
 use super::render;
-use super::stream::Spliced;
+use super::stream::{write_cbor, Spliced, Syntax, Written};
 
 /// The representation chosen for a response.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -21,6 +21,7 @@ pub enum Representation {
     Json,
     Svg,
     Csv,
+    Cbor,
 }
 
 impl Representation {
@@ -29,6 +30,7 @@ impl Representation {
             Self::Json => "application/json",
             Self::Svg => "image/svg+xml",
             Self::Csv => "text/csv",
+            Self::Cbor => "application/cbor",
         }
     }
 }
@@ -135,9 +137,14 @@ pub fn choose(accept: &Accept, svg: bool) -> Result<Representation, ApiError> {
             Representation::Json,
             Representation::Svg,
             Representation::Csv,
+            Representation::Cbor,
         ]
     } else {
-        &[Representation::Json, Representation::Csv]
+        &[
+            Representation::Json,
+            Representation::Csv,
+            Representation::Cbor,
+        ]
     };
     choose_from(accept, offered).map_err(|mut e| {
         if !svg {
@@ -149,9 +156,12 @@ pub fn choose(accept: &Accept, svg: bool) -> Result<Representation, ApiError> {
     })
 }
 
-/// JSON only.
-pub fn choose_json_only(accept: &Accept) -> Result<(), ApiError> {
-    choose_from(accept, &[Representation::Json]).map(|_| ())
+/// JSON or CBOR (/validate, whose answer is no picture or table).
+pub fn choose_data(accept: &Accept) -> Result<Syntax, ApiError> {
+    match choose_from(accept, &[Representation::Json, Representation::Cbor])? {
+        Representation::Cbor => Ok(Syntax::Cbor),
+        _ => Ok(Syntax::Json),
+    }
 }
 
 fn with_type(body: Vec<u8>, media: &'static str) -> Response {
@@ -204,23 +214,43 @@ pub fn json_sized<T: Serialize>(body: &T, capacity: usize) -> Response {
     }
 }
 
-/// A spliced JSON answer (`api/stream.rs`) as a response: written whole into one
-/// buffer (of about `expected` bytes), or `streamed` piece by piece as the socket takes
-/// it.
-pub fn json_body<F>(answer: Spliced<F>, streamed: bool, expected: usize) -> Response
+/// A spliced answer (`api/stream.rs`) as a body written piece by piece as the socket
+/// takes it.
+pub fn streamed<F>(syntax: Syntax, answer: Spliced<F>) -> Response
 where
-    F: FnMut(usize, usize, &mut Vec<u8>) + Send + 'static,
+    F: FnMut(usize, usize, &mut Vec<u8>) -> Written + Send + 'static,
 {
-    if streamed {
-        with_body_type(answer.into_body(), "application/json")
-    } else {
-        json_bytes(answer.collect_all(expected))
+    with_body_type(answer.into_body(), syntax_media(syntax))
+}
+
+/// An answer already written in `syntax`.
+pub fn answer_bytes(syntax: Syntax, bytes: Vec<u8>) -> Response {
+    with_type(bytes, syntax_media(syntax))
+}
+
+fn syntax_media(syntax: Syntax) -> &'static str {
+    match syntax {
+        Syntax::Json => Representation::Json.media(),
+        Syntax::Cbor => Representation::Cbor.media(),
     }
 }
 
-/// A JSON answer already written.
-pub fn json_bytes(bytes: Vec<u8>) -> Response {
-    with_type(bytes, "application/json")
+/// A whole answer in JSON or CBOR (/validate), 422 naming `field` when a number of it
+/// would not be finite.
+pub fn whole<T: Serialize>(syntax: Syntax, body: &T, field: &str) -> Result<Response, ApiError> {
+    match syntax {
+        Syntax::Json => Ok(json(body)),
+        Syntax::Cbor => {
+            let mut bytes = Vec::with_capacity(1024);
+            if write_cbor(&mut bytes, body).non_finite {
+                return Err(ApiError::field(
+                    field,
+                    "the answer leaves the range of finite numbers for this input",
+                ));
+            }
+            Ok(answer_bytes(Syntax::Cbor, bytes))
+        }
+    }
 }
 
 pub fn render_path(
@@ -229,7 +259,8 @@ pub fn render_path(
     streamed: bool,
 ) -> Result<Response, ApiError> {
     Ok(match repr {
-        Representation::Json => answer.json(streamed)?,
+        Representation::Json => answer.serialized(Syntax::Json, streamed)?,
+        Representation::Cbor => answer.serialized(Syntax::Cbor, streamed)?,
         Representation::Csv => with_type(
             render::path_csv(&answer.response()?).into_bytes(),
             "text/csv; charset=utf-8",
@@ -247,7 +278,8 @@ pub fn render_features(
     streamed: bool,
 ) -> Result<Response, ApiError> {
     Ok(match repr {
-        Representation::Json => answer.json(streamed),
+        Representation::Json => answer.serialized(Syntax::Json, streamed)?,
+        Representation::Cbor => answer.serialized(Syntax::Cbor, streamed)?,
         Representation::Csv => with_type(
             render::features_csv(&answer.response()?).into_bytes(),
             "text/csv; charset=utf-8",

@@ -1,5 +1,5 @@
-//! JSON answers written piece by piece, as the socket takes them: the memory an answer
-//! holds is one piece, whether its client reads fast, slowly or not at all.
+//! Answers written piece by piece, as the socket takes them, in JSON or CBOR: the memory
+//! an answer holds is one piece, whether its client reads fast, slowly or not at all.
 //!
 //! An answer's arrays of samples are its size; everything else is small. So the answer is
 //! serialized once by serde with those arrays empty (the *template*), and the samples are
@@ -18,6 +18,28 @@ use super::negotiate::Compact;
 /// over, small enough that thousands of stalled clients hold little.
 pub const PIECE: usize = 64 * 1024;
 
+/// The encodings an answer is written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Syntax {
+    Json,
+    /// RFC 8949, every number a 64-bit float as the JSON one would read.
+    Cbor,
+}
+
+/// What a [`Syntax`] writer noticed: a number that is not finite (NaN, ±∞).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Written {
+    pub non_finite: bool,
+}
+
+impl Written {
+    fn and(self, other: Written) -> Written {
+        Written {
+            non_finite: self.non_finite || other.non_finite,
+        }
+    }
+}
+
 /// `value` appended to `out` as compact JSON, −0.0 written as 0.0 (`negotiate.rs`).
 /// The values written here are the wire types, which serialize without failing.
 pub fn write_json<T: Serialize + ?Sized>(out: &mut Vec<u8>, value: &T) {
@@ -26,80 +48,197 @@ pub fn write_json<T: Serialize + ?Sized>(out: &mut Vec<u8>, value: &T) {
     ));
 }
 
-/// A JSON answer as a sequence of pieces: the template, with the items of each hole
-/// written in where the hole's `[]` was.
+/// The bytes minicbor writes, with −0.0 made 0.0 as in JSON and a non-finite number
+/// noted. minicbor writes a double as two writes, its header byte 0xfb alone and then
+/// its 8 bytes, and no other item begins with a lone 0xfb: the floats are found
+/// exactly.
+struct CborOut<'a> {
+    out: &'a mut Vec<u8>,
+    float_next: bool,
+    written: Written,
+}
+
+impl minicbor::encode::Write for CborOut<'_> {
+    type Error = Infallible;
+
+    fn write_all(&mut self, buf: &[u8]) -> Result<(), Infallible> {
+        if self.float_next && buf.len() == 8 {
+            let mut bytes = [0; 8];
+            bytes.copy_from_slice(buf);
+            let v = f64::from_be_bytes(bytes);
+            self.written.non_finite |= !v.is_finite();
+            self.out.extend_from_slice(&(v + 0.0).to_be_bytes());
+        } else {
+            self.out.extend_from_slice(buf);
+        }
+        self.float_next = buf == [0xfb];
+        Ok(())
+    }
+}
+
+/// `value` appended to `out` as CBOR: maps with text keys, every float 64 bits.
+pub fn write_cbor<T: Serialize + ?Sized>(out: &mut Vec<u8>, value: &T) -> Written {
+    let mut sink = CborOut {
+        out,
+        float_next: false,
+        written: Written::default(),
+    };
+    let _ = value.serialize(&mut minicbor_serde::Serializer::new(&mut sink));
+    sink.written
+}
+
+/// `value` appended to `out` in `syntax`.
+pub fn write<T: Serialize + ?Sized>(syntax: Syntax, out: &mut Vec<u8>, value: &T) -> Written {
+    match syntax {
+        Syntax::Json => {
+            write_json(out, value);
+            Written::default()
+        }
+        Syntax::Cbor => write_cbor(out, value),
+    }
+}
+
+/// Where a hole is: the template's bytes `start..end` (`[]` in JSON, `0x80` in CBOR),
+/// to be filled with the items of `keys[key]`.
+#[derive(Debug, Clone, Copy)]
+struct Hole {
+    start: usize,
+    end: usize,
+    key: usize,
+}
+
+/// The holes of a JSON template: each `"key":[]`, searched in order. A JSON text can
+/// hold `"key":[]` outside a key only inside a string, where its quotes are escaped.
+fn json_holes(template: &[u8], keys: &[&str]) -> Vec<Hole> {
+    let mut holes = Vec::with_capacity(keys.len());
+    let mut from = 0;
+    for (key, name) in keys.iter().enumerate() {
+        let needle = format!("\"{name}\":[]");
+        if let Some(at) = find(&template[from..], needle.as_bytes()) {
+            let end = from + at + needle.len();
+            holes.push(Hole {
+                start: end - 2,
+                end,
+                key,
+            });
+            from = end;
+        }
+    }
+    holes
+}
+
+/// The holes of a CBOR template: the empty arrays (0x80) of its top-level map's `keys`,
+/// found by decoding the map.
+fn cbor_holes(template: &[u8], keys: &[&str]) -> Vec<Hole> {
+    let mut decoder = minicbor::Decoder::new(template);
+    let mut holes = Vec::with_capacity(keys.len());
+    let Ok(Some(entries)) = decoder.map() else {
+        return holes;
+    };
+    for _ in 0..entries {
+        let Ok(name) = decoder.str() else {
+            break;
+        };
+        let key = keys.iter().position(|k| *k == name);
+        let start = decoder.position();
+        if decoder.skip().is_err() {
+            break;
+        }
+        let end = decoder.position();
+        if let Some(key) = key.filter(|_| template[start..end] == [0x80]) {
+            holes.push(Hole { start, end, key });
+        }
+    }
+    holes
+}
+
+/// An answer as a sequence of pieces: the template, with the items of each hole written
+/// where the hole's empty array was.
 pub struct Spliced<F> {
+    syntax: Syntax,
     template: Vec<u8>,
-    /// Offsets in the template between a hole's `[` and `]`, in order.
-    cuts: Vec<usize>,
+    holes: Vec<Hole>,
     /// Items per hole.
     len: usize,
-    /// `item(hole, k, out)` appends the k-th item of a hole.
+    /// `item(key, k, out)` appends the k-th item of the hole of `keys[key]`.
     item: F,
     hole: usize,
     next: usize,
     copied: usize,
+    opened: bool,
     done: bool,
+    written: Written,
 }
 
-impl<F: FnMut(usize, usize, &mut Vec<u8>)> Spliced<F> {
-    /// `template` with a hole at each `"key":[]` of `keys` that it holds, searched in
-    /// order (a key the template lacks, an omitted field, has no hole), each to be
-    /// filled with `len` items. `keys` must name top-level fields written before any
+impl<F: FnMut(usize, usize, &mut Vec<u8>) -> Written> Spliced<F> {
+    /// `template` (in `syntax`) with a hole at each top-level field of `keys` whose value
+    /// is an empty array (a key the template lacks, an omitted field, has no hole),
+    /// each to be filled with `len` items. For JSON, `keys` must be written before any
     /// free text of the template (true of every answer here: warnings come last).
-    pub fn new(template: Vec<u8>, keys: &[&str], len: usize, item: F) -> Self {
-        let mut cuts = Vec::with_capacity(keys.len());
-        let mut from = 0;
-        for key in keys {
-            let needle = format!("\"{key}\":[]");
-            if let Some(at) = find(&template[from..], needle.as_bytes()) {
-                let cut = from + at + needle.len() - 1;
-                cuts.push(cut);
-                from = cut;
-            }
-        }
+    pub fn new(syntax: Syntax, template: Vec<u8>, keys: &[&str], len: usize, item: F) -> Self {
+        let holes = match syntax {
+            Syntax::Json => json_holes(&template, keys),
+            Syntax::Cbor => cbor_holes(&template, keys),
+        };
         Self {
+            syntax,
             template,
-            cuts,
+            holes,
             len,
             item,
             hole: 0,
             next: 0,
             copied: 0,
+            opened: false,
             done: false,
+            written: Written::default(),
         }
     }
 
     /// The whole answer in one buffer (for small answers: one write, a Content-Length),
-    /// allocated for `expected` bytes beyond the template.
-    pub fn collect_all(mut self, expected: usize) -> Vec<u8> {
+    /// allocated for `expected` bytes beyond the template, and what its writer noticed.
+    pub fn collect_all(mut self, expected: usize) -> (Vec<u8>, Written) {
         let mut all = Vec::with_capacity(self.template.len() + expected);
         self.fill(&mut all, usize::MAX);
-        all
+        (all, self.written)
     }
 
     /// Append the answer's next bytes to `out` until it holds at least `limit` bytes
     /// or the answer has ended.
     fn fill(&mut self, out: &mut Vec<u8>, limit: usize) {
         while out.len() < limit {
-            let Some(&cut) = self.cuts.get(self.hole) else {
+            let Some(&hole) = self.holes.get(self.hole) else {
                 out.extend_from_slice(&self.template[self.copied..]);
                 self.done = true;
                 return;
             };
-            if self.copied < cut {
-                out.extend_from_slice(&self.template[self.copied..cut]);
-                self.copied = cut;
+            if !self.opened {
+                out.extend_from_slice(&self.template[self.copied..hole.start]);
+                match self.syntax {
+                    Syntax::Json => out.push(b'['),
+                    Syntax::Cbor => {
+                        // An array header of the right length, as minicbor writes it.
+                        let mut header = minicbor::Encoder::new(&mut *out);
+                        let _ = header.array(self.len as u64);
+                    }
+                }
+                self.opened = true;
             }
             if self.next < self.len {
-                if self.next > 0 {
+                if self.next > 0 && self.syntax == Syntax::Json {
                     out.push(b',');
                 }
-                (self.item)(self.hole, self.next, out);
+                let written = (self.item)(hole.key, self.next, out);
+                self.written = self.written.and(written);
                 self.next += 1;
             } else {
+                if self.syntax == Syntax::Json {
+                    out.push(b']');
+                }
+                self.copied = hole.end;
                 self.hole += 1;
                 self.next = 0;
+                self.opened = false;
             }
         }
     }
@@ -113,7 +252,7 @@ impl<F: FnMut(usize, usize, &mut Vec<u8>)> Spliced<F> {
     }
 }
 
-impl<F: FnMut(usize, usize, &mut Vec<u8>)> Iterator for Spliced<F> {
+impl<F: FnMut(usize, usize, &mut Vec<u8>) -> Written> Iterator for Spliced<F> {
     type Item = Bytes;
 
     fn next(&mut self) -> Option<Bytes> {
@@ -152,10 +291,15 @@ mod tests {
         }
     }
 
-    fn spliced(n: usize, camera: bool) -> Spliced<impl FnMut(usize, usize, &mut Vec<u8>)> {
+    fn spliced(
+        syntax: Syntax,
+        n: usize,
+        camera: bool,
+    ) -> Spliced<impl FnMut(usize, usize, &mut Vec<u8>) -> Written> {
         let full = answer(n, camera);
         let mut template = Vec::new();
-        write_json(
+        write(
+            syntax,
             &mut template,
             &Answer {
                 samples: Vec::new(),
@@ -164,31 +308,51 @@ mod tests {
             },
         );
         Spliced::new(
+            syntax,
             template,
             &["samples", "camera"],
             n,
-            move |hole, k, out| match hole {
-                0 => write_json(out, &full.samples[k]),
-                _ => write_json(out, &full.camera.as_ref().unwrap()[k]),
+            move |key, k, out| match key {
+                0 => write(syntax, out, &full.samples[k]),
+                _ => write(syntax, out, &full.camera.as_ref().unwrap()[k]),
             },
         )
     }
 
     #[test]
     fn the_pieces_are_the_bytes_serde_writes_for_the_whole_answer() {
-        for n in [0, 1, 2, 5000] {
-            for camera in [false, true] {
-                let mut whole = Vec::new();
-                write_json(&mut whole, &answer(n, camera));
-                let pieces: Vec<Bytes> = spliced(n, camera).collect();
-                assert!(pieces.iter().all(|p| p.len() < PIECE + 1024));
-                assert_eq!(pieces.concat(), whole, "n = {n}, camera = {camera}");
-                assert_eq!(spliced(n, camera).collect_all(0), whole);
+        for syntax in [Syntax::Json, Syntax::Cbor] {
+            for n in [0, 1, 2, 5000] {
+                for camera in [false, true] {
+                    let mut whole = Vec::new();
+                    write(syntax, &mut whole, &answer(n, camera));
+                    let pieces: Vec<Bytes> = spliced(syntax, n, camera).collect();
+                    assert!(pieces.iter().all(|p| p.len() < PIECE + 1024));
+                    let label = format!("{syntax:?}, n = {n}, camera = {camera}");
+                    assert_eq!(pieces.concat(), whole, "{label}");
+                    assert_eq!(
+                        spliced(syntax, n, camera).collect_all(0).0,
+                        whole,
+                        "{label}"
+                    );
+                }
             }
+            assert!(spliced(syntax, 5000, true).count() > 2, "cut in pieces");
         }
-        assert!(
-            spliced(5000, true).count() > 2,
-            "a large answer is cut in pieces"
-        );
+    }
+
+    #[test]
+    fn cbor_doubles_stay_64_bit_and_negative_zero_is_zero() {
+        let mut out = Vec::new();
+        let written = write_cbor(&mut out, &[1.0, -0.0, 0.5]);
+        assert_eq!(written, Written::default());
+        let mut expected = vec![0x83];
+        for v in [1.0f64, 0.0, 0.5] {
+            expected.push(0xfb);
+            expected.extend_from_slice(&v.to_be_bytes());
+        }
+        assert_eq!(out, expected);
+        let mut out = Vec::new();
+        assert!(write_cbor(&mut out, &[f64::NAN]).non_finite);
     }
 }

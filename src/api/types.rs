@@ -79,15 +79,17 @@ where
         }
     }
 
-    deserializer.deserialize_tuple(N, Exact::<T, N>(PhantomData))
+    // As a sequence, not a tuple: a CBOR decoder checks a tuple's length before its
+    // elements, and the fault named would differ from JSON's.
+    deserializer.deserialize_seq(Exact::<T, N>(PhantomData))
 }
 
-/// `Deserialize` for a newtype around `[T; N]`, through [`exact_array`].
+/// `Deserialize` for a newtype around `[f64; N]`, through [`exact_array`] of [`Number`]s.
 macro_rules! exact_array_deserialize {
     ($ty:ident) => {
         impl<'de> Deserialize<'de> for $ty {
             fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-                exact_array(deserializer).map($ty)
+                exact_array::<D, Number, _>(deserializer).map(|a| $ty(a.map(|n| n.0)))
             }
         }
     };
@@ -202,6 +204,57 @@ impl<'de> Deserialize<'de> for Integral {
 
         deserializer.deserialize_any(Whole)
     }
+}
+
+/// A number as JSON Schema has it, an integer or not, whatever width its encoding
+/// gives it (a CBOR client writes `1` as an integer, `0.5` as a float).
+#[derive(Clone, Copy, Default)]
+struct Number(f64);
+
+impl<'de> Deserialize<'de> for Number {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct AnyNumber;
+
+        impl Visitor<'_> for AnyNumber {
+            type Value = Number;
+
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a number")
+            }
+
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<Number, E> {
+                Ok(Number(v))
+            }
+
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Number, E> {
+                Ok(Number(v as f64))
+            }
+
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<Number, E> {
+                Ok(Number(v as f64))
+            }
+        }
+
+        deserializer.deserialize_any(AnyNumber)
+    }
+}
+
+/// A number field ([`Number`]).
+fn any_number<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+    Number::deserialize(deserializer).map(|n| n.0)
+}
+
+/// An optional number field ([`Number`]).
+fn optional_number<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Option<f64>, D::Error> {
+    Option::<Number>::deserialize(deserializer).map(|v| v.map(|n| n.0))
+}
+
+/// An optional list of numbers ([`Number`]).
+fn optional_numbers<'de, D: Deserializer<'de>>(
+    deserializer: D,
+) -> Result<Option<Vec<f64>>, D::Error> {
+    Option::<Vec<Number>>::deserialize(deserializer)
+        .map(|v| v.map(|list| list.into_iter().map(|n| n.0).collect()))
 }
 
 /// An optional count (`samples`), integral floats included ([`Integral`]).
@@ -328,11 +381,14 @@ pub struct CollineationPathRequest {
     #[serde(default, deserialize_with = "optional_count")]
     pub samples: Option<u64>,
     /// Explicit sample times in [0, 1] (instead of `samples`).
+    #[serde(default, deserialize_with = "optional_numbers")]
     pub times: Option<Vec<f64>>,
     /// Explicit sample times in seconds, in [0, `duration_s`] (instead of `samples` or
     /// `times`; needs `duration_s`).
+    #[serde(default, deserialize_with = "optional_numbers")]
     pub times_s: Option<Vec<f64>>,
     /// Duration of the motion in seconds: adds `time_s`, rates become per second.
+    #[serde(default, deserialize_with = "optional_number")]
     pub duration_s: Option<f64>,
     /// Rough normal n* of the plane in F*, to choose among decompositions.
     pub normal_hint: Option<Vector3>,
@@ -340,6 +396,7 @@ pub struct CollineationPathRequest {
     /// decompositions: the one whose K b0 points at it.
     pub epipole: Option<Vector3>,
     /// Relative tolerance of `auto` (default 1e-6).
+    #[serde(default, deserialize_with = "optional_number")]
     pub tolerance: Option<f64>,
 }
 
@@ -487,6 +544,7 @@ pub struct PointPair {
 pub struct Robust {
     /// Inlier threshold in pixels (default 2).
     #[serde(default = "default_threshold")]
+    #[serde(deserialize_with = "any_number")]
     pub threshold_px: f64,
 }
 
@@ -511,11 +569,15 @@ pub struct FeatureTrajectoriesRequest {
     #[schema(minimum = 2)]
     #[serde(default, deserialize_with = "optional_count")]
     pub samples: Option<u64>,
+    #[serde(default, deserialize_with = "optional_numbers")]
     pub times: Option<Vec<f64>>,
     /// Explicit sample times in seconds, in [0, `duration_s`] (needs `duration_s`).
+    #[serde(default, deserialize_with = "optional_numbers")]
     pub times_s: Option<Vec<f64>>,
+    #[serde(default, deserialize_with = "optional_number")]
     pub duration_s: Option<f64>,
     pub normal_hint: Option<Vector3>,
+    #[serde(default, deserialize_with = "optional_number")]
     pub tolerance: Option<f64>,
     /// `[width, height]`: adds `visibility`.
     pub image_size: Option<ImageSize>,
@@ -524,6 +586,7 @@ pub struct FeatureTrajectoriesRequest {
     /// Estimate with MSAC and flag outliers.
     pub robust: Option<Robust>,
     /// Pixel tolerance under which one homography fits every point (default 1).
+    #[serde(default, deserialize_with = "optional_number")]
     pub coplanar_tolerance_px: Option<f64>,
 }
 
@@ -605,10 +668,13 @@ pub struct ValidateRequest {
     #[schema(minimum = 2)]
     #[serde(default, deserialize_with = "optional_count")]
     pub samples: Option<u64>,
+    #[serde(default, deserialize_with = "optional_numbers")]
     pub times: Option<Vec<f64>>,
     /// Pixel deviation up to which the plan counts as invariant (default 1e-3).
+    #[serde(default, deserialize_with = "optional_number")]
     pub tolerance_px: Option<f64>,
     /// Relative tolerance of `auto` (default 1e-6).
+    #[serde(default, deserialize_with = "optional_number")]
     pub tolerance: Option<f64>,
     /// The caller's rough n* in F*, to choose between the decompositions of a general G0.
     pub normal_hint: Option<Vector3>,
