@@ -140,6 +140,12 @@ fn bench_request(c: &mut Criterion) {
             answer.serialized(Syntax::Json, false).unwrap()
         })
     });
+    group.bench_function("/collineation-path: plan, check and write CBOR", |b| {
+        b.iter(|| {
+            let answer = collineation_path(black_box(&req), &limits, none).unwrap();
+            answer.serialized(Syntax::Cbor, false).unwrap()
+        })
+    });
     let full = collineation_path(&req, &limits, none)
         .unwrap()
         .response()

@@ -145,9 +145,16 @@ async fn record_metrics(State(state): State<Arc<AppState>>, req: Request, next: 
         .get::<MatchedPath>()
         .map_or_else(|| "other".to_string(), |p| p.as_str().to_string());
     let response = next.run(req).await;
+    // The status as a label without an allocation for the common ones.
+    let status: metrics::SharedString = match response.status().as_u16() {
+        200 => "200".into(),
+        422 => "422".into(),
+        503 => "503".into(),
+        other => other.to_string().into(),
+    };
     let labels = [
-        ("route", route),
-        ("status", response.status().as_u16().to_string()),
+        ("route", metrics::SharedString::from(route)),
+        ("status", status),
     ];
     metrics::with_local_recorder(&state.metrics, || {
         metrics::counter!(REQUESTS, &labels).increment(1);

@@ -601,7 +601,9 @@ async fn sigterm_finishes_the_request_in_flight_and_exits_cleanly() {
     let (mut guard, addr) = spawn_binary(&["--log-format", "json"]);
     let body = json!({"g0": rotation_g0(), "samples": 5}).to_string();
     let (held, rest) = half_sent_request(addr, "/collineation-path", &body).await;
-    tokio::time::sleep(Duration::from_millis(200)).await;
+    // Time for the server to accept the connection and read the request's head: a
+    // connection it has not yet read anything of counts as idle and closes at once.
+    tokio::time::sleep(Duration::from_millis(500)).await;
     let child = &mut guard.0;
     let status = std::process::Command::new("kill")
         .args(["-TERM", &child.id().to_string()])

@@ -27,9 +27,9 @@ pub const DEFAULT_TOLERANCE: f64 = 1e-6;
 /// Default number of samples.
 pub const DEFAULT_SAMPLES: u64 = 11;
 /// Answers expected larger than this are computed off the async workers and written
-/// piece by piece (`api/stream.rs`); smaller ones inline, in one buffer. (Writing
-/// 256 KiB of JSON takes about a millisecond.)
-const LARGE_ANSWER_BYTES: usize = 256 * 1024;
+/// piece by piece (`api/stream.rs`); smaller ones inline, whole. (Writing 1 MiB of JSON
+/// takes about 3 ms; a client that does not read holds at most this much.)
+const LARGE_ANSWER_BYTES: usize = 1 << 20;
 /// Bytes of JSON per sample of a /collineation-path answer (G, Ġ and the camera pose),
 /// and per point and sample of a /feature-trajectories answer, a little over the real.
 const PATH_SAMPLE_BYTES: usize = 800;
@@ -420,15 +420,32 @@ pub struct FeatureAnswer {
     times: Times,
     duration: Option<f64>,
     image_size: Option<[f64; 2]>,
+    deadline: Deadline,
+}
+
+fn visibility_wire(v: &features::Visibility) -> VisibilityWire {
+    VisibilityWire {
+        inside: v.inside,
+        min_margin_px: v.min_margin_px,
+        exits: v
+            .exits
+            .iter()
+            .map(|&(point, t)| ExitWire { point, t })
+            .collect(),
+    }
 }
 
 impl FeatureAnswer {
-    /// The whole answer, every sample in memory (for CSV and SVG).
+    /// The whole answer, every sample in memory (for small answers, CSV and SVG).
     pub fn response(&self) -> Result<FeatureTrajectoriesResponse, ApiError> {
-        let tr = self
-            .plan
-            .trajectories(&self.times, self.duration, self.image_size)?;
+        let tr = self.plan.trajectories_until(
+            &self.times,
+            self.duration,
+            self.image_size,
+            self.deadline,
+        )?;
         let mut full = self.head.clone();
+        full.visibility = tr.visibility.as_ref().map(visibility_wire);
         full.samples = FeatureSamples {
             times: tr.times,
             duration_s: self.duration,
@@ -443,9 +460,22 @@ impl FeatureAnswer {
         self.image_size
     }
 
-    /// The answer in `syntax`: in one buffer, or `streamed` piece by piece (every
-    /// sample was checked when the plan was: `FeaturePlan::check`).
-    pub fn serialized(self, syntax: Syntax, streamed: bool) -> Result<Response, ApiError> {
+    /// The answer in `syntax`: whole, computed once, or `streamed` piece by piece once
+    /// every sample has been checked (`FeaturePlan::check`, which also gives the
+    /// visibility the answer's head needs).
+    pub fn serialized(mut self, syntax: Syntax, streamed: bool) -> Result<Response, ApiError> {
+        if !streamed {
+            let full = self.response()?;
+            let n = self.plan.point_count();
+            let mut bytes = Vec::with_capacity(2048 + self.times.len() * n * FEATURE_SAMPLE_BYTES);
+            let written = stream::write(syntax, &mut bytes, &full);
+            finite_or_422(!written.non_finite, "points")?;
+            return Ok(negotiate::answer_bytes(syntax, bytes));
+        }
+        let visibility =
+            self.plan
+                .check(&self.times, self.duration, self.image_size, self.deadline)?;
+        self.head.visibility = visibility.as_ref().map(visibility_wire);
         let mut template = Vec::with_capacity(1024);
         let head = stream::write(syntax, &mut template, &self.head);
         finite_or_422(!head.non_finite, "points")?;
@@ -467,12 +497,7 @@ impl FeatureAnswer {
             };
             stream::write(syntax, out, &view)
         });
-        if streamed {
-            return Ok(negotiate::streamed(syntax, spliced));
-        }
-        let (bytes, written) = spliced.collect_all(len * n * FEATURE_SAMPLE_BYTES);
-        finite_or_422(!written.non_finite, "points")?;
-        Ok(negotiate::answer_bytes(syntax, bytes))
+        Ok(negotiate::streamed(syntax, spliced))
     }
 }
 
@@ -525,7 +550,6 @@ pub fn feature_trajectories(
             .unwrap_or(DEFAULT_COPLANAR_TOLERANCE_PX),
     };
     let mut plan = features::plan(&input)?;
-    let visibility = plan.check(&times, duration, image_size, deadline)?;
     let finite = plan
         .beta
         .iter()
@@ -562,15 +586,8 @@ pub fn feature_trajectories(
         beta: plan.beta.clone(),
         residual_px: std::mem::take(&mut plan.residual_px),
         inliers: std::mem::take(&mut plan.inliers),
-        visibility: visibility.as_ref().map(|v| VisibilityWire {
-            inside: v.inside,
-            min_margin_px: v.min_margin_px,
-            exits: v
-                .exits
-                .iter()
-                .map(|&(point, t)| ExitWire { point, t })
-                .collect(),
-        }),
+        // Known once the samples are: `FeatureAnswer::serialized`.
+        visibility: None,
         samples: FeatureSamples {
             times: Vec::new(),
             duration_s: duration,
@@ -587,6 +604,7 @@ pub fn feature_trajectories(
         times,
         duration,
         image_size,
+        deadline,
     })
 }
 

@@ -511,10 +511,21 @@ impl FeaturePlan {
         duration_s: Option<f64>,
         image_size: Option<[f64; 2]>,
     ) -> Result<Trajectories> {
+        self.trajectories_until(times, duration_s, image_size, Deadline::NONE)
+    }
+
+    /// [`FeaturePlan::trajectories`], giving up at `deadline`.
+    pub fn trajectories_until(
+        &self,
+        times: &Times,
+        duration_s: Option<f64>,
+        image_size: Option<[f64; 2]>,
+        deadline: Deadline,
+    ) -> Result<Trajectories> {
         let n = self.desired_h.len();
         let mut points = Vec::with_capacity(times.len() * n);
         let mut velocities = Vec::with_capacity(times.len() * n);
-        let visibility = self.sweep(times, duration_s, image_size, Deadline::NONE, |p, v| {
+        let visibility = self.sweep(times, duration_s, image_size, deadline, |p, v| {
             points.extend_from_slice(p);
             velocities.extend_from_slice(v);
         })?;
