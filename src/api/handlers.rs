@@ -33,7 +33,7 @@ const LARGE_ANSWER_BYTES: usize = 1 << 20;
 /// Bytes of JSON per sample of a /collineation-path answer (G, Ġ and the camera pose),
 /// and per point and sample of a /feature-trajectories answer, a little over the real.
 const PATH_SAMPLE_BYTES: usize = 800;
-const FEATURE_SAMPLE_BYTES: usize = 48;
+const FEATURE_SAMPLE_BYTES: usize = 84;
 /// /validate work (samples × probe points × calibrations planned) computed off the async
 /// workers beyond this.
 const LARGE_VALIDATION: usize = 20_000;
