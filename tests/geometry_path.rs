@@ -497,3 +497,46 @@ fn printed_section5_collineation_maps_no_point_and_the_corrected_one_does() {
         assert!(bad_error > 1.0, "printed: {bad_error} px");
     }
 }
+
+/// `motion: general` with K on a pure rotation (a wrist turn) or on no motion at all:
+/// the decomposition of a rotation homography (equal singular values, up to rounding)
+/// is the rotation itself with b0 = 0, unique, and it plans.
+#[test]
+fn general_with_k_plans_pure_rotations_and_no_motion() {
+    let mut rng = Rng::new(59);
+    for angle in [0.0, 1e-9, 1e-6, 1e-3, 0.5, 2.0, 3.0] {
+        let mut scene = Scene::visible(&mut rng, Class::Rotation);
+        scene.r0 = if angle == 0.0 {
+            V3::zeros()
+        } else {
+            scene.r0.normalize() * angle
+        };
+        let g0 = InitialCollineation::new(scene.collineation_at(0.0) * 1.7).unwrap();
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let path = CollineationPath::plan(
+            &g0,
+            MotionRequest::General,
+            Some(&k),
+            &SelectionHints::default(),
+            1e-6,
+        )
+        .unwrap_or_else(|e| panic!("angle {angle}: {e}"));
+        let d = path.decomposition().expect("a decomposition");
+        assert_eq!(d.candidates.len(), 1, "angle {angle}");
+        assert!(!d.ambiguous);
+        let c = d.chosen();
+        assert!(
+            c.translation.norm() < 1e-9,
+            "angle {angle}: b0 = {}",
+            c.translation
+        );
+        assert!(
+            (c.rotation_vector - scene.r0).norm() < 1e-9,
+            "angle {angle}"
+        );
+        for t in times() {
+            let e = rel(&path.sample(t).g, &scene.collineation_at(t));
+            assert!(e < 1e-9, "angle {angle}: G({t}) off by {e:e}");
+        }
+    }
+}

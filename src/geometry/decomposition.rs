@@ -9,6 +9,9 @@ use super::error::{GeometryError, Result};
 use super::rotation::{log_so3, nearest_rotation};
 use super::{Mat3, Vec3};
 
+/// √(σ₁² − σ₃²) of the normalized homography below which it is a rotation alone.
+const ROTATION_ONLY: f64 = 1e-6;
+
 /// One solution (R0, b0/d*, n*) of H = R0 + (b0/d*) n*ᵀ.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Candidate {
@@ -87,7 +90,10 @@ pub fn all_solutions(h: &Mat3) -> Result<Candidates> {
         (s1 * s1 - 1.0).max(0.0).sqrt(),
     );
     let c = (s1 * s1 - s3 * s3).sqrt();
-    if c < 1e-12 {
+    // Equal singular values: a rotation homography (b0 = 0). c ≈ √(2 |b0/d*|) for a
+    // translation, and rounding alone makes c about 1e-8: below 1e-6, the translation
+    // (under 1e-12 d*) is not in G0, and the rotation is unique.
+    if c < ROTATION_ONLY {
         let rotation = nearest_rotation(&hn).ok_or_else(|| {
             GeometryError::degenerate("g0", "the homography has no rotation part")
         })?;
