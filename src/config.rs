@@ -274,6 +274,31 @@ mod tests {
     }
 
     #[test]
+    fn the_readme_lists_every_flag_and_no_other() {
+        use clap::CommandFactory;
+        let readme = include_str!("../README.md");
+        let table: Vec<&str> = readme
+            .lines()
+            .filter_map(|l| l.strip_prefix("| `--"))
+            .filter_map(|l| l.split('`').next())
+            .collect();
+        let flags: Vec<String> = Cli::command()
+            .get_arguments()
+            .filter_map(|a| a.get_long().map(str::to_string))
+            .filter(|f| f != "help" && f != "version")
+            .collect();
+        for flag in &flags {
+            assert!(table.contains(&flag.as_str()), "README lacks --{flag}");
+        }
+        for row in &table {
+            assert!(
+                flags.iter().any(|f| f == row),
+                "README lists --{row}, which is no flag"
+            );
+        }
+    }
+
+    #[test]
     fn the_flags_default_to_the_defaults() {
         let parsed = Cli::try_parse_from(["servopath"]).unwrap().config;
         let default = Config::default();
