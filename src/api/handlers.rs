@@ -316,16 +316,23 @@ impl PathAnswer {
         let len = self.times.len();
         let keys = ["samples", "camera"];
         if !streamed {
+            // serde_json writes a NaN as null, so JSON checks each number; the CBOR
+            // writer notes a non-finite one itself.
+            let json = syntax == Syntax::Json;
             let finite = std::cell::Cell::new(true);
             let spliced = Spliced::new(syntax, template, &keys, len, |key, k, out| {
                 let t = self.times.at(k);
                 if key == 0 {
                     let s = self.sample(t);
-                    finite.set(finite.get() && finite_sample(&s));
+                    if json {
+                        finite.set(finite.get() && finite_sample(&s));
+                    }
                     stream::write(syntax, out, &s)
                 } else {
                     let c = self.camera(t);
-                    finite.set(finite.get() && c.as_ref().is_none_or(finite_camera));
+                    if json {
+                        finite.set(finite.get() && c.as_ref().is_none_or(finite_camera));
+                    }
                     stream::write(syntax, out, &c)
                 }
             });
