@@ -929,10 +929,11 @@ mod tests {
         Matrix3([[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]])
     }
 
-    #[test]
-    fn the_work_of_a_validation_counts_its_references() {
-        let req = |references: Option<usize>| ValidateRequest {
-            g0: None,
+    /// A /validate request of 11 samples with `references` copies of K̂ (none: the
+    /// default ones).
+    fn validation(g0: Option<Matrix3>, references: Option<usize>) -> ValidateRequest {
+        ValidateRequest {
+            g0,
             points: None,
             k_hat: k_hat(),
             references: references.map(|n| vec![k_hat(); n]),
@@ -942,9 +943,16 @@ mod tests {
             tolerance_px: None,
             tolerance: None,
             normal_hint: None,
-        };
-        assert_eq!(validate_work(&req(None)), 11 * 25 * 5);
-        assert_eq!(validate_work(&req(Some(19_000))), 11 * 25 * 19_001);
+        }
+    }
+
+    #[test]
+    fn the_work_of_a_validation_counts_its_references() {
+        assert_eq!(validate_work(&validation(None, None)), 11 * 25 * 5);
+        assert_eq!(
+            validate_work(&validation(None, Some(19_000))),
+            11 * 25 * 19_001
+        );
     }
 
     #[test]
@@ -962,18 +970,7 @@ mod tests {
             [-0.2476, 0.6107, -376.0835],
             [-0.0001, 0.0006, -1.5281],
         ]);
-        let req = ValidateRequest {
-            g0: Some(g0),
-            points: None,
-            k_hat: k_hat(),
-            references: Some(vec![k_hat(); 100_000]),
-            motion: MotionRequest::Auto,
-            samples: Some(11),
-            times: None,
-            tolerance_px: None,
-            tolerance: None,
-            normal_hint: None,
-        };
+        let req = validation(Some(g0), Some(100_000));
         let start = Instant::now();
         let e = validate(
             &req,
