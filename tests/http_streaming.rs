@@ -65,25 +65,34 @@ async fn streamed_answers_are_the_bytes_of_the_whole_answer() {
             let req: CollineationPathRequest = serde_json::from_value(body.clone()).unwrap();
             let plan = || collineation_path(&req, &limits, Deadline::NONE).unwrap();
             let whole = whole(syntax, &plan().response().unwrap(), "g0").unwrap();
-            let whole = frames(whole.into_body()).await.concat();
-            let pieces = frames(plan().serialized(syntax, true).unwrap().into_body()).await;
-            assert!(pieces.len() > 2, "{} pieces", pieces.len());
-            assert_eq!(pieces.concat(), whole, "{syntax:?} {body}");
-            let one = frames(plan().serialized(syntax, false).unwrap().into_body()).await;
-            assert_eq!(one.concat(), whole, "{syntax:?} {body}");
+            let streamed = plan().serialized(syntax, true).unwrap();
+            let one = plan().serialized(syntax, false).unwrap();
+            assert_same_bytes(whole, streamed, one, &format!("{syntax:?} {body}")).await;
         }
         for body in &features {
             let req: FeatureTrajectoriesRequest = serde_json::from_value(body.clone()).unwrap();
             let plan = || feature_trajectories(&req, &limits, Deadline::NONE).unwrap();
             let whole = whole(syntax, &plan().response().unwrap(), "points").unwrap();
-            let whole = frames(whole.into_body()).await.concat();
-            let pieces = frames(plan().serialized(syntax, true).unwrap().into_body()).await;
-            assert!(pieces.len() > 2, "{} pieces", pieces.len());
-            assert_eq!(pieces.concat(), whole, "{syntax:?} {body}");
-            let one = frames(plan().serialized(syntax, false).unwrap().into_body()).await;
-            assert_eq!(one.concat(), whole, "{syntax:?} {body}");
+            let streamed = plan().serialized(syntax, true).unwrap();
+            let one = plan().serialized(syntax, false).unwrap();
+            assert_same_bytes(whole, streamed, one, &format!("{syntax:?} {body}")).await;
         }
     }
+}
+
+/// The answer written piece by piece, and written in one buffer, are the bytes of the
+/// whole answer serialized at once; the first comes in more than two pieces.
+async fn assert_same_bytes(
+    whole: axum::response::Response,
+    streamed: axum::response::Response,
+    one: axum::response::Response,
+    label: &str,
+) {
+    let whole = frames(whole.into_body()).await.concat();
+    let pieces = frames(streamed.into_body()).await;
+    assert!(pieces.len() > 2, "{} pieces: {label}", pieces.len());
+    assert_eq!(pieces.concat(), whole, "{label}");
+    assert_eq!(frames(one.into_body()).await.concat(), whole, "{label}");
 }
 
 #[tokio::test]
