@@ -170,7 +170,13 @@ async fn limit_head(req: Request, next: Next) -> Response {
         .iter()
         .map(|(name, value)| name.as_str().len() + value.len() + 4)
         .sum();
-    let line = req.uri().to_string().len() + 16;
+    // The request line's length from the URI's parts (scheme, authority, path and query,
+    // as the URI is written), without writing it out.
+    let uri = req.uri();
+    let target = uri.scheme_str().map_or(0, |s| s.len() + 3)
+        + uri.authority().map_or(0, |a| a.as_str().len())
+        + uri.path_and_query().map_or(1, |p| p.as_str().len());
+    let line = target + 16;
     if headers + line > MAX_HEAD_BYTES {
         return bare_status(StatusCode::REQUEST_HEADER_FIELDS_TOO_LARGE).into_response();
     }
