@@ -339,7 +339,9 @@ fn near_zero_and_near_pi_rotations() {
         1e-6,
     )
     .unwrap();
-    assert!(path.warnings().iter().any(|w| w.contains("two geodesics")));
+    assert!(path
+        .warnings()
+        .contains(&servopath::geometry::Warning::HalfTurn));
     let mid = path.sample(0.5).g;
     let mut other = scene.clone();
     other.r0 = -scene.r0;

@@ -327,13 +327,13 @@ impl PathAnswer {
                     if json {
                         finite.set(finite.get() && finite_sample(&s));
                     }
-                    stream::write(syntax, out, &s)
+                    stream::write_item(syntax, out, &s)
                 } else {
                     let c = self.camera(t);
                     if json {
                         finite.set(finite.get() && c.as_ref().is_none_or(finite_camera));
                     }
-                    stream::write(syntax, out, &c)
+                    stream::write_item(syntax, out, &c)
                 }
             });
             let (bytes, written) = spliced.collect_all(len * PATH_SAMPLE_BYTES);
@@ -344,8 +344,8 @@ impl PathAnswer {
         let spliced = Spliced::new(syntax, template, &keys, len, move |key, k, out| {
             let t = self.times.at(k);
             match key {
-                0 => stream::write(syntax, out, &self.sample(t)),
-                _ => stream::write(syntax, out, &self.camera(t)),
+                0 => stream::write_item(syntax, out, &self.sample(t)),
+                _ => stream::write_item(syntax, out, &self.camera(t)),
             }
         });
         Ok(negotiate::streamed(syntax, spliced))
@@ -395,7 +395,7 @@ pub fn collineation_path(
             decomposition: path.decomposition().map(decomposition_wire),
             samples: Vec::new(),
             camera: has_camera.then(Vec::new),
-            warnings: path.warnings().to_vec(),
+            warnings: path.warnings().iter().map(ToString::to_string).collect(),
         },
         path,
         times,
@@ -472,11 +472,27 @@ impl FeatureAnswer {
     /// visibility the answer's head needs).
     pub fn serialized(mut self, syntax: Syntax, streamed: bool) -> Result<Response, ApiError> {
         if !streamed {
-            let full = self.response()?;
+            let mut full = self.response()?;
             let n = self.plan.point_count();
-            let mut bytes = Vec::with_capacity(2048 + self.times.len() * n * FEATURE_SAMPLE_BYTES);
-            let written = stream::write(syntax, &mut bytes, &full);
-            finite_or_422(!written.non_finite, "points")?;
+            let expected = self.times.len() * n * FEATURE_SAMPLE_BYTES;
+            if syntax == Syntax::Json {
+                let mut bytes = Vec::with_capacity(2048 + expected);
+                stream::write_json(&mut bytes, &full);
+                return Ok(negotiate::answer_bytes(syntax, bytes));
+            }
+            // CBOR: the samples spliced into the rest, each written by `api/cbor.rs`.
+            let samples = std::mem::take(&mut full.samples);
+            let mut template = Vec::with_capacity(2048);
+            let head = stream::write(syntax, &mut template, &full);
+            let spliced = Spliced::new(
+                syntax,
+                template,
+                &["samples"],
+                samples.times.len(),
+                |_, k, out| stream::write_item(syntax, out, &samples.view(k)),
+            );
+            let (bytes, written) = spliced.collect_all(expected);
+            finite_or_422(!head.and(written).non_finite, "points")?;
             return Ok(negotiate::answer_bytes(syntax, bytes));
         }
         let visibility =
@@ -502,7 +518,7 @@ impl FeatureAnswer {
                 points: &points,
                 velocities: &velocities,
             };
-            stream::write(syntax, out, &view)
+            stream::write_item(syntax, out, &view)
         });
         Ok(negotiate::streamed(syntax, spliced))
     }
@@ -603,7 +619,12 @@ pub fn feature_trajectories(
             velocities: Vec::new(),
         },
         decomposition: plan.path.decomposition().map(decomposition_wire),
-        warnings: plan.path.warnings().to_vec(),
+        warnings: plan
+            .path
+            .warnings()
+            .iter()
+            .map(ToString::to_string)
+            .collect(),
     };
     Ok(FeatureAnswer {
         head,

@@ -3,6 +3,7 @@
 //! calls and core errors into problem+json; the geometry itself lives in
 //! [`crate::geometry`].
 
+pub mod cbor;
 pub mod docs;
 pub mod errors;
 pub mod extract;

@@ -12,6 +12,7 @@ use axum::body::Body;
 use bytes::Bytes;
 use serde::Serialize;
 
+use super::cbor::{CborItems, WriteCbor};
 use super::negotiate::Compact;
 
 /// Bytes written per piece: enough that a piece costs far more to format than to hand
@@ -33,7 +34,7 @@ pub struct Written {
 }
 
 impl Written {
-    fn and(self, other: Written) -> Written {
+    pub fn and(self, other: Written) -> Written {
         Written {
             non_finite: self.non_finite || other.non_finite,
         }
@@ -95,6 +96,26 @@ pub fn write<T: Serialize + ?Sized>(syntax: Syntax, out: &mut Vec<u8>, value: &T
             Written::default()
         }
         Syntax::Cbor => write_cbor(out, value),
+    }
+}
+
+/// A sample item appended to `out` in `syntax`: JSON by serde, CBOR by [`CborItems`]
+/// (the same bytes as [`write`], faster).
+pub fn write_item<T: Serialize + WriteCbor>(
+    syntax: Syntax,
+    out: &mut Vec<u8>,
+    value: &T,
+) -> Written {
+    match syntax {
+        Syntax::Json => {
+            write_json(out, value);
+            Written::default()
+        }
+        Syntax::Cbor => {
+            let mut w = CborItems::new(out);
+            value.write_cbor(&mut w);
+            w.written()
+        }
     }
 }
 

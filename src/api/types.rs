@@ -782,7 +782,7 @@ pub struct Health {
 
 /// The sampled trajectories in flat storage, serialized as `[FeatureSampleWire, …]`
 /// without building a tree of per-sample vectors.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct FeatureSamples {
     pub times: Vec<f64>,
     pub duration_s: Option<f64>,
@@ -805,16 +805,23 @@ pub struct SampleView<'a> {
 impl Serialize for FeatureSamples {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeSeq;
-        let n = self.point_count;
         let mut seq = serializer.serialize_seq(Some(self.times.len()))?;
-        for (k, &t) in self.times.iter().enumerate() {
-            seq.serialize_element(&SampleView {
-                t,
-                time_s: self.duration_s.map(|d| t * d),
-                points: &self.points[k * n..(k + 1) * n],
-                velocities: &self.velocities[k * n..(k + 1) * n],
-            })?;
+        for k in 0..self.times.len() {
+            seq.serialize_element(&self.view(k))?;
         }
         seq.end()
+    }
+}
+
+impl FeatureSamples {
+    /// Sample `k` as it is written.
+    pub fn view(&self, k: usize) -> SampleView<'_> {
+        let (n, t) = (self.point_count, self.times[k]);
+        SampleView {
+            t,
+            time_s: self.duration_s.map(|d| t * d),
+            points: &self.points[k * n..(k + 1) * n],
+            velocities: &self.velocities[k * n..(k + 1) * n],
+        }
     }
 }

@@ -13,6 +13,7 @@ use smallvec::{smallvec, SmallVec};
 use super::decomposition::{decompose, Decomposition, Evidence};
 use super::error::{GeometryError, Result};
 use super::rotation::{exp_so3, log_so3, nearest_rotation, SimilarRotation};
+use super::warning::Warning;
 use super::{all_finite, timing_q, timing_q_dot, Mat3, PointArray, Vec3};
 
 /// Smallest accepted σ_min/σ_max of G0.
@@ -325,7 +326,7 @@ pub struct CollineationPath {
     decomposition: Option<Decomposition>,
     pose: Option<InitialPose>,
     fit_residual: f64,
-    warnings: Vec<String>,
+    warnings: Vec<Warning>,
 }
 
 /// Decide the motion class of G0 without K (docs/MATH.md, `motion = auto`): `Some(class)`,
@@ -538,11 +539,7 @@ impl CollineationPath {
         let fit_residual = (phi0 - model_phi0).norm() / g_initial.norm();
         let mut warnings = Vec::new();
         if rotation.half_turn {
-            warnings.push(
-                "the rotation angle is π (within 1e-7): two geodesics are equally short; \
-                 the one with the rotation vector reported is planned"
-                    .to_string(),
-            );
+            warnings.push(Warning::HalfTurn);
         }
         Self {
             motion,
@@ -711,11 +708,9 @@ impl CollineationPath {
             normal: Some(c.normal),
         });
         if decomposition.ambiguous {
-            path.warnings.push(format!(
-                "{} physically valid decompositions and nothing outside G0 to choose between them; \
-                 give `normal_hint` or an epipole",
-                decomposition.candidates.len()
-            ));
+            path.warnings.push(Warning::AmbiguousDecomposition {
+                candidates: decomposition.candidates.len(),
+            });
         }
         path.decomposition = Some(decomposition);
         Ok(path)
@@ -803,7 +798,7 @@ impl CollineationPath {
         self.fit_residual
     }
 
-    pub fn warnings(&self) -> &[String] {
+    pub fn warnings(&self) -> &[Warning] {
         &self.warnings
     }
 

@@ -294,11 +294,45 @@ fn robust_inliers(desired: &[Point], initial: &[Point], threshold: f64) -> Resul
         .unwrap_or(h_mask))
 }
 
-/// Plan the features: estimate what is missing, plan the collineation path, fit βᵢ.
+/// Plan the features, stage by stage: check the input, find the inliers, estimate G0
+/// and the plane, plan the collineation path (decomposition), choose the epipole, fit βᵢ.
+/// Sampling ([`FeaturePlan::trajectories`]) and the visibility check follow.
 pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
-    let (initial, desired) = (input.initial, input.desired);
-    check_points(initial, desired)?;
-    let n = initial.len();
+    check_input(input)?;
+    let inliers = inlier_mask(input)?;
+    let reference = reference_plane(input, &inliers)?;
+    let desired_h: PointArray<Vec3> = input
+        .desired
+        .iter()
+        .map(|p| Vec3::new(p.x, p.y, 1.0))
+        .collect();
+    let path = plan_path(input, &reference, &inliers, &desired_h)?;
+    let (epipole, epipole_source) = trajectory_epipole(&path, reference.epipole);
+    let path = path.with_epipole(epipole);
+    let coplanar = matches!(reference.plane, Plane::Coplanar);
+    let (beta, residual_px) = fit_beta(
+        path.initial(),
+        epipole.filter(|_| !coplanar),
+        &desired_h,
+        input.initial,
+    )?;
+    Ok(FeaturePlan {
+        path,
+        g0_source: reference.g0_source,
+        plane: reference.plane,
+        epipole,
+        epipole_source,
+        beta,
+        residual_px,
+        inliers,
+        desired_h,
+    })
+}
+
+/// Stage 1: the points and options are usable.
+fn check_input(input: &FeatureInput<'_>) -> Result<()> {
+    check_points(input.initial, input.desired)?;
+    let n = input.initial.len();
     if !(input.coplanar_tolerance_px.is_finite() && input.coplanar_tolerance_px > 0.0) {
         return Err(GeometryError::invalid(
             "coplanar_tolerance_px",
@@ -339,31 +373,50 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
             ));
         }
     }
+    Ok(())
+}
+
+/// Stage 2: which points are inliers (all of them without `robust`).
+fn inlier_mask(input: &FeatureInput<'_>) -> Result<Vec<bool>> {
     let inliers = match input.robust_threshold_px {
-        Some(t) if t.is_finite() && t > 0.0 => robust_inliers(desired, initial, t)?,
+        Some(t) if t.is_finite() && t > 0.0 => robust_inliers(input.desired, input.initial, t)?,
         Some(_) => {
             return Err(GeometryError::invalid(
                 "robust.threshold_px",
                 "must be a number > 0",
             ))
         }
-        None => vec![true; n],
+        None => vec![true; input.initial.len()],
     };
-    let (d_in, i_in) = (kept(desired, &inliers), kept(initial, &inliers));
-    if d_in.len() < 4 {
+    let count = inliers.iter().filter(|&&m| m).count();
+    if count < 4 {
         return Err(GeometryError::degenerate(
             "points",
-            format!("only {} inliers: at least 4 are needed", d_in.len()),
+            format!("only {count} inliers: at least 4 are needed"),
         ));
     }
+    Ok(inliers)
+}
+
+/// What stage 3 found: G0, the plane it belongs to, and an epipole from the data.
+struct Reference {
+    g0: InitialCollineation,
+    g0_source: Source,
+    plane: Plane,
+    epipole: Option<(Vec3, Source)>,
+}
+
+/// Stage 3: G0 and its plane, given or estimated (the coplanar homography, or a virtual
+/// plane through three points with the epipole of F: docs/MATH.md, "Features").
+fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Reference> {
+    let (initial, desired) = (input.initial, input.desired);
+    let (d_in, i_in) = (kept(desired, inliers), kept(initial, inliers));
     let tol_px = input.coplanar_tolerance_px;
     let fits_all = |g: &Mat3| {
         d_in.iter()
             .zip(i_in.iter())
             .all(|(d, i)| transfer_error(g, d, i) <= tol_px)
     };
-
-    // G0 and the plane.
     let mut data_epipole: Option<(Vec3, Source)> = input.epipole.map(|e| (e, Source::Given));
     let estimate_epipole = |d: &[Point], i: &[Point]| -> Result<Vec3> {
         let f = fundamental_8point(d, i)?;
@@ -390,7 +443,7 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
                         e
                     }
                 };
-                let idx_in: Vec<usize> = (0..n).filter(|&i| inliers[i]).collect();
+                let idx_in: Vec<usize> = (0..desired.len()).filter(|&i| inliers[i]).collect();
                 let three = match input.plane_points {
                     Some(p) => p,
                     None => largest_triangle(desired, &idx_in).ok_or_else(|| {
@@ -414,59 +467,78 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
             }
         }
     };
-    let g0 = InitialCollineation::new(g0)?;
+    Ok(Reference {
+        g0: InitialCollineation::new(g0)?,
+        g0_source,
+        plane,
+        epipole: data_epipole,
+    })
+}
 
-    // The collineation path. Points on Π carry the visibility test of the decomposition:
-    // the three of a virtual plane, else the inliers (all points, without `robust`).
-    let desired_h: PointArray<Vec3> = desired.iter().map(|p| Vec3::new(p.x, p.y, 1.0)).collect();
-    let three_on_plane = match plane {
-        Plane::Virtual(p) => Some(p.map(|i| desired_h[i])),
-        _ => None,
-    };
-    let inliers_h: PointArray<Vec3>;
-    let on_plane: &[Vec3] = match (&three_on_plane, &d_in) {
-        (Some(three), _) => three,
-        (None, Cow::Borrowed(_)) => &desired_h,
-        (None, Cow::Owned(_)) => {
-            inliers_h = desired_h
-                .iter()
-                .zip(&inliers)
-                .filter_map(|(x, &kept)| kept.then_some(*x))
-                .collect();
-            &inliers_h
-        }
+/// Stage 4: the collineation path of G0, its decomposition settled by the points on Π
+/// (the three of a virtual plane, else the inliers) and the data's epipole.
+fn plan_path(
+    input: &FeatureInput<'_>,
+    reference: &Reference,
+    inliers: &[bool],
+    desired_h: &[Vec3],
+) -> Result<CollineationPath> {
+    let on_plane: PointArray<Vec3> = match reference.plane {
+        Plane::Virtual(p) => p.iter().map(|&i| desired_h[i]).collect(),
+        _ => desired_h
+            .iter()
+            .zip(inliers)
+            .filter_map(|(x, &kept)| kept.then_some(*x))
+            .collect(),
     };
     let hints = SelectionHints {
         normal: input.normal_hint,
-        epipole: data_epipole.map(|(e, _)| e),
-        desired_points: on_plane,
+        epipole: reference.epipole.map(|(e, _)| e),
+        desired_points: &on_plane,
     };
-    let path = CollineationPath::plan(&g0, input.motion, input.k, &hints, input.tolerance)?;
+    CollineationPath::plan(
+        &reference.g0,
+        input.motion,
+        input.k,
+        &hints,
+        input.tolerance,
+    )
+}
 
-    // The epipole the trajectories use.
-    let (epipole, epipole_source) =
-        if path.motion() == Motion::Rotation || path.motion() == Motion::None {
-            (None, None)
-        } else if let Some((e, s)) = data_epipole {
-            (Some(e), Some(s))
-        } else {
-            (
-                path.epipole(),
-                path.epipole().map(|_| Source::Decomposition),
-            )
-        };
-    let path = path.with_epipole(epipole);
+/// Stage 5: the epipole the trajectories use: none for a rotation, else the data's, else
+/// the decomposition's.
+fn trajectory_epipole(
+    path: &CollineationPath,
+    data: Option<(Vec3, Source)>,
+) -> (Option<Vec3>, Option<Source>) {
+    if matches!(path.motion(), Motion::Rotation | Motion::None) {
+        (None, None)
+    } else if let Some((e, s)) = data {
+        (Some(e), Some(s))
+    } else {
+        (
+            path.epipole(),
+            path.epipole().map(|_| Source::Decomposition),
+        )
+    }
+}
 
-    // βᵢ and the residual at t = 0.
-    let g_init = *path.initial();
-    let coplanar = matches!(plane, Plane::Coplanar);
+/// Stage 6: βᵢ by least squares over (G(0)x*ᵢ + βᵢe0) × x0ᵢ = 0 (docs/MATH.md item 5), and
+/// the residual of each point at t = 0. Without an epipole (a plane, a rotation) βᵢ = 0.
+fn fit_beta(
+    g_init: &Mat3,
+    epipole: Option<Vec3>,
+    desired_h: &[Vec3],
+    initial: &[Point],
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    let n = desired_h.len();
     let mut beta = Vec::with_capacity(n);
     let mut residual_px = Vec::with_capacity(n);
     for (x_star, x0) in desired_h.iter().zip(initial) {
         let x0h = Vec3::new(x0.x, x0.y, 1.0);
         let gx = g_init * x_star;
         let b = match epipole {
-            Some(e) if !coplanar => {
+            Some(e) => {
                 let c = e.cross(&x0h);
                 let a = gx.cross(&x0h);
                 let cc = c.norm_squared();
@@ -476,7 +548,7 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
                     0.0
                 }
             }
-            _ => 0.0,
+            None => 0.0,
         };
         let h = gx + epipole.map_or(Vec3::zeros(), |e| e * b);
         let r = dehomogenize(&h).map_or(f64::INFINITY, |p| (p - x0).norm());
@@ -489,17 +561,7 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         beta.push(b);
         residual_px.push(r);
     }
-    Ok(FeaturePlan {
-        path,
-        g0_source,
-        plane,
-        epipole,
-        epipole_source,
-        beta,
-        residual_px,
-        inliers,
-        desired_h,
-    })
+    Ok((beta, residual_px))
 }
 
 impl FeaturePlan {

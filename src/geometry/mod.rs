@@ -14,6 +14,7 @@ pub mod features;
 pub mod paper;
 pub mod rotation;
 pub mod sensitivity;
+pub mod warning;
 
 pub use collineation::{
     classify, CameraPose, CollineationPath, InitialCollineation, Intrinsics, Motion, MotionRequest,
@@ -22,6 +23,7 @@ pub use collineation::{
 pub use deadline::Deadline;
 pub use decomposition::{Candidate, Decomposition, SelectionReason};
 pub use error::GeometryError;
+pub use warning::Warning;
 
 /// Scalar type of the core.
 pub type Real = f64;

@@ -11,6 +11,7 @@ use super::deadline::Deadline;
 use super::error::{GeometryError, Result};
 use super::estimation::Point;
 use super::features::{self, FeatureInput, FeaturePlan};
+use super::warning::Warning;
 use super::{relative_distance, Mat3, Motion, Times, Vec3};
 
 /// What is compared.
@@ -83,7 +84,7 @@ struct Planned {
     fit_residual: f64,
     candidates: usize,
     front: Option<bool>,
-    warnings: Vec<String>,
+    warnings: Vec<Warning>,
 }
 
 fn grid(k: &Intrinsics) -> Vec<Vec3> {
@@ -333,10 +334,11 @@ pub fn validate(
             detail: "n*ᵀ K̂⁻¹ x*ᵢ > 0 for every probe point".into(),
         });
     }
-    let half_turn: Vec<&String> = base
+    let half_turn: Vec<String> = base
         .warnings
         .iter()
-        .filter(|w| w.contains("geodesic"))
+        .filter(|w| matches!(w, Warning::HalfTurn))
+        .map(Warning::to_string)
         .collect();
     checks.push(Check {
         name: "single_geodesic",
@@ -344,18 +346,15 @@ pub fn validate(
         detail: if half_turn.is_empty() {
             "the rotation angle is below π: one shortest geodesic".into()
         } else {
-            half_turn
-                .iter()
-                .map(|w| w.as_str())
-                .collect::<Vec<_>>()
-                .join("; ")
+            half_turn.join("; ")
         },
     });
     if base.motion == Motion::General {
-        let ambiguous: Vec<&String> = base
+        let ambiguous: Vec<String> = base
             .warnings
             .iter()
-            .filter(|w| w.contains("decompositions"))
+            .filter(|w| matches!(w, Warning::AmbiguousDecomposition { .. }))
+            .map(Warning::to_string)
             .collect();
         checks.push(Check {
             name: "decomposition_unambiguous",
@@ -363,11 +362,7 @@ pub fn validate(
             detail: if ambiguous.is_empty() {
                 "the decomposition was settled".into()
             } else {
-                ambiguous
-                    .iter()
-                    .map(|w| w.as_str())
-                    .collect::<Vec<_>>()
-                    .join("; ")
+                ambiguous.join("; ")
             },
         });
     }
