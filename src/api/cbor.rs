@@ -112,13 +112,18 @@ impl WriteCbor for CameraWire {
 
 impl WriteCbor for SampleView<'_> {
     fn write_cbor(&self, w: &mut CborItems<'_>) {
-        w.times(3, self.t, self.time_s);
+        w.times(4, self.t, self.time_s);
         for (key, points) in [("points", self.points), ("velocities", self.velocities)] {
             w.key(key);
             w.array(points.len() as u64);
             for p in points {
                 w.floats(p);
             }
+        }
+        w.key("depth_ratios");
+        w.array(self.depth_ratios.len() as u64);
+        for &d in self.depth_ratios {
+            w.f64(d);
         }
     }
 }
@@ -175,11 +180,13 @@ mod tests {
             same_bytes(&None::<CameraWire>);
             for n in [0, 1, 30] {
                 let points: Vec<[f64; 2]> = (0..n).map(|i| [i as f64 / 3.0, -0.0]).collect();
+                let depths: Vec<f64> = (0..n).map(|i| 1.0 + i as f64 / 7.0).collect();
                 same_bytes(&SampleView {
                     t: 0.5,
                     time_s,
                     points: &points,
                     velocities: &points,
+                    depth_ratios: &depths,
                 });
             }
         }

@@ -15,11 +15,13 @@ use super::state::{AppState, Limits};
 use super::stream::{self, Spliced, Syntax};
 use super::types::*;
 use crate::geometry::decomposition::{Decomposition, SelectionReason};
-use crate::geometry::features::{self, FeatureInput, FeaturePlan, DEFAULT_COPLANAR_TOLERANCE_PX};
+use crate::geometry::features::{
+    self, FeatureInput, FeaturePlan, SampleBuffers, DEFAULT_COPLANAR_TOLERANCE_PX,
+};
 use crate::geometry::sensitivity::{self, Probe};
 use crate::geometry::{
-    self as core, CollineationPath, Deadline, InitialCollineation, Intrinsics, Mat3, PointArray,
-    SelectionHints, Times, Vec3,
+    self as core, CameraPose, CollineationPath, Deadline, InitialCollineation, Intrinsics, Mat3,
+    PointArray, SelectionHints, Times, Vec3,
 };
 
 /// Default relative tolerance of `motion = auto`.
@@ -266,14 +268,7 @@ impl PathAnswer {
     }
 
     fn camera(&self, t: f64) -> Option<CameraWire> {
-        let p = self.path.camera_pose(t)?;
-        Some(CameraWire {
-            t,
-            time_s: self.duration.map(|d| t * d),
-            rotation: wire_vec(&p.rotation),
-            translation: wire_vec(&p.translation),
-            centre: wire_vec(&p.centre),
-        })
+        Some(camera_wire(t, self.duration, &self.path.camera_pose(t)?))
     }
 
     /// The whole answer, every sample in memory (for CSV and SVG); 422 when a number
@@ -349,6 +344,17 @@ impl PathAnswer {
             }
         });
         Ok(negotiate::streamed(syntax, spliced))
+    }
+}
+
+/// A camera pose at t as the answers write it.
+fn camera_wire(t: f64, duration: Option<f64>, p: &CameraPose) -> CameraWire {
+    CameraWire {
+        t,
+        time_s: duration.map(|d| t * d),
+        rotation: wire_vec(&p.rotation),
+        translation: wire_vec(&p.translation),
+        centre: wire_vec(&p.centre),
     }
 }
 
@@ -453,18 +459,26 @@ impl FeatureAnswer {
         )?;
         let mut full = self.head.clone();
         full.visibility = tr.visibility.as_ref().map(visibility_wire);
+        full.camera = full
+            .camera
+            .map(|_| tr.times.iter().filter_map(|&t| self.camera(t)).collect());
         full.samples = FeatureSamples {
             times: tr.times,
             duration_s: self.duration,
             point_count: tr.point_count,
             points: tr.points,
             velocities: tr.velocities,
+            depth_ratios: tr.depth_ratios,
         };
         Ok(full)
     }
 
     pub fn image_size(&self) -> Option<[f64; 2]> {
         self.image_size
+    }
+
+    fn camera(&self, t: f64) -> Option<CameraWire> {
+        Some(camera_wire(t, self.duration, &self.plan.camera_pose(t)?))
     }
 
     /// The answer in `syntax`: whole, computed once, or `streamed` piece by piece once
@@ -480,16 +494,20 @@ impl FeatureAnswer {
                 stream::write_json(&mut bytes, &full);
                 return Ok(negotiate::answer_bytes(syntax, bytes));
             }
-            // CBOR: the samples spliced into the rest, each written by `api/cbor.rs`.
+            // CBOR: the samples and poses spliced into the rest, each by `api/cbor.rs`.
             let samples = std::mem::take(&mut full.samples);
+            let camera = full.camera.as_mut().map(std::mem::take);
             let mut template = Vec::with_capacity(2048);
             let head = stream::write(syntax, &mut template, &full);
             let spliced = Spliced::new(
                 syntax,
                 template,
-                &["samples"],
+                &["samples", "camera"],
                 samples.times.len(),
-                |_, k, out| stream::write_item(syntax, out, &samples.view(k)),
+                |key, k, out| match (key, &camera) {
+                    (1, Some(c)) => stream::write_item(syntax, out, &c[k]),
+                    _ => stream::write_item(syntax, out, &samples.view(k)),
+                },
             );
             let (bytes, written) = spliced.collect_all(expected);
             finite_or_422(!head.and(written).non_finite, "points")?;
@@ -502,21 +520,24 @@ impl FeatureAnswer {
         let mut template = Vec::with_capacity(1024);
         let head = stream::write(syntax, &mut template, &self.head);
         finite_or_422(!head.non_finite, "points")?;
-        let n = self.plan.point_count();
-        let (mut points, mut velocities) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        let mut buffers = SampleBuffers::with_capacity(self.plan.point_count());
         let per = self.duration.map_or(1.0, |d| 1.0 / d);
         let len = self.times.len();
-        let spliced = Spliced::new(syntax, template, &["samples"], len, move |_, k, out| {
+        let keys = ["samples", "camera"];
+        let spliced = Spliced::new(syntax, template, &keys, len, move |key, k, out| {
             let t = self.times.at(k);
-            points.clear();
-            velocities.clear();
+            if key == 1 {
+                return stream::write_item(syntax, out, &self.camera(t));
+            }
+            buffers.clear();
             // The same computation as the check's, so it succeeds again.
-            let _ = self.plan.sample_at(t, per, &mut points, &mut velocities);
+            let _ = self.plan.sample_at(t, per, &mut buffers);
             let view = SampleView {
                 t,
                 time_s: self.duration.map(|d| t * d),
-                points: &points,
-                velocities: &velocities,
+                points: &buffers.points,
+                velocities: &buffers.velocities,
+                depth_ratios: &buffers.depth_ratios,
             };
             stream::write_item(syntax, out, &view)
         });
@@ -573,6 +594,36 @@ pub fn feature_trajectories(
             .unwrap_or(DEFAULT_COPLANAR_TOLERANCE_PX),
     };
     let mut plan = features::plan(&input)?;
+    let constraint = match req.keep_in_view {
+        None => None,
+        Some(keep) => {
+            let (Some(size), Some(k)) = (image_size, k.as_ref()) else {
+                let missing = if image_size.is_none() {
+                    "image_size"
+                } else {
+                    "k"
+                };
+                return Err(ApiError::field(
+                    "keep_in_view",
+                    format!("keeping the target in view needs `{missing}`: give it"),
+                ));
+            };
+            let found = plan.keep_in_view(k, size, keep.margin_px, deadline)?;
+            Some(ConstraintWire {
+                active: found.active,
+                cost: found.cost,
+                optimal_cost: found.optimal_cost,
+                cost_ratio: if found.optimal_cost > 0.0 {
+                    found.cost / found.optimal_cost
+                } else {
+                    1.0
+                },
+                min_margin_px: found.certificate.min_margin_px,
+                min_depth_ratio: found.certificate.min_depth,
+                iterations: found.iterations,
+            })
+        }
+    };
     let finite = plan
         .beta
         .iter()
@@ -617,7 +668,10 @@ pub fn feature_trajectories(
             point_count: plan.point_count(),
             points: Vec::new(),
             velocities: Vec::new(),
+            depth_ratios: Vec::new(),
         },
+        camera: plan.camera_pose(0.0).map(|_| Vec::new()),
+        constraint,
         decomposition: plan.path.decomposition().map(decomposition_wire),
         warnings: plan
             .path

@@ -588,6 +588,9 @@ pub struct FeatureTrajectoriesRequest {
     /// Pixel tolerance under which one homography fits every point (default 1).
     #[serde(default, deserialize_with = "optional_number")]
     pub coplanar_tolerance_px: Option<f64>,
+    /// Keep every inlier point `margin_px` inside the image and in front of the camera for
+    /// every t: the optimal path when it does, else a constrained one (needs `image_size`, `k`).
+    pub keep_in_view: Option<KeepInView>,
 }
 
 /// One sample of the feature trajectories (schema; serialized from flat storage).
@@ -601,6 +604,9 @@ pub struct FeatureSampleWire {
     pub points: Vec<Point2>,
     /// dsᵢ*/dt per point (per second when `duration_s` is given).
     pub velocities: Vec<Point2>,
+    /// Zᵢ(t)/Z*ᵢ per point: the depth of each point relative to its depth in the desired
+    /// view, known without a model (an image-based controller's interaction matrix needs it).
+    pub depth_ratios: Vec<f64>,
 }
 
 /// A point leaving the image.
@@ -617,6 +623,34 @@ pub struct VisibilityWire {
     pub inside: bool,
     pub min_margin_px: f64,
     pub exits: Vec<ExitWire>,
+}
+
+/// Keep every point in view (needs `image_size` and `k`).
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct KeepInView {
+    /// Pixels every point keeps from the image border, for every t (≥ 0).
+    #[serde(deserialize_with = "any_number")]
+    pub margin_px: f64,
+}
+
+/// What the constrained planner did.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ConstraintWire {
+    /// False: the optimal path keeps every point in view and is returned unchanged.
+    pub active: bool,
+    /// J = ∫ ‖r̈‖² + ‖b̈/d*‖² dt of the returned path.
+    pub cost: f64,
+    /// J of the optimal path.
+    pub optimal_cost: f64,
+    /// cost / optimal_cost (≥ 1).
+    pub cost_ratio: f64,
+    /// The smallest distance of a point to the border over every t in [0, 1], certified.
+    pub min_margin_px: f64,
+    /// The smallest depth ratio Zᵢ/Z*ᵢ over every t.
+    pub min_depth_ratio: f64,
+    /// Iterations of the planner (0 when inactive).
+    pub iterations: usize,
 }
 
 /// Response of POST /feature-trajectories.
@@ -643,6 +677,14 @@ pub struct FeatureTrajectoriesResponse {
     pub inliers: Vec<bool>,
     #[schema(value_type = Vec<FeatureSampleWire>)]
     pub samples: FeatureSamples,
+    /// The camera pose at every sample, when there is a decomposition (K given).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub camera: Option<Vec<CameraWire>>,
+    /// With `keep_in_view`: whether the path had to leave the optimal one, and its cost.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub constraint: Option<ConstraintWire>,
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub visibility: Option<VisibilityWire>,
@@ -789,6 +831,7 @@ pub struct FeatureSamples {
     pub point_count: usize,
     pub points: Vec<[f64; 2]>,
     pub velocities: Vec<[f64; 2]>,
+    pub depth_ratios: Vec<f64>,
 }
 
 /// One sample of [`FeatureSamples`] as it is written: a [`FeatureSampleWire`] that
@@ -800,6 +843,7 @@ pub struct SampleView<'a> {
     pub time_s: Option<f64>,
     pub points: &'a [[f64; 2]],
     pub velocities: &'a [[f64; 2]],
+    pub depth_ratios: &'a [f64],
 }
 
 impl Serialize for FeatureSamples {
@@ -822,6 +866,7 @@ impl FeatureSamples {
             time_s: self.duration_s.map(|d| t * d),
             points: &self.points[k * n..(k + 1) * n],
             velocities: &self.velocities[k * n..(k + 1) * n],
+            depth_ratios: &self.depth_ratios[k * n..(k + 1) * n],
         }
     }
 }

@@ -8,6 +8,7 @@
 
 use std::borrow::Cow;
 
+use super::collineation::{CameraPose, InitialPose};
 use super::collineation::{
     CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
 };
@@ -17,6 +18,7 @@ use super::estimation::{
     self, dehomogenize, estimate_homography, fundamental_8point, plane_homography,
     sampson_distance, transfer_error, Point,
 };
+use super::in_view::{self, CameraPath, Imaging, InView};
 use super::{timing_q, timing_q_dot, Mat3, Motion, PointArray, Times, Vec3};
 
 /// Default pixel tolerance under which a homography "fits every point" (coplanar target).
@@ -97,6 +99,9 @@ pub struct FeaturePlan {
     pub residual_px: Vec<f64>,
     pub inliers: Vec<bool>,
     desired_h: PointArray<Vec3>,
+    /// The path that keeps the target in view, when it had to differ from the optimal one
+    /// ([`FeaturePlan::keep_in_view`]): the samples are then those of this path.
+    constrained: Option<Box<(Imaging, CameraPath)>>,
 }
 
 /// Whether the points stay in the image.
@@ -115,6 +120,8 @@ pub struct Trajectories {
     pub point_count: usize,
     pub points: Vec<[f64; 2]>,
     pub velocities: Vec<[f64; 2]>,
+    /// Zᵢ(t)/Z*ᵢ, per sample and point.
+    pub depth_ratios: Vec<f64>,
     pub visibility: Option<Visibility>,
 }
 
@@ -126,6 +133,10 @@ impl Trajectories {
 
     pub fn sample_velocities(&self, k: usize) -> &[[f64; 2]] {
         &self.velocities[k * self.point_count..(k + 1) * self.point_count]
+    }
+
+    pub fn sample_depth_ratios(&self, k: usize) -> &[f64] {
+        &self.depth_ratios[k * self.point_count..(k + 1) * self.point_count]
     }
 }
 
@@ -326,6 +337,7 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         residual_px,
         inliers,
         desired_h,
+        constrained: None,
     })
 }
 
@@ -587,15 +599,18 @@ impl FeaturePlan {
         let n = self.desired_h.len();
         let mut points = Vec::with_capacity(times.len() * n);
         let mut velocities = Vec::with_capacity(times.len() * n);
-        let visibility = self.sweep(times, duration_s, image_size, deadline, |p, v| {
-            points.extend_from_slice(p);
-            velocities.extend_from_slice(v);
+        let mut depth_ratios = Vec::with_capacity(times.len() * n);
+        let visibility = self.sweep(times, duration_s, image_size, deadline, |s| {
+            points.extend_from_slice(&s.points);
+            velocities.extend_from_slice(&s.velocities);
+            depth_ratios.extend_from_slice(&s.depth_ratios);
         })?;
         Ok(Trajectories {
             times: times.iter().collect(),
             point_count: n,
             points,
             velocities,
+            depth_ratios,
             visibility,
         })
     }
@@ -611,7 +626,7 @@ impl FeaturePlan {
         image_size: Option<[f64; 2]>,
         deadline: Deadline,
     ) -> Result<Option<Visibility>> {
-        self.sweep(times, duration_s, image_size, deadline, |_, _| {})
+        self.sweep(times, duration_s, image_size, deadline, |_| {})
     }
 
     /// The number of points sampled.
@@ -619,16 +634,20 @@ impl FeaturePlan {
         self.desired_h.len()
     }
 
-    /// sᵢ*(t) = hᵢ/hᵢ,₃ with hᵢ = G(t) x*ᵢ + βᵢ e(t), and its derivative (docs/MATH.md, the
-    /// image trajectories), of every point at one `t`, appended to `points` and
-    /// `velocities`; `per` scales the velocities (1 / duration).
-    pub fn sample_at(
-        &self,
-        t: f64,
-        per: f64,
-        points: &mut Vec<[f64; 2]>,
-        velocities: &mut Vec<[f64; 2]>,
-    ) -> Result<()> {
+    /// sᵢ*(t) = hᵢ/hᵢ,₃ with hᵢ = G(t) x*ᵢ + βᵢ e(t), its derivative and the depth ratio
+    /// hᵢ,₃ = Zᵢ(t)/Z*ᵢ (docs/MATH.md, the image trajectories), of every point at one `t`,
+    /// appended to `out`; `per` scales the velocities (1 / duration). On a constrained
+    /// path, the same of that path ([`in_view::Imaging`]).
+    pub fn sample_at(&self, t: f64, per: f64, out: &mut SampleBuffers) -> Result<()> {
+        if let Some(c) = &self.constrained {
+            let (imaging, path) = &**c;
+            let pose = path.pose(t);
+            for i in 0..imaging.point_count() {
+                let p = imaging.image(&pose, i);
+                out.push(i, t, p.s, [p.v[0] * per, p.v[1] * per], p.depth)?;
+            }
+            return Ok(());
+        }
         let s = self.path.sample(t);
         let e0 = self.epipole.unwrap_or_else(Vec3::zeros);
         let (q, q_dot) = (timing_q(t), timing_q_dot(t));
@@ -654,16 +673,75 @@ impl FeaturePlan {
             let (x_t, y_t) = (hx * iz, hy * iz);
             let vx = (dx - x_t * dz) * iz * per;
             let vy = (dy - y_t * dz) * iz * per;
-            if !(x_t + y_t + vx + vy).is_finite() {
-                return Err(GeometryError::degenerate(
-                    "points",
-                    format!("points[{i}] has no finite image position at t = {t:?}"),
-                ));
-            }
-            points.push([x_t, y_t]);
-            velocities.push([vx, vy]);
+            out.push(i, t, [x_t, y_t], [vx, vy], hz)?;
         }
         Ok(())
+    }
+
+    /// The camera pose at t of the path the samples follow (needs a decomposition).
+    pub fn camera_pose(&self, t: f64) -> Option<CameraPose> {
+        match &self.constrained {
+            Some(c) => Some(c.1.camera_pose(t)),
+            None => self.path.camera_pose(t),
+        }
+    }
+
+    /// Stage 7, on request: keep every inlier point `margin` px inside an image of `size`
+    /// and in front of the camera for every t ([`in_view::keep_in_view`]). When the optimal
+    /// path does not, the samples become those of the constrained path.
+    pub fn keep_in_view(
+        &mut self,
+        k: &Intrinsics,
+        size: [f64; 2],
+        margin: f64,
+        deadline: Deadline,
+    ) -> Result<InView> {
+        if !(margin.is_finite() && margin >= 0.0 && 2.0 * margin < size[0].min(size[1])) {
+            return Err(GeometryError::invalid(
+                "keep_in_view.margin_px",
+                "must be a number ≥ 0 and less than half the image's width and height",
+            ));
+        }
+        let pose = match (self.path.initial_pose(), self.path.motion()) {
+            (Some(p), _) => *p,
+            (None, Motion::None) => InitialPose {
+                rotation: Vec3::zeros(),
+                translation: Vec3::zeros(),
+                normal: None,
+            },
+            (None, _) => {
+                return Err(GeometryError::NeedsIntrinsics(
+                    "keep_in_view needs the camera pose of a decomposition: the plan has none"
+                        .into(),
+                ))
+            }
+        };
+        let kept: PointArray<usize> = (0..self.desired_h.len())
+            .filter(|&i| self.inliers[i])
+            .collect();
+        let pick = |v: &[f64]| kept.iter().map(|&i| v[i]).collect::<Vec<_>>();
+        let desired: Vec<Vec3> = kept.iter().map(|&i| self.desired_h[i]).collect();
+        let inliers_only = Imaging::new(
+            k,
+            &pose,
+            self.path.initial(),
+            &desired,
+            &pick(&self.beta),
+            self.epipole,
+        );
+        let found = in_view::keep_in_view(&inliers_only, size, margin, deadline)?;
+        if found.active {
+            let all = Imaging::new(
+                k,
+                &pose,
+                self.path.initial(),
+                &self.desired_h,
+                &self.beta,
+                self.epipole,
+            );
+            self.constrained = Some(Box::new((all, found.path.clone())));
+        }
+        Ok(found)
     }
 
     /// Every sample, in order, handed to `sink`, with the visibility of all of them.
@@ -673,20 +751,19 @@ impl FeaturePlan {
         duration_s: Option<f64>,
         image_size: Option<[f64; 2]>,
         deadline: Deadline,
-        mut sink: impl FnMut(&[[f64; 2]], &[[f64; 2]]),
+        mut sink: impl FnMut(&SampleBuffers),
     ) -> Result<Option<Visibility>> {
         let n = self.desired_h.len();
         let per = duration_s.map_or(1.0, |d| 1.0 / d);
-        let (mut points, mut velocities) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        let mut buffers = SampleBuffers::with_capacity(n);
         let mut margin = f64::INFINITY;
         let mut exits: Vec<Option<f64>> = vec![None; if image_size.is_some() { n } else { 0 }];
         for t in times.iter() {
             deadline.check()?;
-            points.clear();
-            velocities.clear();
-            self.sample_at(t, per, &mut points, &mut velocities)?;
+            buffers.clear();
+            self.sample_at(t, per, &mut buffers)?;
             if let Some([w, hgt]) = image_size {
-                for (i, &[x_t, y_t]) in points.iter().enumerate() {
+                for (i, &[x_t, y_t]) in buffers.points.iter().enumerate() {
                     let m = x_t.min(w - x_t).min(y_t).min(hgt - y_t);
                     margin = margin.min(m);
                     if m < 0.0 && exits[i].is_none() {
@@ -694,7 +771,7 @@ impl FeaturePlan {
                     }
                 }
             }
-            sink(&points, &velocities);
+            sink(&buffers);
         }
         Ok(image_size.map(|_| {
             let exits: Vec<(usize, f64)> = exits
@@ -708,6 +785,44 @@ impl FeaturePlan {
                 exits,
             }
         }))
+    }
+}
+
+/// The samples of one time: every point's position, velocity and depth ratio.
+#[derive(Debug, Clone, Default)]
+pub struct SampleBuffers {
+    pub points: Vec<[f64; 2]>,
+    pub velocities: Vec<[f64; 2]>,
+    pub depth_ratios: Vec<f64>,
+}
+
+impl SampleBuffers {
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            points: Vec::with_capacity(n),
+            velocities: Vec::with_capacity(n),
+            depth_ratios: Vec::with_capacity(n),
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.points.clear();
+        self.velocities.clear();
+        self.depth_ratios.clear();
+    }
+
+    /// One point's sample, refused when it is not finite.
+    fn push(&mut self, i: usize, t: f64, s: [f64; 2], v: [f64; 2], depth: f64) -> Result<()> {
+        if !(s[0] + s[1] + v[0] + v[1] + depth).is_finite() {
+            return Err(GeometryError::degenerate(
+                "points",
+                format!("points[{i}] has no finite image position at t = {t:?}"),
+            ));
+        }
+        self.points.push(s);
+        self.velocities.push(v);
+        self.depth_ratios.push(depth);
+        Ok(())
     }
 }
 

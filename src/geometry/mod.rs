@@ -11,6 +11,7 @@ pub mod decomposition;
 pub mod error;
 pub mod estimation;
 pub mod features;
+pub mod in_view;
 pub mod paper;
 pub mod rotation;
 pub mod sensitivity;
