@@ -90,6 +90,36 @@ def g0_rounded():
     return [[float("%.12g" % x) for x in row] for row in G0]
 
 
+def orbit_body():
+    """The keep-in-view example: the initial camera 1.1 rad round an orbit about the
+    target's centre (an axis in the image plane), still looking at it; the target's
+    plane faces both cameras; its points spread over the desired image. The optimal path
+    swings the target towards a border on the way."""
+    target = (0.0, 0.0, 1.5)
+    r0 = rodrigues((0.15, 1.0, 0.0))
+    b = tuple(target[i] - matvec(r0, target)[i] for i in range(3))
+    axis0 = tuple(r0[2][i] for i in range(3))  # the initial optical axis in F* (row 3 of R0)
+    nrm = unit(tuple(axis0[i] + (0.0, 0.0, 1.0)[i] + (0.05, -0.1, 0.0)[i] for i in range(3)))
+    dist = sum(nrm[i] * target[i] for i in range(3))
+    pts = []
+    for i, (u, v) in enumerate([(140, 100), (500, 110), (510, 380), (130, 370), (320, 60), (330, 420), (60, 240), (530, 250)]):
+        ray = matvec(Ki, (u, v, 1.0))
+        z = dist / sum(nrm[j] * ray[j] for j in range(3))
+        X = tuple(r * z for r in ray)
+        P = tuple(sum(r0[a][c] * X[c] for c in range(3)) + b[a] for a in range(3))
+        p0 = matvec(K, P)
+        pts.append({"initial": [round(p0[0] / p0[2], 6), round(p0[1] / p0[2], 6)], "desired": [float(u), float(v)]})
+    return {
+        "points": pts,
+        "k": K,
+        "motion": "general",
+        "normal_hint": [round(x, 6) for x in nrm],
+        "samples": 41,
+        "image_size": [640, 480],
+        "keep_in_view": {"margin_px": 20},
+    }
+
+
 bodies = {
     # README examples (small).
     "readme_collineation.json": {"g0": g0_rounded(), "k": K, "normal_hint": [0, 0, 1], "samples": 3},
@@ -108,6 +138,7 @@ bodies = {
         "samples": 41,
         "image_size": [640, 480],
     },
+    "readme_in_view.json": orbit_body(),
     # Load test.
     "load_collineation.json": {"g0": g0_rounded(), "k": K, "motion": "general", "normal_hint": [0, 0, 1], "samples": 101},
     "load_features.json": {"points": points(50), "k": K, "normal_hint": [0, 0, 1], "samples": 101},

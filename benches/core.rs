@@ -246,8 +246,69 @@ fn bench_answer_encoding(c: &mut Criterion) {
     group.finish();
 }
 
+/// Keeping the target in view, 12 points: the certified check of an optimal path that
+/// stays in view (all `keep_in_view` does then), and the constrained planning of one that
+/// leaves it.
+fn bench_in_view(c: &mut Criterion) {
+    let margin = 10.0;
+    let plan_of = |scene: &Scene, xs: &[scene::V3]| {
+        let (initial, desired) = matches(scene, xs);
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let plan = features::plan(&FeatureInput {
+            initial: &initial,
+            desired: &desired,
+            g0: None,
+            epipole: None,
+            k: Some(&k),
+            motion: MotionRequest::General,
+            normal_hint: Some(scene.normal),
+            tolerance: 1e-6,
+            plane_points: None,
+            robust_threshold_px: None,
+            coplanar_tolerance_px: DEFAULT_COPLANAR_TOLERANCE_PX,
+        })
+        .unwrap();
+        (plan, k, [scene.width, scene.height])
+    };
+    let mut group = c.benchmark_group("keep in view, 12 points");
+    let scene = general_scene();
+    let xs = scene.points(&mut Rng::new(12), 12, 0);
+    let (plan, k, size) = plan_of(&scene, &xs);
+    assert!(
+        !plan
+            .clone()
+            .keep_in_view(&k, size, 1.0, Deadline::NONE)
+            .unwrap()
+            .active
+    );
+    group.bench_function("certified check of a path in view", |b| {
+        b.iter(|| {
+            let mut p = plan.clone();
+            p.keep_in_view(&k, size, black_box(1.0), Deadline::NONE)
+                .unwrap()
+        })
+    });
+    let (scene, xs) = scene::leaving_view(&mut Rng::new(22), margin, 12, true);
+    let (plan, k, size) = plan_of(&scene, &xs);
+    assert!(
+        plan.clone()
+            .keep_in_view(&k, size, margin, Deadline::NONE)
+            .unwrap()
+            .active
+    );
+    group.bench_function("constrained planning", |b| {
+        b.iter(|| {
+            let mut p = plan.clone();
+            p.keep_in_view(&k, size, black_box(margin), Deadline::NONE)
+                .unwrap()
+        })
+    });
+    group.finish();
+}
+
 criterion_group!(
     benches,
+    bench_in_view,
     bench_answer_encoding,
     bench_path,
     bench_estimation,

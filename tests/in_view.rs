@@ -9,7 +9,7 @@ use servopath::geometry::features::{
     self, FeatureInput, FeaturePlan, Plane, DEFAULT_COPLANAR_TOLERANCE_PX,
 };
 use servopath::geometry::{Deadline, GeometryError, Intrinsics, MotionRequest, Times};
-use support::scene::{matches, plane_through, Class, Rng, Scene, V3};
+use support::scene::{leaving_view, matches, plane_through, Class, Rng, Scene, V3};
 
 const MARGIN: f64 = 10.0;
 
@@ -38,66 +38,6 @@ fn project(scene: &Scene, d_star: f64, x: &V3, rotation: &V3, translation: &V3) 
     ([p.x / p.z, p.y / p.z], cam.z / x.z)
 }
 
-/// A scene whose optimal path leaves the image by the margin between two images that
-/// respect it: the initial camera on an orbit about the target (a rotation of 0.9–1.3 rad
-/// about an axis in the image plane, with the translation that keeps the target ahead),
-/// the target spread over the desired image, its plane facing both cameras.
-fn leaving_scene(rng: &mut Rng, points: usize, coplanar: bool) -> (Scene, Vec<V3>) {
-    loop {
-        let mut scene = Scene::visible(rng, Class::General);
-        let a = rng.range(0.0, std::f64::consts::TAU);
-        let axis = V3::new(a.cos(), a.sin(), 0.0);
-        let angle = rng.range(0.9, 1.3);
-        scene.r0 = axis * angle;
-        let r0 = Rotation3::new(scene.r0).into_inner();
-        let target = V3::new(0.0, 0.0, rng.range(1.0, 3.0));
-        scene.b0 = target - r0 * target;
-        // The plane through the target, facing halfway between the two optical axes.
-        let initial_axis = r0.transpose() * V3::z();
-        // Not exactly halfway: the symmetric plane makes G0 a homology, which a pure
-        // translation explains as well.
-        let tilt = V3::new(rng.range(-0.2, 0.2), rng.range(-0.2, 0.2), 0.0);
-        scene.normal = (V3::z() + initial_axis + tilt).normalize();
-        scene.distance = scene.normal.dot(&target);
-        let k_inv = scene.k_inv();
-        let inside = |p: [f64; 2], by: f64| {
-            p[0] > by && p[0] < scene.width - by && p[1] > by && p[1] < scene.height - by
-        };
-        let mut xs = Vec::with_capacity(points);
-        for i in 0..points {
-            let px = V3::new(
-                rng.range(0.1, 0.9) * scene.width,
-                rng.range(0.1, 0.9) * scene.height,
-                1.0,
-            );
-            let ray = k_inv * px;
-            let depth = scene.distance / scene.normal.dot(&ray);
-            let off = if coplanar || i < 4 {
-                1.0
-            } else {
-                rng.range(0.85, 1.15)
-            };
-            xs.push(ray * depth * off);
-        }
-        let ok = scene.distance > 0.0
-            && xs.iter().all(|x| {
-                x.z > 0.0
-                    && inside(scene.project(x, 0.0), MARGIN + 1.0)
-                    && (0..=100).all(|i| {
-                        let t = i as f64 / 100.0;
-                        (scene.rotation_at(t) * x + scene.translation_at(t)).z > 0.2 * x.z
-                    })
-            });
-        let leaves = ok
-            && xs
-                .iter()
-                .any(|x| (0..=400).any(|i| !inside(scene.project(x, i as f64 / 400.0), MARGIN)));
-        if leaves {
-            return (scene, xs);
-        }
-    }
-}
-
 #[test]
 fn constrained_paths_keep_every_point_in_view_and_are_imaged_exactly() {
     let mut rng = Rng::new(22);
@@ -105,7 +45,7 @@ fn constrained_paths_keep_every_point_in_view_and_are_imaged_exactly() {
     for case in 0..30 {
         let points = 4 + case % 17;
         let coplanar = case % 2 == 0 || points < 8;
-        let (scene, xs) = leaving_scene(&mut rng, points, coplanar);
+        let (scene, xs) = leaving_view(&mut rng, MARGIN, points, coplanar);
         let k = Intrinsics::new(scene.k, "k").unwrap();
         let mut plan = plan_of(&scene, &xs, &k).unwrap();
         let size = [scene.width, scene.height];
@@ -212,7 +152,7 @@ fn a_path_in_view_is_returned_unchanged_and_a_desired_image_on_the_border_is_ref
 #[test]
 fn an_exit_between_two_samples_is_caught() {
     let mut rng = Rng::new(99);
-    let (scene, xs) = leaving_scene(&mut rng, 6, true);
+    let (scene, xs) = leaving_view(&mut rng, MARGIN, 6, true);
     let k = Intrinsics::new(scene.k, "k").unwrap();
     let size = [scene.width, scene.height];
     let mut plan = plan_of(&scene, &xs, &k).unwrap();
@@ -223,4 +163,134 @@ fn an_exit_between_two_samples_is_caught() {
     assert!(two.visibility.unwrap().inside);
     let found = plan.keep_in_view(&k, size, MARGIN, Deadline::NONE).unwrap();
     assert!(found.active);
+}
+
+/// The largest image speed of any point and the camera's speeds over 10,001 samples of
+/// the plan's path with `duration`, per second.
+fn dense_peaks(plan: &FeaturePlan, duration: f64) -> (f64, f64, f64) {
+    let times = Times::evenly(10_001).unwrap();
+    let tr = plan.trajectories(&times, Some(duration), None).unwrap();
+    let pixel = tr
+        .velocities
+        .iter()
+        .map(|v| v[0].hypot(v[1]))
+        .fold(0.0, f64::max);
+    // The camera's speeds by central differences of its poses (h = 1e-4: the angle of a
+    // smaller rotation loses digits in nalgebra's logarithm).
+    let (mut rotation, mut translation) = (0.0f64, 0.0f64);
+    let h = 1e-4;
+    for t in tr.times.iter().map(|t| t.clamp(h, 1.0 - h)) {
+        let (a, b) = (
+            plan.camera_pose(t - h).unwrap(),
+            plan.camera_pose(t + h).unwrap(),
+        );
+        let (ra, rb) = (
+            Rotation3::new(a.rotation).into_inner(),
+            Rotation3::new(b.rotation).into_inner(),
+        );
+        let w = Rotation3::from_matrix_unchecked(rb * ra.transpose()).scaled_axis();
+        rotation = rotation.max(w.norm() / (2.0 * h) / duration);
+        translation =
+            translation.max((b.translation - a.translation).norm() / (2.0 * h) / duration);
+    }
+    (pixel, rotation, translation)
+}
+
+#[test]
+fn speed_limits_choose_the_shortest_duration_on_optimal_and_constrained_paths() {
+    use servopath::geometry::features::SampleBuffers;
+    use servopath::geometry::speed::{shortest_duration, Binding, SpeedLimits};
+    let mut rng = Rng::new(5);
+    for case in 0..6 {
+        let (scene, xs) = leaving_view(&mut rng, MARGIN, 6 + case, true);
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let mut plan = plan_of(&scene, &xs, &k).unwrap();
+        if case % 2 == 1 {
+            let found = plan
+                .keep_in_view(&k, [scene.width, scene.height], MARGIN, Deadline::NONE)
+                .unwrap();
+            assert!(found.active);
+        }
+        for (limits, binding) in [
+            (
+                SpeedLimits {
+                    pixel: Some(300.0),
+                    ..Default::default()
+                },
+                Binding::Pixel,
+            ),
+            (
+                SpeedLimits {
+                    rotation: Some(0.2),
+                    ..Default::default()
+                },
+                Binding::Rotation,
+            ),
+            (
+                SpeedLimits {
+                    translation: Some(0.1),
+                    ..Default::default()
+                },
+                Binding::Translation,
+            ),
+            (
+                SpeedLimits {
+                    pixel: Some(1e6),
+                    rotation: Some(1e3),
+                    translation: Some(1e-3),
+                },
+                Binding::Translation,
+            ),
+        ] {
+            let mut buffers = SampleBuffers::default();
+            let timed = shortest_duration(&limits, |t| plan.speeds(t, &mut buffers)).unwrap();
+            assert_eq!(timed.binding, binding, "case {case}");
+            let (pixel, rotation, translation) = dense_peaks(&plan, timed.duration_s);
+            let peaks = [
+                (limits.pixel, pixel, Binding::Pixel),
+                (limits.rotation, rotation, Binding::Rotation),
+                (limits.translation, translation, Binding::Translation),
+            ];
+            for (limit, peak, which) in peaks {
+                let Some(limit) = limit else { continue };
+                // The camera's speeds are differences of poses here: 1e-6 relative.
+                assert!(
+                    peak <= limit * (1.0 + 1e-6),
+                    "case {case} {which:?}: {peak} > {limit}"
+                );
+                if which == binding {
+                    assert!(
+                        peak >= limit * (1.0 - 1e-3),
+                        "case {case} {which:?}: {peak} < {limit}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn depth_ratios_are_those_of_the_scene_on_the_optimal_path() {
+    let mut rng = Rng::new(41);
+    for case in 0..20 {
+        let mut scene = Scene::visible(&mut rng, Class::General);
+        let off = if case % 2 == 0 { 0 } else { 6 };
+        let xs = scene.points(&mut rng, 8, off);
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let plan = plan_of(&scene, &xs, &k).unwrap();
+        let tr = plan
+            .trajectories(&Times::evenly(21).unwrap(), None, None)
+            .unwrap();
+        scene.width = scene.width.max(1.0);
+        for (s, &t) in tr.times.iter().enumerate() {
+            for (j, x) in xs.iter().enumerate() {
+                let truth = (scene.rotation_at(t) * x + scene.translation_at(t)).z / x.z;
+                let got = tr.sample_depth_ratios(s)[j];
+                assert!(
+                    (got - truth).abs() <= 1e-9 * truth,
+                    "case {case} t {t} point {j}: {got} {truth}"
+                );
+            }
+        }
+    }
 }

@@ -11,6 +11,7 @@ use nalgebra::Vector2;
 use super::errors::{bare_status, ApiError};
 use super::extract::{ApiBody, RequestDeadline};
 use super::negotiate::{self, Accept};
+use super::render;
 use super::state::{AppState, Limits};
 use super::stream::{self, Spliced, Syntax};
 use super::types::*;
@@ -19,6 +20,7 @@ use crate::geometry::features::{
     self, FeatureInput, FeaturePlan, SampleBuffers, DEFAULT_COPLANAR_TOLERANCE_PX,
 };
 use crate::geometry::sensitivity::{self, Probe};
+use crate::geometry::speed::{self, Binding, SpeedLimits, Speeds};
 use crate::geometry::{
     self as core, CameraPose, CollineationPath, Deadline, InitialCollineation, Intrinsics, Mat3,
     PointArray, SelectionHints, Times, Vec3,
@@ -347,6 +349,40 @@ impl PathAnswer {
     }
 }
 
+/// With `limits`, the shortest duration under them (docs/MATH.md, "Speed limits"); they
+/// exclude `duration_s`.
+fn timed_by(
+    wire: Option<&SpeedLimitsWire>,
+    duration: Option<f64>,
+    speeds: impl FnMut(f64) -> Speeds,
+) -> Result<Option<TimedWire>, ApiError> {
+    let Some(wire) = wire else {
+        return Ok(None);
+    };
+    if duration.is_some() {
+        return Err(ApiError::field(
+            "limits",
+            "give either `limits` (the duration is then chosen) or `duration_s`, not both",
+        ));
+    }
+    let limits = SpeedLimits {
+        pixel: wire.max_pixel_speed,
+        rotation: wire.max_rotation_speed,
+        translation: wire.max_translation_speed,
+    };
+    let timed = speed::shortest_duration(&limits, speeds)?;
+    finite_or_422(timed.duration_s.is_finite(), "limits")?;
+    Ok(Some(TimedWire {
+        duration_s: timed.duration_s,
+        binding: match timed.binding {
+            Binding::Pixel => BindingLimit::MaxPixelSpeed,
+            Binding::Rotation => BindingLimit::MaxRotationSpeed,
+            Binding::Translation => BindingLimit::MaxTranslationSpeed,
+        },
+        at_t: timed.at_t,
+    }))
+}
+
 /// A camera pose at t as the answers write it.
 fn camera_wire(t: f64, duration: Option<f64>, p: &CameraPose) -> CameraWire {
     CameraWire {
@@ -365,7 +401,7 @@ pub fn collineation_path(
     deadline: Deadline,
 ) -> Result<PathAnswer, ApiError> {
     let times = timing(&path_timing(req), limits.max_samples)?;
-    let duration = features::check_duration(req.duration_s)?;
+    let mut duration = features::check_duration(req.duration_s)?;
     let k = intrinsics(req.k.as_ref(), "k")?;
     let g0 = InitialCollineation::new(mat(&req.g0))?;
     let normal = req
@@ -391,6 +427,14 @@ pub fn collineation_path(
         tolerance(req.tolerance)?,
     )?;
     finite_or_422(path.scale().is_finite(), "g0")?;
+    let timed = timed_by(req.limits.as_ref(), duration, |t| Speeds {
+        pixel: None,
+        rotation: path.camera_speeds(t).map(|s| s.0),
+        translation: path.camera_speeds(t).map(|s| s.1),
+    })?;
+    if let Some(t) = &timed {
+        duration = Some(t.duration_s);
+    }
     let has_camera = k.is_some() && path.camera_pose(0.0).is_some();
     Ok(PathAnswer {
         head: CollineationPathResponse {
@@ -401,6 +445,7 @@ pub fn collineation_path(
             decomposition: path.decomposition().map(decomposition_wire),
             samples: Vec::new(),
             camera: has_camera.then(Vec::new),
+            limits: timed,
             warnings: path.warnings().iter().map(ToString::to_string).collect(),
         },
         path,
@@ -433,6 +478,8 @@ pub struct FeatureAnswer {
     times: Times,
     duration: Option<f64>,
     image_size: Option<[f64; 2]>,
+    /// `keep_in_view.margin_px`, when asked.
+    margin_px: Option<f64>,
     deadline: Deadline,
 }
 
@@ -479,6 +526,27 @@ impl FeatureAnswer {
 
     fn camera(&self, t: f64) -> Option<CameraWire> {
         Some(camera_wire(t, self.duration, &self.plan.camera_pose(t)?))
+    }
+
+    /// What the picture adds for `keep_in_view`: the margin and the optimal path under an
+    /// active constrained one.
+    pub fn overlay(&self) -> Result<render::InViewOverlay, ApiError> {
+        let active = self.head.constraint.as_ref().is_some_and(|c| c.active);
+        let optimal = if active {
+            let tr = self.plan.optimal().trajectories_until(
+                &self.times,
+                self.duration,
+                None,
+                self.deadline,
+            )?;
+            Some(tr.points)
+        } else {
+            None
+        };
+        Ok(render::InViewOverlay {
+            margin_px: self.margin_px,
+            optimal,
+        })
     }
 
     /// The answer in `syntax`: whole, computed once, or `streamed` piece by piece once
@@ -563,7 +631,7 @@ pub fn feature_trajectories(
             ),
         ));
     }
-    let duration = features::check_duration(req.duration_s)?;
+    let mut duration = features::check_duration(req.duration_s)?;
     let k = intrinsics(req.k.as_ref(), "k")?;
     let image_size = req
         .image_size
@@ -593,21 +661,22 @@ pub fn feature_trajectories(
             .coplanar_tolerance_px
             .unwrap_or(DEFAULT_COPLANAR_TOLERANCE_PX),
     };
+    // What keep_in_view needs is said before anything else can fail for its lack.
+    let keep = match (req.keep_in_view, image_size, k.as_ref()) {
+        (None, _, _) => None,
+        (Some(keep), Some(size), Some(k)) => Some((keep, size, k)),
+        (Some(_), size, _) => {
+            let missing = if size.is_none() { "image_size" } else { "k" };
+            return Err(ApiError::field(
+                "keep_in_view",
+                format!("keeping the target in view needs `{missing}`: give it"),
+            ));
+        }
+    };
     let mut plan = features::plan(&input)?;
-    let constraint = match req.keep_in_view {
+    let constraint = match keep {
         None => None,
-        Some(keep) => {
-            let (Some(size), Some(k)) = (image_size, k.as_ref()) else {
-                let missing = if image_size.is_none() {
-                    "image_size"
-                } else {
-                    "k"
-                };
-                return Err(ApiError::field(
-                    "keep_in_view",
-                    format!("keeping the target in view needs `{missing}`: give it"),
-                ));
-            };
+        Some((keep, size, k)) => {
             let found = plan.keep_in_view(k, size, keep.margin_px, deadline)?;
             Some(ConstraintWire {
                 active: found.active,
@@ -624,6 +693,13 @@ pub fn feature_trajectories(
             })
         }
     };
+    let mut buffers = SampleBuffers::with_capacity(plan.point_count());
+    let timed = timed_by(req.limits.as_ref(), duration, |t| {
+        plan.speeds(t, &mut buffers)
+    })?;
+    if let Some(t) = &timed {
+        duration = Some(t.duration_s);
+    }
     let finite = plan
         .beta
         .iter()
@@ -672,6 +748,7 @@ pub fn feature_trajectories(
         },
         camera: plan.camera_pose(0.0).map(|_| Vec::new()),
         constraint,
+        limits: timed,
         decomposition: plan.path.decomposition().map(decomposition_wire),
         warnings: plan
             .path
@@ -686,6 +763,7 @@ pub fn feature_trajectories(
         times,
         duration,
         image_size,
+        margin_px: req.keep_in_view.map(|k| k.margin_px),
         deadline,
     })
 }

@@ -285,7 +285,8 @@ pub fn render_features(
             "text/csv; charset=utf-8",
         ),
         Representation::Svg => with_type(
-            render::trajectories_svg(&answer.response()?, answer.image_size()).into_bytes(),
+            render::trajectories_svg(&answer.response()?, answer.image_size(), &answer.overlay()?)
+                .into_bytes(),
             "image/svg+xml",
         ),
     })

@@ -321,9 +321,19 @@ fn legend(x: f64, y: f64, items: &[(&str, Group)]) -> Group {
 
 /// The image plane (Figure 3): one polyline per point, initial points as circles,
 /// desired points as squares, the image border and the stretches outside it.
+/// What the picture of a `keep_in_view` answer adds: the margin as an inner border and,
+/// when the constrained path is active, the optimal path's samples (drawn faintly, dashed).
+#[derive(Debug, Clone, Default)]
+pub struct InViewOverlay {
+    pub margin_px: Option<f64>,
+    /// Row-major like the answer's samples.
+    pub optimal: Option<Vec<[f64; 2]>>,
+}
+
 pub fn trajectories_svg(
     body: &FeatureTrajectoriesResponse,
     image_size: Option<[f64; 2]>,
+    overlay: &InViewOverlay,
 ) -> String {
     let s = &body.samples;
     let n = s.point_count;
@@ -362,9 +372,41 @@ pub fn trajectories_svg(
                 .set("stroke-width", 2)
                 .set("stroke-dasharray", "6 3"),
         );
+        if let Some(m) = overlay.margin_px {
+            let (x0, y0) = panel.map(m, m);
+            let (x1, y1) = panel.map(w - m, h - m);
+            doc = doc.add(
+                Rectangle::new()
+                    .set("class", "margin-border")
+                    .set("x", x0.min(x1))
+                    .set("y", y0.min(y1))
+                    .set("width", (x1 - x0).abs())
+                    .set("height", (y1 - y0).abs())
+                    .set("fill", "none")
+                    .set("stroke", "#888")
+                    .set("stroke-width", 1)
+                    .set("stroke-dasharray", "2 2"),
+            );
+        }
     }
     for i in 0..n {
         let colour = COLOURS[i % COLOURS.len()];
+        if let Some(optimal) = &overlay.optimal {
+            let pts = (0..samples)
+                .map(|k| optimal[k * n + i])
+                .map(|[x, y]| panel.map(x, y));
+            doc = doc.add(
+                Polyline::new()
+                    .set("class", "optimal")
+                    .set("data-point", i)
+                    .set("points", points_attr(pts))
+                    .set("fill", "none")
+                    .set("stroke", colour)
+                    .set("stroke-width", 1)
+                    .set("stroke-opacity", 0.4)
+                    .set("stroke-dasharray", "4 3"),
+            );
+        }
         let pts = (0..samples)
             .map(|k| s.points[k * n + i])
             .map(|[x, y]| panel.map(x, y));
@@ -425,7 +467,17 @@ pub fn trajectories_svg(
             "outside the image",
             line_mark("red", 4.0, None).set("opacity", 0.6),
         ));
+        if overlay.margin_px.is_some() {
+            items.push(("margin", line_mark("#888", 1.0, Some("2 2"))));
+        }
     }
+    if overlay.optimal.is_some() {
+        items.push((
+            "optimal path (not in view)",
+            line_mark("#333", 1.0, Some("4 3")).set("opacity", 0.4),
+        ));
+    }
+    let info_y = 200.0 + 18.0 * (items.len() as f64 - 5.0).max(0.0);
     doc = doc.add(legend(735.0, 80.0, &items));
     let info = [
         format!("{n} points, {samples} samples"),
@@ -435,7 +487,7 @@ pub fn trajectories_svg(
         doc = doc.add(
             Text::new(line.as_str())
                 .set("x", 735.0)
-                .set("y", 200.0 + 16.0 * j as f64)
+                .set("y", info_y + 16.0 * j as f64)
                 .set("font-family", "sans-serif")
                 .set("font-size", 11),
         );

@@ -398,6 +398,44 @@ pub struct CollineationPathRequest {
     /// Relative tolerance of `auto` (default 1e-6).
     #[serde(default, deserialize_with = "optional_number")]
     pub tolerance: Option<f64>,
+    /// Choose `duration_s` as the shortest that keeps the camera within these speeds
+    /// (needs `k`; not with `duration_s`).
+    pub limits: Option<SpeedLimitsWire>,
+}
+
+/// Speed limits, any subset, per second.
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedLimitsWire {
+    /// Pixels per second, of every point (/feature-trajectories only).
+    #[serde(default, deserialize_with = "optional_number")]
+    pub max_pixel_speed: Option<f64>,
+    /// Radians per second, of the camera's angular velocity (needs `k`).
+    #[serde(default, deserialize_with = "optional_number")]
+    pub max_rotation_speed: Option<f64>,
+    /// Units of d* per second, of the camera's translation (needs `k`).
+    #[serde(default, deserialize_with = "optional_number")]
+    pub max_translation_speed: Option<f64>,
+}
+
+/// Which speed limit sets the duration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum BindingLimit {
+    MaxPixelSpeed,
+    MaxRotationSpeed,
+    MaxTranslationSpeed,
+}
+
+/// The duration chosen under `limits`.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct TimedWire {
+    /// The shortest duration that keeps every limited speed within its limit, s.
+    pub duration_s: f64,
+    /// The limit that is reached (the others are not exceeded).
+    pub binding: BindingLimit,
+    /// Where (unit t) the binding speed reaches its limit.
+    pub at_t: f64,
 }
 
 /// How the decomposition was chosen among its candidates.
@@ -524,6 +562,10 @@ pub struct CollineationPathResponse {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub camera: Option<Vec<CameraWire>>,
+    /// With `limits`: the duration chosen and the limit that binds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub limits: Option<TimedWire>,
     /// Things the caller should know (half-turn, ambiguous decomposition, …).
     pub warnings: Vec<String>,
 }
@@ -591,6 +633,9 @@ pub struct FeatureTrajectoriesRequest {
     /// Keep every inlier point `margin_px` inside the image and in front of the camera for
     /// every t: the optimal path when it does, else a constrained one (needs `image_size`, `k`).
     pub keep_in_view: Option<KeepInView>,
+    /// Choose `duration_s` as the shortest that keeps the points and the camera within
+    /// these speeds (not with `duration_s`).
+    pub limits: Option<SpeedLimitsWire>,
 }
 
 /// One sample of the feature trajectories (schema; serialized from flat storage).
@@ -685,6 +730,10 @@ pub struct FeatureTrajectoriesResponse {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub constraint: Option<ConstraintWire>,
+    /// With `limits`: the duration chosen and the limit that binds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub limits: Option<TimedWire>,
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub visibility: Option<VisibilityWire>,

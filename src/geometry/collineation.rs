@@ -750,6 +750,17 @@ impl CollineationPath {
         })
     }
 
+    /// The camera's angular speed ‖ω‖ = ‖r0‖ q̇ and translational speed ‖ḃ/d*‖ = ‖b0/d*‖ q̇ at t,
+    /// per unit t (needs K at planning time).
+    pub fn camera_speeds(&self, t: f64) -> Option<(f64, f64)> {
+        let pose = self.pose.as_ref()?;
+        let q_dot = timing_q_dot(t);
+        Some((
+            pose.rotation.norm() * q_dot,
+            pose.translation.norm() * q_dot,
+        ))
+    }
+
     pub fn motion(&self) -> Motion {
         self.motion
     }

@@ -19,6 +19,7 @@ use super::estimation::{
     sampson_distance, transfer_error, Point,
 };
 use super::in_view::{self, CameraPath, Imaging, InView};
+use super::speed::Speeds;
 use super::{timing_q, timing_q_dot, Mat3, Motion, PointArray, Times, Vec3};
 
 /// Default pixel tolerance under which a homography "fits every point" (coplanar target).
@@ -676,6 +677,40 @@ impl FeaturePlan {
             out.push(i, t, [x_t, y_t], [vx, vy], hz)?;
         }
         Ok(())
+    }
+
+    /// The speeds at t of the path the samples follow, per unit t: the fastest point's, and
+    /// the camera's when there is a pose (docs/MATH.md, "Speed limits").
+    pub fn speeds(&self, t: f64, buffers: &mut SampleBuffers) -> Speeds {
+        buffers.clear();
+        let pixel = match self.sample_at(t, 1.0, buffers) {
+            Ok(()) => buffers
+                .velocities
+                .iter()
+                .map(|v| v[0].hypot(v[1]))
+                .fold(0.0, f64::max),
+            Err(_) => f64::INFINITY,
+        };
+        let camera = match &self.constrained {
+            Some(c) => {
+                let p = c.1.pose(t);
+                Some((p.omega.norm(), p.b_dot.norm()))
+            }
+            None => self.path.camera_speeds(t),
+        };
+        Speeds {
+            pixel: Some(pixel),
+            rotation: camera.map(|c| c.0),
+            translation: camera.map(|c| c.1),
+        }
+    }
+
+    /// The plan with the optimal path, whether or not a constrained one replaced it.
+    pub fn optimal(&self) -> FeaturePlan {
+        FeaturePlan {
+            constrained: None,
+            ..self.clone()
+        }
     }
 
     /// The camera pose at t of the path the samples follow (needs a decomposition).

@@ -429,7 +429,8 @@ pub fn keep_in_view(
     let optimal = imaging.optimal();
     let optimal_cost = optimal.optimal_cost();
     // The ends are the two images: no path can do better there.
-    for (t, which) in [(0.0, "initial"), (1.0, "desired")] {
+    let mut violations = Vec::new();
+    for (t, which) in [(1.0, "desired"), (0.0, "initial")] {
         let pose = optimal.pose(t);
         let bad: Vec<usize> = (0..imaging.point_count())
             .filter(|&i| {
@@ -438,14 +439,18 @@ pub fn keep_in_view(
             })
             .collect();
         if !bad.is_empty() {
-            return Err(GeometryError::invalid(
-                "keep_in_view",
-                format!(
-                    "the {which} image already violates the margin of {margin} px: points {bad:?} \
-                     are closer to the border (lower margin_px, or track other points)"
-                ),
-            ));
+            violations.push(format!("in the {which} image points {bad:?}"));
         }
+    }
+    if !violations.is_empty() {
+        return Err(GeometryError::invalid(
+            "keep_in_view",
+            format!(
+                "the images already violate the margin of {margin} px ({}): lower margin_px, \
+                 or track other points",
+                violations.join("; ")
+            ),
+        ));
     }
     let cert = certify(imaging, &optimal, size, margin);
     if cert.inside {

@@ -15,6 +15,7 @@ pub mod in_view;
 pub mod paper;
 pub mod rotation;
 pub mod sensitivity;
+pub mod speed;
 pub mod warning;
 
 pub use collineation::{

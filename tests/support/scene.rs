@@ -317,3 +317,63 @@ pub fn plane_through(a: &V3, b: &V3, c: &V3) -> (V3, f64) {
     }
     (n, d)
 }
+
+/// A scene whose optimal path leaves the image between two images that keep `margin`: the initial camera on an orbit about the target (a rotation of 0.9–1.3 rad
+/// about an axis in the image plane, with the translation that keeps the target ahead),
+/// the target spread over the desired image, its plane facing both cameras.
+pub fn leaving_view(rng: &mut Rng, margin: f64, points: usize, coplanar: bool) -> (Scene, Vec<V3>) {
+    loop {
+        let mut scene = Scene::visible(rng, Class::General);
+        let a = rng.range(0.0, std::f64::consts::TAU);
+        let axis = V3::new(a.cos(), a.sin(), 0.0);
+        let angle = rng.range(0.9, 1.3);
+        scene.r0 = axis * angle;
+        let r0 = exp_so3(&scene.r0);
+        let target = V3::new(0.0, 0.0, rng.range(1.0, 3.0));
+        scene.b0 = target - r0 * target;
+        // The plane through the target, facing halfway between the two optical axes.
+        let initial_axis = r0.transpose() * V3::z();
+        // Not exactly halfway: the symmetric plane makes G0 a homology, which a pure
+        // translation explains as well.
+        let tilt = V3::new(rng.range(-0.2, 0.2), rng.range(-0.2, 0.2), 0.0);
+        scene.normal = (V3::z() + initial_axis + tilt).normalize();
+        scene.distance = scene.normal.dot(&target);
+        let k_inv = scene.k_inv();
+        let inside = |p: [f64; 2], by: f64| {
+            p[0] > by && p[0] < scene.width - by && p[1] > by && p[1] < scene.height - by
+        };
+        let mut xs = Vec::with_capacity(points);
+        for i in 0..points {
+            let px = V3::new(
+                rng.range(0.1, 0.9) * scene.width,
+                rng.range(0.1, 0.9) * scene.height,
+                1.0,
+            );
+            let ray = k_inv * px;
+            let depth = scene.distance / scene.normal.dot(&ray);
+            let off = if coplanar || i < 4 {
+                1.0
+            } else {
+                rng.range(0.85, 1.15)
+            };
+            xs.push(ray * depth * off);
+        }
+        let ok = scene.distance > 0.0
+            && xs.iter().all(|x| {
+                x.z > 0.0
+                    && inside(scene.project(x, 0.0), margin + 1.0)
+                    && (0..=100).all(|i| {
+                        let t = i as f64 / 100.0;
+                        (scene.rotation_at(t) * x + scene.translation_at(t)).z > 0.2 * x.z
+                    })
+            });
+        // Out of the image itself, not only of the margin, somewhere on the way.
+        let leaves = ok
+            && xs
+                .iter()
+                .any(|x| (0..=400).any(|i| !inside(scene.project(x, i as f64 / 400.0), 0.0)));
+        if leaves {
+            return (scene, xs);
+        }
+    }
+}
