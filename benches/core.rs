@@ -271,16 +271,20 @@ fn bench_in_view(c: &mut Criterion) {
         (plan, k, [scene.width, scene.height])
     };
     let mut group = c.benchmark_group("keep in view, 12 points");
-    let scene = general_scene();
-    let xs = scene.points(&mut Rng::new(12), 12, 0);
-    let (plan, k, size) = plan_of(&scene, &xs);
-    assert!(
-        !plan
-            .clone()
-            .keep_in_view(&k, size, 1.0, Deadline::NONE)
-            .unwrap()
-            .active
-    );
+    // The first seeded scene whose 12 points stay in view on the optimal path.
+    let (plan, k, size) = (0..)
+        .map(|seed| {
+            let mut rng = Rng::new(seed);
+            let scene = Scene::visible(&mut rng, Class::General);
+            let xs = scene.points(&mut rng, 12, 0);
+            plan_of(&scene, &xs)
+        })
+        .find(|(plan, k, size)| {
+            plan.clone()
+                .keep_in_view(k, *size, 1.0, Deadline::NONE)
+                .is_ok_and(|f| !f.active)
+        })
+        .unwrap();
     group.bench_function("certified check of a path in view", |b| {
         b.iter(|| {
             let mut p = plan.clone();

@@ -39,6 +39,8 @@ const MIN_STEP: f64 = 1e-9;
 /// Pixels the planner keeps beyond the margin at its linearization times, so that the
 /// path between them stays inside too.
 const SAFETY_PX: f64 = 0.5;
+/// The fraction of the image's smaller side within which a border function enters the QP.
+const WINDOW: f64 = 0.08;
 
 /// The camera and the points of a plan, enough to image any camera path.
 #[derive(Debug, Clone)]
@@ -492,12 +494,19 @@ pub fn keep_in_view(
         }
         let next_cert = certify(imaging, &next, size, margin);
         let step_norm = step.iter().map(|d| d * d).sum::<f64>().sqrt();
-        if merit(&next, &next_cert) < merit(&current, &current_cert) {
+        let before = merit(&current, &current_cert);
+        let after = merit(&next, &next_cert);
+        if after < before {
+            // Converged: a certified path whose cost no longer moves.
+            let settled = next_cert.inside && before - after < 1e-7 * optimal_cost.max(1e-12);
             current = next;
             current_cert = next_cert;
             radius = (radius * 1.5).min(4.0);
             if current_cert.inside && best.as_ref().is_none_or(|(b, _)| current.cost() < b.cost()) {
                 best = Some((current.clone(), current_cert));
+            }
+            if settled {
+                break;
             }
         } else {
             radius *= 0.5;
@@ -509,7 +518,7 @@ pub fn keep_in_view(
         {
             times.push(current_cert.worst_t);
         }
-        if best.is_some() && (step_norm < 1e-7 || radius < 1e-6) {
+        if best.is_some() && (step_norm < 1e-7 || radius < 1e-4) {
             break;
         }
         if radius < 1e-9 {
@@ -551,7 +560,9 @@ fn qp_step(
     const H: f64 = 1e-6;
     const SLACK_PENALTY: f64 = 1e4;
     let n = imaging.point_count();
-    let window = 0.25 * size[0].min(size[1]);
+    // Only the border functions near their bound: the others cannot become active within
+    // one step, and every row costs the QP's factorization.
+    let window = WINDOW * size[0].min(size[1]);
     // Rows: (value, gradient).
     let mut rows: Vec<(f64, [f64; PARAMS])> = Vec::new();
     let borders = |p: &ImagePoint| -> [f64; 5] {
