@@ -35,9 +35,12 @@ pub const DEFAULT_SAMPLES: u64 = 11;
 /// takes about 3 ms; a client that does not read holds at most this much.)
 const LARGE_ANSWER_BYTES: usize = 1 << 20;
 /// Bytes of JSON per sample of a /collineation-path answer (G, Ġ and the camera pose),
-/// and per point and sample of a /feature-trajectories answer, a little over the real.
+/// per point and sample of a /feature-trajectories answer (position, velocity, depth
+/// ratio), and per sample of its camera poses, each a little over the real: the answer's
+/// buffer is allocated once, not grown and copied.
 const PATH_SAMPLE_BYTES: usize = 800;
-const FEATURE_SAMPLE_BYTES: usize = 84;
+const FEATURE_SAMPLE_BYTES: usize = 106;
+const FEATURE_CAMERA_BYTES: usize = 256;
 /// /validate work (samples × probe points × calibrations planned) computed off the async
 /// workers beyond this.
 const LARGE_VALIDATION: usize = 20_000;
@@ -556,7 +559,7 @@ impl FeatureAnswer {
         if !streamed {
             let mut full = self.response()?;
             let n = self.plan.point_count();
-            let expected = self.times.len() * n * FEATURE_SAMPLE_BYTES;
+            let expected = self.times.len() * (n * FEATURE_SAMPLE_BYTES + FEATURE_CAMERA_BYTES);
             if syntax == Syntax::Json {
                 let mut bytes = Vec::with_capacity(2048 + expected);
                 stream::write_json(&mut bytes, &full);

@@ -1,0 +1,174 @@
+#!/usr/bin/env python3
+"""How far s*(0.5) lands from the noise-free truth when the tracked points are noisy:
+servopath with default settings against an OpenCV pipeline, on the same seeded scenes.
+
+    bench/noise.sh                    # builds, starts a server, runs this, stops it
+    python3 bench/noise.py --url http://127.0.0.1:8080 --scenes 100
+
+Scenes: K (f 600–1000 px, 640 × 480), a plane facing the desired camera, a random
+rotation of 0.1–0.8 rad and translation of 0.1–0.4 d*. Targets: coplanar (20 points on
+the plane) and non-coplanar (4 on the plane, 12 off it by up to ±30 % of their depth,
+`plane_points` = the first three). Gaussian noise of σ px on both images. The truth is
+the projection of the 3-D points from the true optimal camera path at t = 0.5.
+
+OpenCV pipeline: coplanar — cv2.findHomography(desired, initial, 0) (least squares and
+Levenberg–Marquardt) as G0, planned by /collineation-path, s*(0.5) = G(0.5) x*;
+non-coplanar — cv2.findFundamentalMat (8-point) for the epipole and
+cv2.findHomography of the four plane points as G0, both given to /feature-trajectories.
+Errors are pooled over every point of every scene: median, 95th percentile, worst.
+"""
+import argparse
+import json
+import math
+import urllib.error
+import urllib.request
+
+import cv2
+import numpy as np
+
+W, H = 640.0, 480.0
+
+
+def rodrigues(r):
+    m, _ = cv2.Rodrigues(np.asarray(r, dtype=float).reshape(3, 1))
+    return m
+
+
+def scene(rng, coplanar):
+    """A scene and its points: (K, n, d, r0, b0, X) with every point in front of every
+    camera of the true path and inside both images."""
+    while True:
+        f = rng.uniform(600, 1000)
+        k = np.array([[f, 0, W / 2], [0, f, H / 2], [0, 0, 1.0]])
+        n = rng.normal(size=3)
+        n[2] = abs(n[2]) + 2.0
+        n /= np.linalg.norm(n)
+        d = rng.uniform(0.8, 2.0)
+        axis = rng.normal(size=3)
+        r0 = axis / np.linalg.norm(axis) * rng.uniform(0.1, 0.8)
+        t = rng.normal(size=3)
+        b0 = t / np.linalg.norm(t) * rng.uniform(0.1, 0.4) * d
+        k_inv = np.linalg.inv(k)
+        pts = []
+        on_plane = 20 if coplanar else 4
+        for i in range(on_plane if coplanar else 16):
+            u = np.array([rng.uniform(0.1, 0.9) * W, rng.uniform(0.1, 0.9) * H, 1.0])
+            ray = k_inv @ u
+            depth = d / (n @ ray)
+            if i >= on_plane:
+                depth *= rng.uniform(0.7, 1.3)
+            pts.append(ray * depth)
+        x = np.array(pts)
+        ok = True
+        for s in np.linspace(0, 1, 21):
+            q = 3 * s * s - 2 * s ** 3
+            cam = (rodrigues((1 - q) * r0) @ x.T).T + (1 - q) * b0
+            if np.any(cam[:, 2] <= 0.05 * d):
+                ok = False
+                break
+        if ok:
+            p0 = project(k, r0, b0, x, 0.0)
+            ok = np.all((p0[:, 0] > 0) & (p0[:, 0] < W) & (p0[:, 1] > 0) & (p0[:, 1] < H))
+        if ok:
+            return k, n, d, r0, b0, x
+
+
+def project(k, r0, b0, x, t):
+    q = 3 * t * t - 2 * t ** 3
+    cam = (rodrigues((1 - q) * r0) @ x.T).T + (1 - q) * b0
+    p = (k @ cam.T).T
+    return p[:, :2] / p[:, 2:3]
+
+
+def post(url, path, body):
+    req = urllib.request.Request(
+        url + path, data=json.dumps(body).encode(), headers={"content-type": "application/json"}
+    )
+    try:
+        with urllib.request.urlopen(req) as r:
+            return json.load(r)
+    except urllib.error.HTTPError as e:
+        return {"refused": e.code, "detail": json.load(e).get("detail")}
+
+
+def stats(errors):
+    e = np.sort(np.asarray(errors))
+    if e.size == 0:
+        return (math.nan, math.nan, math.nan)
+    return (float(np.median(e)), float(np.percentile(e, 95)), float(e[-1]))
+
+
+def run(url, scenes, seed):
+    rows = []
+    for coplanar in (True, False):
+        for sigma in (0.25, 0.5, 1.0):
+            rng = np.random.default_rng(seed)
+            ours, theirs, refused = [], [], {"servopath": 0, "opencv": 0}
+            for _ in range(scenes):
+                k, n, d, r0, b0, x = scene(rng, coplanar)
+                initial = project(k, r0, b0, x, 0.0) + rng.normal(scale=sigma, size=(len(x), 2))
+                desired = project(k, r0, b0, x, 1.0) + rng.normal(scale=sigma, size=(len(x), 2))
+                truth = project(k, r0, b0, x, 0.5)
+                points = [
+                    {"initial": a.tolist(), "desired": b.tolist()} for a, b in zip(initial, desired)
+                ]
+                body = {"points": points, "k": k.tolist(), "normal_hint": n.tolist(), "samples": 3}
+                if not coplanar:
+                    body["plane_points"] = [0, 1, 2]
+                a = post(url, "/feature-trajectories", body)
+                if "refused" in a:
+                    refused["servopath"] += 1
+                else:
+                    got = np.array(a["samples"][1]["points"])
+                    ours.extend(np.linalg.norm(got - truth, axis=1))
+                if coplanar:
+                    g0, _ = cv2.findHomography(desired, initial, 0)
+                    c = post(url, "/collineation-path", {"g0": g0.tolist(), "k": k.tolist(),
+                                                         "normal_hint": n.tolist(), "samples": 3})
+                    if "refused" in c:
+                        refused["opencv"] += 1
+                        continue
+                    g = np.array(c["samples"][1]["g"])
+                    h = (g @ np.c_[desired, np.ones(len(x))].T).T
+                    theirs.extend(np.linalg.norm(h[:, :2] / h[:, 2:3] - truth, axis=1))
+                else:
+                    f, _ = cv2.findFundamentalMat(desired, initial, cv2.FM_8POINT)
+                    g0, _ = cv2.findHomography(desired[:4], initial[:4], 0)
+                    if f is None or g0 is None:
+                        refused["opencv"] += 1
+                        continue
+                    # x0ᵀ F x* = 0: the epipole in the initial image is the null vector of Fᵀ.
+                    e0 = np.linalg.svd(f.T)[2][-1]
+                    c = post(url, "/feature-trajectories", {"points": points, "k": k.tolist(),
+                             "normal_hint": n.tolist(), "samples": 3, "g0": g0.tolist(),
+                             "epipole": (e0 / np.abs(e0).max()).tolist()})
+                    if "refused" in c:
+                        refused["opencv"] += 1
+                        continue
+                    got = np.array(c["samples"][1]["points"])
+                    theirs.extend(np.linalg.norm(got - truth, axis=1))
+            rows.append((coplanar, sigma, stats(ours), stats(theirs), refused))
+    return rows
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--url", default="http://127.0.0.1:8080")
+    ap.add_argument("--scenes", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=2001)
+    args = ap.parse_args()
+    rows = run(args.url, args.scenes, args.seed)
+    print(f"s*(0.5) error against the noise-free truth, px, {args.scenes} scenes per row "
+          f"(seed {args.seed}): median / 95th percentile / worst")
+    print(f"{'target':<13}{'σ px':>6}  {'servopath':>26}  {'OpenCV':>26}  ratios      refused")
+    for coplanar, sigma, ours, theirs, refused in rows:
+        ratio = " ".join(f"{a / b:.2f}" for a, b in zip(ours, theirs))
+        fmt = lambda s: " / ".join(f"{v:.3g}" for v in s)
+        print(f"{'coplanar' if coplanar else 'non-coplanar':<13}{sigma:>6}  {fmt(ours):>26}  "
+              f"{fmt(theirs):>26}  {ratio:<11} {refused}")
+    print("targets (coplanar): ratios ≤ 1.05 median, 1.1 95th, 1.5 worst; nothing refused "
+          "that OpenCV answers")
+
+
+if __name__ == "__main__":
+    main()
