@@ -12,7 +12,7 @@ use nalgebra::Vector2;
 use scene::{matches, Class, Rng, Scene};
 use servopath::api::stream::Syntax;
 use servopath::geometry::estimation::{estimate_homography, fundamental_8point};
-use servopath::geometry::features::{self, FeatureInput, DEFAULT_COPLANAR_TOLERANCE_PX};
+use servopath::geometry::features::{self, FeatureInput};
 use servopath::geometry::{
     CollineationPath, Deadline, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
     Times,
@@ -93,7 +93,7 @@ fn bench_pipeline(c: &mut Criterion) {
             tolerance: 1e-6,
             plane_points: None,
             robust_threshold_px: None,
-            coplanar_tolerance_px: DEFAULT_COPLANAR_TOLERANCE_PX,
+            coplanar_tolerance_px: None,
         };
         group.throughput(Throughput::Elements((n * samples) as u64));
         group.bench_with_input(
@@ -265,7 +265,7 @@ fn bench_in_view(c: &mut Criterion) {
             tolerance: 1e-6,
             plane_points: None,
             robust_threshold_px: None,
-            coplanar_tolerance_px: DEFAULT_COPLANAR_TOLERANCE_PX,
+            coplanar_tolerance_px: None,
         })
         .unwrap();
         (plan, k, [scene.width, scene.height])

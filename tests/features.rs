@@ -3,9 +3,7 @@
 mod support;
 
 use nalgebra::Vector2;
-use servopath::geometry::features::{
-    self, FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX,
-};
+use servopath::geometry::features::{self, FeatureInput, Plane, Source};
 use servopath::geometry::{Intrinsics, Motion, MotionRequest, Times, INLINE_POINTS};
 use support::scene::{matches, plane_through, Class, Rng, Scene, V3};
 
@@ -27,7 +25,7 @@ fn input<'a>(
         tolerance: 1e-6,
         plane_points: None,
         robust_threshold_px: None,
-        coplanar_tolerance_px: DEFAULT_COPLANAR_TOLERANCE_PX,
+        coplanar_tolerance_px: None,
     }
 }
 
@@ -251,7 +249,7 @@ fn gaussian_noise_half_a_pixel_on_twenty_points() {
         let mut inp = input(&initial, &desired, Some(&k));
         inp.normal_hint = Some(scene.normal);
         // Noise in both images puts transfer errors above the 1 px default.
-        inp.coplanar_tolerance_px = 5.0;
+        inp.coplanar_tolerance_px = Some(5.0);
         let plan = features::plan(&inp).unwrap();
         assert_eq!(plan.plane, Plane::Coplanar);
         let times = Times::evenly(11).unwrap();

@@ -5,9 +5,7 @@
 mod support;
 
 use nalgebra::{Rotation3, Vector2};
-use servopath::geometry::features::{
-    self, FeatureInput, FeaturePlan, Plane, DEFAULT_COPLANAR_TOLERANCE_PX,
-};
+use servopath::geometry::features::{self, FeatureInput, FeaturePlan, Plane};
 use servopath::geometry::{Deadline, GeometryError, Intrinsics, MotionRequest, Times};
 use support::scene::{leaving_view, matches, plane_through, Class, Rng, Scene, V3};
 
@@ -26,7 +24,7 @@ fn plan_of(scene: &Scene, xs: &[V3], k: &Intrinsics) -> Result<FeaturePlan, Geom
         tolerance: 1e-6,
         plane_points: None,
         robust_threshold_px: None,
-        coplanar_tolerance_px: DEFAULT_COPLANAR_TOLERANCE_PX,
+        coplanar_tolerance_px: None,
     })
 }
 

@@ -16,9 +16,7 @@ use super::state::{AppState, Limits};
 use super::stream::{self, Spliced, Syntax};
 use super::types::*;
 use crate::geometry::decomposition::{Decomposition, SelectionReason};
-use crate::geometry::features::{
-    self, FeatureInput, FeaturePlan, SampleBuffers, DEFAULT_COPLANAR_TOLERANCE_PX,
-};
+use crate::geometry::features::{self, FeatureInput, FeaturePlan, SampleBuffers};
 use crate::geometry::sensitivity::{self, Probe};
 use crate::geometry::speed::{self, Binding, SpeedLimits, Speeds};
 use crate::geometry::{
@@ -660,9 +658,7 @@ pub fn feature_trajectories(
         tolerance: tolerance(req.tolerance)?,
         plane_points: req.plane_points.map(|p| p.0),
         robust_threshold_px: req.robust.map(|r| r.threshold_px),
-        coplanar_tolerance_px: req
-            .coplanar_tolerance_px
-            .unwrap_or(DEFAULT_COPLANAR_TOLERANCE_PX),
+        coplanar_tolerance_px: req.coplanar_tolerance_px,
     };
     // What keep_in_view needs is said before anything else can fail for its lack.
     let keep = match (req.keep_in_view, image_size, k.as_ref()) {
@@ -728,6 +724,14 @@ pub fn feature_trajectories(
             features::Plane::Virtual(p) => Some(Triple(p)),
             _ => None,
         },
+        plane_evidence: plan.plane_evidence.map(|e| PlaneEvidenceWire {
+            noise_px: e.noise_px,
+            homography_rms_px: e.homography_rms_px,
+            fundamental_rms_px: e.fundamental_rms_px,
+            statistic: e.statistic,
+            critical: e.critical,
+            coplanar: e.coplanar,
+        }),
         scale: plan.path.scale(),
         epipole: plan.epipole.as_ref().map(wire_vec),
         epipole_source: plan.epipole_source.map(|s| match s {
@@ -754,9 +758,9 @@ pub fn feature_trajectories(
         limits: timed,
         decomposition: plan.path.decomposition().map(decomposition_wire),
         warnings: plan
-            .path
-            .warnings()
+            .warnings
             .iter()
+            .chain(plan.path.warnings())
             .map(ToString::to_string)
             .collect(),
     };
@@ -830,7 +834,7 @@ pub fn validate(
                 tolerance: tol,
                 plane_points: None,
                 robust_threshold_px: None,
-                coplanar_tolerance_px: DEFAULT_COPLANAR_TOLERANCE_PX,
+                coplanar_tolerance_px: None,
             })
         }
     };

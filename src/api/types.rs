@@ -627,7 +627,8 @@ pub struct FeatureTrajectoriesRequest {
     pub plane_points: Option<Triple>,
     /// Estimate with MSAC and flag outliers.
     pub robust: Option<Robust>,
-    /// Pixel tolerance under which one homography fits every point (default 1).
+    /// Pixel tolerance under which one homography fits every point: overrides the test of
+    /// the data (`plane_evidence`; with fewer than 10 points the tolerance is 1 by default).
     #[serde(default, deserialize_with = "optional_number")]
     pub coplanar_tolerance_px: Option<f64>,
     /// Keep every inlier point `margin_px` inside the image and in front of the camera for
@@ -670,6 +671,22 @@ pub struct VisibilityWire {
     pub exits: Vec<ExitWire>,
 }
 
+/// The test of plane-or-not on the matches (docs/MATH.md, "Plane or not").
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct PlaneEvidenceWire {
+    /// The image noise the matches show, σ̂ (px).
+    pub noise_px: f64,
+    /// RMS Sampson error of the homography of all points (px).
+    pub homography_rms_px: f64,
+    /// RMS Sampson error of the fundamental matrix (px).
+    pub fundamental_rms_px: f64,
+    /// The test statistic T and its critical value at the 1 % level.
+    pub statistic: f64,
+    pub critical: f64,
+    /// T ≤ critical: one homography explains the matches within their noise.
+    pub coplanar: bool,
+}
+
 /// Keep every point in view (needs `image_size` and `k`).
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -709,6 +726,10 @@ pub struct FeatureTrajectoriesResponse {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub plane_points: Option<Triple>,
+    /// How the data decided plane-or-not (≥ 10 estimated points, no `coplanar_tolerance_px`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub plane_evidence: Option<PlaneEvidenceWire>,
     /// λ with G0 = λ G(0), G0 the given or estimated collineation (an estimate has an arbitrary scale).
     pub scale: f64,
     /// e0 (null for pure rotation).

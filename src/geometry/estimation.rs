@@ -235,6 +235,20 @@ pub fn estimate_homography(desired: &[Point], initial: &[Point]) -> Result<Mat3>
 
 /// Normalized 8-point fundamental matrix with rank 2 enforced (x0ᵀ F x* = 0), ≥ 8 points.
 pub fn fundamental_8point(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
+    let (f, conditioning) = fundamental_8point_conditioned(desired, initial)?;
+    if conditioning < DEGENERATE {
+        return Err(GeometryError::degenerate(
+            "points",
+            "the points do not determine a fundamental matrix (they are nearly coplanar, or the camera \
+             only rotated): give `epipole`, or raise `coplanar_tolerance_px` to treat the target as planar",
+        ));
+    }
+    Ok(f)
+}
+
+/// [`fundamental_8point`] and the conditioning of its null space (small when the points
+/// do not determine F), whatever it is: the coplanarity test fits F to planar points too.
+pub fn fundamental_8point_conditioned(desired: &[Point], initial: &[Point]) -> Result<(Mat3, f64)> {
     if desired.len() < 8 {
         return Err(GeometryError::invalid(
             "points",
@@ -260,13 +274,6 @@ pub fn fundamental_8point(desired: &[Point], initial: &[Point]) -> Result<Mat3> 
         );
     }
     let (f, conditioning) = null_vector(&ata);
-    if conditioning < DEGENERATE {
-        return Err(GeometryError::degenerate(
-            "points",
-            "the points do not determine a fundamental matrix (they are nearly coplanar, or the camera \
-             only rotated): give `epipole`, or raise `coplanar_tolerance_px` to treat the target as planar",
-        ));
-    }
     let svd = mat_of(&f).svd(true, true);
     let (u, v_t) = match (svd.u, svd.v_t) {
         (Some(u), Some(v)) => (u, v),
@@ -283,13 +290,123 @@ pub fn fundamental_8point(desired: &[Point], initial: &[Point]) -> Result<Mat3> 
     let rank2 = u * Mat3::from_diagonal(&s) * v_t;
     let f = ni.t.transpose() * rank2 * nd.t;
     if all_finite(&f) {
-        Ok(f / f.norm())
+        Ok((f / f.norm(), conditioning))
     } else {
         Err(GeometryError::degenerate(
             "points",
             "the fundamental matrix estimate is not finite",
         ))
     }
+}
+
+/// The rank-2 matrix nearest to `f` (its smallest singular value set to zero), unit norm.
+fn rank2(f: &Mat3) -> Option<Mat3> {
+    let svd = f.svd(true, true);
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    let mut s = svd.singular_values;
+    let min = s.imin();
+    s[min] = 0.0;
+    let r = u * Mat3::from_diagonal(&s) * v_t;
+    let n = r.norm();
+    (n > 0.0 && all_finite(&r)).then(|| r / n)
+}
+
+/// F refined by Levenberg–Marquardt on the Sampson errors of the matches (the
+/// first-order form of the gold standard, Hartley & Zisserman §11.4.3), each step
+/// projected back to rank 2. The 8-point estimate minimizes an algebraic error, which
+/// weighs the matches unevenly; the Sampson error is in pixels.
+pub fn refine_fundamental(f: &Mat3, desired: &[Point], initial: &[Point], iterations: usize) -> Mat3 {
+    let residuals = |f: &Mat3, out: &mut PointArray<f64>| {
+        out.clear();
+        out.extend(desired.iter().zip(initial).map(|(d, i)| {
+            let x = Vec3::new(d.x, d.y, 1.0);
+            let y = Vec3::new(i.x, i.y, 1.0);
+            let (fx, fty) = (f * x, f.transpose() * y);
+            let den = (fx.x * fx.x + fx.y * fx.y + fty.x * fty.x + fty.y * fty.y).sqrt();
+            if den > 0.0 {
+                y.dot(&fx) / den
+            } else {
+                f64::INFINITY
+            }
+        }));
+    };
+    let cost = |r: &PointArray<f64>| r.iter().map(|v| v * v).sum::<f64>();
+    let mut f = *f / f.norm();
+    let (mut r, mut moved) = (PointArray::new(), PointArray::new());
+    residuals(&f, &mut r);
+    let mut current = cost(&r);
+    let mut mu = 1e-3;
+    for _ in 0..iterations {
+        if !current.is_finite() || current <= 1e-24 * desired.len() as f64 {
+            break;
+        }
+        // The Jacobian by forward differences (9 entries, n residuals).
+        let h = 1e-7;
+        let mut jtj = Mat9::zeros();
+        let mut jtr = Vec9::zeros();
+        let mut columns: [PointArray<f64>; 9] = Default::default();
+        for (k, column) in columns.iter_mut().enumerate() {
+            let mut g = f;
+            g[(k / 3, k % 3)] += h;
+            residuals(&g, &mut moved);
+            column.extend(moved.iter().zip(&r).map(|(a, b)| (a - b) / h));
+        }
+        for i in 0..r.len() {
+            let j = Vec9::from_fn(|k, _| columns[k][i]);
+            jtj += j * j.transpose();
+            jtr += j * r[i];
+        }
+        let mut improved = false;
+        for _ in 0..8 {
+            let mut a = jtj;
+            for d in 0..9 {
+                a[(d, d)] += mu * (jtj[(d, d)] + 1e-12);
+            }
+            let Some(step) = a.cholesky().map(|c| c.solve(&(-jtr))) else {
+                mu *= 10.0;
+                continue;
+            };
+            let Some(candidate) = rank2(&(f + mat_of(&step))) else {
+                mu *= 10.0;
+                continue;
+            };
+            residuals(&candidate, &mut moved);
+            let c = cost(&moved);
+            if c < current {
+                (f, current) = (candidate, c);
+                std::mem::swap(&mut r, &mut moved);
+                mu = (mu * 0.3).max(1e-12);
+                improved = true;
+                break;
+            }
+            mu *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    f
+}
+
+/// The Sampson error of a homography, ε = (x0 × G x*)₁,₂ over its first-order spread in
+/// both images: ε ᵀ(J Jᵀ)⁻¹ ε ≈ the squared geometric distance of the match to the model
+/// in the 4-D space of (x*, x0) (Hartley & Zisserman, eq. 4.13). Squared pixels.
+pub fn homography_sampson_squared(g: &Mat3, desired: &Point, initial: &Point) -> f64 {
+    let h = g * Vec3::new(desired.x, desired.y, 1.0);
+    let (u, v) = (initial.x, initial.y);
+    let e = [v * h.z - h.y, h.x - u * h.z];
+    // ∂ε/∂(x*, y*, u, v).
+    let j = [
+        [v * g.m31 - g.m21, v * g.m32 - g.m22, 0.0, h.z],
+        [g.m11 - u * g.m31, g.m12 - u * g.m32, -h.z, 0.0],
+    ];
+    let dot = |a: &[f64; 4], b: &[f64; 4]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let (a, b, c) = (dot(&j[0], &j[0]), dot(&j[0], &j[1]), dot(&j[1], &j[1]));
+    let det = a * c - b * b;
+    if det.is_nan() || det <= 0.0 {
+        return f64::INFINITY;
+    }
+    (c * e[0] * e[0] - 2.0 * b * e[0] * e[1] + a * e[1] * e[1]) / det
 }
 
 /// The epipole in the initial image: the left null vector of F (e0ᵀF = 0).

@@ -12,6 +12,7 @@ use super::collineation::{CameraPose, InitialPose};
 use super::collineation::{
     CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
 };
+use super::coplanarity::{self, PlaneEvidence};
 use super::deadline::Deadline;
 use super::error::{GeometryError, Result};
 use super::estimation::{
@@ -20,9 +21,11 @@ use super::estimation::{
 };
 use super::in_view::{self, CameraPath, Imaging, InView};
 use super::speed::Speeds;
+use super::warning::Warning;
 use super::{timing_q, timing_q_dot, Mat3, Motion, PointArray, Times, Vec3};
 
-/// Default pixel tolerance under which a homography "fits every point" (coplanar target).
+/// Pixel tolerance under which a homography "fits every point" (coplanar target) when the
+/// data are too few for the test (fewer than [`coplanarity::MIN_POINTS`]).
 pub const DEFAULT_COPLANAR_TOLERANCE_PX: f64 = 1.0;
 
 /// The largest entry of a given epipole must lie in this range (any scale is the same
@@ -84,7 +87,9 @@ pub struct FeatureInput<'a> {
     pub plane_points: Option<[usize; 3]>,
     /// Inlier threshold in pixels for robust estimation.
     pub robust_threshold_px: Option<f64>,
-    pub coplanar_tolerance_px: f64,
+    /// A pixel tolerance under which one homography "fits every point": the caller's
+    /// override of the test of the data ([`coplanarity`]), `None` to let the data decide.
+    pub coplanar_tolerance_px: Option<f64>,
 }
 
 /// The planned features, ready to be sampled.
@@ -99,6 +104,10 @@ pub struct FeaturePlan {
     pub beta: Vec<f64>,
     pub residual_px: Vec<f64>,
     pub inliers: Vec<bool>,
+    /// What the data said about the plane, when they decided it.
+    pub plane_evidence: Option<PlaneEvidence>,
+    /// The pipeline's warnings (the path's are [`CollineationPath::warnings`]).
+    pub warnings: Vec<Warning>,
     desired_h: PointArray<Vec3>,
     /// The path that keeps the target in view, when it had to differ from the optimal one
     /// ([`FeaturePlan::keep_in_view`]): the samples are then those of this path.
@@ -337,6 +346,8 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         beta,
         residual_px,
         inliers,
+        plane_evidence: reference.evidence,
+        warnings: reference.warnings,
         desired_h,
         constrained: None,
     })
@@ -346,7 +357,10 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
 fn check_input(input: &FeatureInput<'_>) -> Result<()> {
     check_points(input.initial, input.desired)?;
     let n = input.initial.len();
-    if !(input.coplanar_tolerance_px.is_finite() && input.coplanar_tolerance_px > 0.0) {
+    if input
+        .coplanar_tolerance_px
+        .is_some_and(|t| !(t.is_finite() && t > 0.0))
+    {
         return Err(GeometryError::invalid(
             "coplanar_tolerance_px",
             "must be a number > 0",
@@ -417,6 +431,8 @@ struct Reference {
     g0_source: Source,
     plane: Plane,
     epipole: Option<(Vec3, Source)>,
+    evidence: Option<PlaneEvidence>,
+    warnings: Vec<Warning>,
 }
 
 /// Stage 3: G0 and its plane, given or estimated (the coplanar homography, or a virtual
@@ -424,12 +440,27 @@ struct Reference {
 fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Reference> {
     let (initial, desired) = (input.initial, input.desired);
     let (d_in, i_in) = (kept(desired, inliers), kept(initial, inliers));
-    let tol_px = input.coplanar_tolerance_px;
-    let fits_all = |g: &Mat3| {
-        d_in.iter()
-            .zip(i_in.iter())
-            .all(|(d, i)| transfer_error(g, d, i) <= tol_px)
+    // Plane or not: the caller's tolerance when given, else the data's test (with ≥ 10
+    // points), else the default tolerance.
+    let mut evidence = None;
+    let mut fits_all = |g: &Mat3| {
+        let by_tolerance = |tol_px: f64| {
+            d_in.iter()
+                .zip(i_in.iter())
+                .all(|(d, i)| transfer_error(g, d, i) <= tol_px)
+        };
+        match input.coplanar_tolerance_px {
+            Some(tol_px) => by_tolerance(tol_px),
+            None => match coplanarity::plane_evidence(g, &d_in, &i_in) {
+                Some(e) => {
+                    evidence = Some(e);
+                    e.coplanar
+                }
+                None => by_tolerance(DEFAULT_COPLANAR_TOLERANCE_PX),
+            },
+        }
     };
+    let mut warnings = Vec::new();
     let mut data_epipole: Option<(Vec3, Source)> = input.epipole.map(|e| (e, Source::Given));
     let estimate_epipole = |d: &[Point], i: &[Point]| -> Result<Vec3> {
         let f = fundamental_8point(d, i)?;
@@ -445,7 +476,14 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
         }
         None => {
             let h = estimate_homography(&d_in, &i_in)?;
-            if fits_all(&h) && input.plane_points.is_none() {
+            let coplanar = fits_all(&h);
+            // A virtual plane asked for on points that show no parallax: F is not
+            // determined by them, so the homography of all of them is the plane.
+            let undetermined = coplanar && input.plane_points.is_some() && evidence.is_some();
+            if undetermined {
+                warnings.push(Warning::EpipoleUndetermined);
+            }
+            if coplanar && (input.plane_points.is_none() || undetermined) {
                 (h, Source::Estimated, Plane::Coplanar)
             } else {
                 let e0 = match data_epipole {
@@ -485,6 +523,8 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
         g0_source,
         plane,
         epipole: data_epipole,
+        evidence,
+        warnings,
     })
 }
 

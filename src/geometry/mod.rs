@@ -6,6 +6,7 @@
 //! collineation G = K H K⁻¹ maps desired-image pixels to current-image pixels.
 
 pub mod collineation;
+pub mod coplanarity;
 pub mod deadline;
 pub mod decomposition;
 pub mod error;

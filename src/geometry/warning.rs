@@ -10,6 +10,9 @@ pub enum Warning {
     HalfTurn,
     /// Several physically valid decompositions and nothing outside G0 to choose.
     AmbiguousDecomposition { candidates: usize },
+    /// `plane_points` asked for a virtual plane, but the points show no parallax beyond
+    /// their noise: the fundamental matrix is not determined, the homography is used.
+    EpipoleUndetermined,
 }
 
 impl fmt::Display for Warning {
@@ -23,6 +26,11 @@ impl fmt::Display for Warning {
                 f,
                 "{candidates} physically valid decompositions and nothing outside G0 to choose \
                  between them; give `normal_hint` or an epipole"
+            ),
+            Self::EpipoleUndetermined => f.write_str(
+                "the points show no parallax beyond their noise (plane_evidence): the fundamental \
+                 matrix is not determined, so no epipole is taken from it and the homography of \
+                 all points is the plane; give `epipole` to plan a virtual plane",
             ),
         }
     }

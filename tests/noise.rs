@@ -1,0 +1,123 @@
+//! Noisy matches: plane-or-not decided by the data at the noise levels of real trackers,
+//! and a virtual plane asked for on points that cannot give one.
+
+mod support;
+
+use nalgebra::Vector2;
+use servopath::geometry::features::{self, FeatureInput, Plane};
+use servopath::geometry::{Intrinsics, MotionRequest, Warning};
+use support::scene::{Class, Rng, Scene, V3};
+
+/// The projections of `xs` in both images, with Gaussian noise of `sigma` px.
+fn noisy(
+    scene: &Scene,
+    xs: &[V3],
+    sigma: f64,
+    rng: &mut Rng,
+) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
+    let mut image = |t: f64| -> Vec<Vector2<f64>> {
+        xs.iter()
+            .map(|x| {
+                let [u, v] = scene.project(x, t);
+                Vector2::new(u + sigma * rng.gauss(), v + sigma * rng.gauss())
+            })
+            .collect()
+    };
+    let initial = image(0.0);
+    let desired = image(1.0);
+    (initial, desired)
+}
+
+fn plan(
+    scene: &Scene,
+    initial: &[Vector2<f64>],
+    desired: &[Vector2<f64>],
+    plane_points: Option<[usize; 3]>,
+) -> Result<features::FeaturePlan, servopath::geometry::GeometryError> {
+    let k = Intrinsics::new(scene.k, "k").unwrap();
+    features::plan(&FeatureInput {
+        initial,
+        desired,
+        g0: None,
+        epipole: None,
+        k: Some(&k),
+        motion: MotionRequest::Auto,
+        normal_hint: Some(scene.normal),
+        tolerance: 1e-6,
+        plane_points,
+        robust_threshold_px: None,
+        coplanar_tolerance_px: None,
+    })
+}
+
+/// Points off the plane by 10–30 % of their depth on it, either side.
+fn off_plane(scene: &Scene, rng: &mut Rng, on: usize, off: usize) -> Vec<V3> {
+    let mut xs = scene.points(rng, on + off, 0);
+    for x in xs.iter_mut().skip(on) {
+        let sign = if rng.unit() < 0.5 { -1.0 } else { 1.0 };
+        *x *= 1.0 + sign * rng.range(0.1, 0.3);
+    }
+    xs
+}
+
+#[test]
+fn noisy_coplanar_targets_are_found_coplanar() {
+    for sigma in [0.25, 0.5, 1.0] {
+        let mut rng = Rng::new(2001);
+        let mut coplanar = 0;
+        for _ in 0..100 {
+            let scene = Scene::visible(&mut rng, Class::General);
+            let xs = scene.points(&mut rng, 20, 0);
+            let (initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
+            let p = plan(&scene, &initial, &desired, None).unwrap();
+            let e = p.plane_evidence.expect("20 points: the data decide");
+            assert!(
+                (e.noise_px / sigma) > 0.3 && (e.noise_px / sigma) < 3.0,
+                "σ̂ {} for σ {sigma}",
+                e.noise_px
+            );
+            coplanar += usize::from(p.plane == Plane::Coplanar && e.coplanar);
+        }
+        assert!(coplanar >= 99, "σ = {sigma}: {coplanar} of 100 coplanar");
+    }
+}
+
+#[test]
+fn noisy_targets_off_their_plane_are_found_non_coplanar() {
+    for sigma in [0.25, 0.5, 1.0] {
+        let mut rng = Rng::new(2002);
+        let mut found = 0;
+        for _ in 0..100 {
+            let scene = Scene::visible(&mut rng, Class::General);
+            let xs = off_plane(&scene, &mut rng, 4, 12);
+            let (initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
+            match plan(&scene, &initial, &desired, None) {
+                Ok(p) => {
+                    let ok = p.plane_evidence.is_some_and(|e| !e.coplanar)
+                        && matches!(p.plane, Plane::Virtual(_));
+                    if !ok {
+                        eprintln!("σ {sigma}: {:?} {:?}", p.plane, p.plane_evidence);
+                    }
+                    found += usize::from(ok);
+                }
+                Err(e) => eprintln!("σ {sigma}: {e}"),
+            }
+        }
+        assert!(found >= 95, "σ = {sigma}: {found} of 100 non-coplanar");
+    }
+}
+
+#[test]
+fn a_virtual_plane_asked_of_coplanar_points_gets_the_homography_and_a_warning() {
+    let mut rng = Rng::new(2003);
+    for _ in 0..20 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 16, 0);
+        let (initial, desired) = noisy(&scene, &xs, 0.5, &mut rng);
+        let p = plan(&scene, &initial, &desired, Some([0, 1, 2])).unwrap();
+        assert_eq!(p.plane, Plane::Coplanar);
+        assert!(p.epipole.is_none() || p.epipole_source != Some(features::Source::Estimated));
+        assert!(p.warnings.contains(&Warning::EpipoleUndetermined));
+        assert!(p.beta.iter().all(|&b| b == 0.0));
+    }
+}
