@@ -36,7 +36,8 @@ const EXACT_PX: f64 = 1e-6;
 pub struct PlaneEvidence {
     /// σ̂, the noise the matches show (px).
     pub noise_px: f64,
-    /// RMS Sampson error of the homography and of the fundamental matrix (px).
+    /// RMS Sampson error of the homography and of the fundamental matrix (px); when the
+    /// homography fits to 1e-6 px F is not fitted and its RMS is the homography's.
     pub homography_rms_px: f64,
     pub fundamental_rms_px: f64,
     /// T and its critical value at [`SIGNIFICANCE`].
@@ -52,29 +53,39 @@ pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<
     if n < MIN_POINTS {
         return None;
     }
-    let (f, _) = fundamental_8point_conditioned(desired, initial).ok()?;
-    let f = refine_fundamental(&f, desired, initial, REFINE_ITERATIONS);
+    let nf = n as f64;
     let rss_h: f64 = desired
         .iter()
         .zip(initial)
         .map(|(d, i)| homography_sampson_squared(h, d, i))
         .sum();
-    let rss_f: f64 = desired
-        .iter()
-        .zip(initial)
-        .map(|(d, i)| sampson_distance(&f, d, i).powi(2))
-        .sum();
-    if !(rss_h.is_finite() && rss_f.is_finite()) {
+    let homography_rms_px = (rss_h / nf).sqrt();
+    if !homography_rms_px.is_finite() {
         return None;
     }
-    let nf = n as f64;
-    let homography_rms_px = (rss_h / nf).sqrt();
+    // An exact fit needs no F (and a coplanar F is not determined): F fits at least as
+    // well as H, so H's error stands for both.
+    let rss_f = if homography_rms_px <= EXACT_PX {
+        rss_h
+    } else {
+        let (f, _) = fundamental_8point_conditioned(desired, initial).ok()?;
+        let f = refine_fundamental(&f, desired, initial, REFINE_ITERATIONS);
+        desired
+            .iter()
+            .zip(initial)
+            .map(|(d, i)| sampson_distance(&f, d, i).powi(2))
+            .sum::<f64>()
+            .min(rss_h)
+    };
+    if !rss_f.is_finite() {
+        return None;
+    }
+    // F fitting exactly while H does not is parallax without noise: T is as large as a
+    // number gets (answers carry no infinity).
     let statistic = if homography_rms_px <= EXACT_PX {
         0.0
-    } else if rss_f > 0.0 {
-        ((rss_h - rss_f).max(0.0) / (nf - 1.0)) / (rss_f / (nf - 8.0))
     } else {
-        f64::INFINITY
+        (((rss_h - rss_f) / (nf - 1.0)) / (rss_f / (nf - 8.0))).min(f64::MAX)
     };
     let critical = FisherSnedecor::new(nf - 1.0, nf - 8.0)
         .ok()?

@@ -196,11 +196,7 @@ pub fn refine_homography(
         }
         let mut improved = false;
         for _ in 0..10 {
-            let mut a = jtj;
-            for d in 0..9 {
-                a[(d, d)] += mu * (jtj[(d, d)] + 1e-12);
-            }
-            let Some(step) = a.cholesky().map(|c| c.solve(&(-jtr))) else {
+            let Some(step) = damped_step(&jtj, &jtr, mu) else {
                 mu *= 10.0;
                 continue;
             };
@@ -299,6 +295,16 @@ pub fn fundamental_8point_conditioned(desired: &[Point], initial: &[Point]) -> R
     }
 }
 
+/// The Levenberg–Marquardt step of normal equations JᵀJ, Jᵀr damped by `mu` (scaled by
+/// the diagonal), or `None` when the damped matrix is not positive definite.
+fn damped_step(jtj: &Mat9, jtr: &Vec9, mu: f64) -> Option<Vec9> {
+    let mut a = *jtj;
+    for d in 0..9 {
+        a[(d, d)] += mu * (jtj[(d, d)] + 1e-12);
+    }
+    a.cholesky().map(|c| c.solve(&(-jtr)))
+}
+
 /// The rank-2 matrix nearest to `f` (its smallest singular value set to zero), unit norm.
 fn rank2(f: &Mat3) -> Option<Mat3> {
     let svd = f.svd(true, true);
@@ -315,7 +321,12 @@ fn rank2(f: &Mat3) -> Option<Mat3> {
 /// first-order form of the gold standard, Hartley & Zisserman §11.4.3), each step
 /// projected back to rank 2. The 8-point estimate minimizes an algebraic error, which
 /// weighs the matches unevenly; the Sampson error is in pixels.
-pub fn refine_fundamental(f: &Mat3, desired: &[Point], initial: &[Point], iterations: usize) -> Mat3 {
+pub fn refine_fundamental(
+    f: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    iterations: usize,
+) -> Mat3 {
     let residuals = |f: &Mat3, out: &mut PointArray<f64>| {
         out.clear();
         out.extend(desired.iter().zip(initial).map(|(d, i)| {
@@ -358,11 +369,7 @@ pub fn refine_fundamental(f: &Mat3, desired: &[Point], initial: &[Point], iterat
         }
         let mut improved = false;
         for _ in 0..8 {
-            let mut a = jtj;
-            for d in 0..9 {
-                a[(d, d)] += mu * (jtj[(d, d)] + 1e-12);
-            }
-            let Some(step) = a.cholesky().map(|c| c.solve(&(-jtr))) else {
+            let Some(step) = damped_step(&jtj, &jtr, mu) else {
                 mu *= 10.0;
                 continue;
             };

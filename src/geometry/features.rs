@@ -270,6 +270,9 @@ fn kept<'a>(points: &'a [Point], mask: &[bool]) -> Cow<'a, [Point]> {
     Cow::Owned(out)
 }
 
+/// Levenberg–Marquardt iterations of an estimated fundamental matrix.
+const F_ITERATIONS: usize = 15;
+
 /// H-MSAC iterations when F-MSAC can take over.
 const H_ITERATIONS_WITH_F_FALLBACK: usize = 500;
 
@@ -463,7 +466,8 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
     let mut warnings = Vec::new();
     let mut data_epipole: Option<(Vec3, Source)> = input.epipole.map(|e| (e, Source::Given));
     let estimate_epipole = |d: &[Point], i: &[Point]| -> Result<Vec3> {
-        let f = fundamental_8point(d, i)?;
+        // The 8-point F, refined on its Sampson errors (pixels, not algebra).
+        let f = estimation::refine_fundamental(&fundamental_8point(d, i)?, d, i, F_ITERATIONS);
         estimation::epipole_of(&f)
             .ok_or_else(|| GeometryError::degenerate("points", "no epipole from F"))
     };
