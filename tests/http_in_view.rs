@@ -194,3 +194,40 @@ async fn what_keep_in_view_and_limits_need_is_said_in_a_422() {
     );
     assert_eq!(v["samples"][4]["time_s"], v["limits"]["duration_s"]);
 }
+
+#[tokio::test]
+async fn uncertainty_is_answered_from_the_noise_of_the_matches_or_refused_naming_why() {
+    use support::scene::Class;
+    let mut rng = Rng::new(8);
+    let scene = Scene::visible(&mut rng, Class::General);
+    let xs = scene.points(&mut rng, 12, 0);
+    let mut req = body(&scene, &xs);
+    // Half a pixel of noise on the desired image.
+    for p in req["points"].as_array_mut().unwrap() {
+        for c in 0..2 {
+            let v = number(&p["desired"][c]) + 0.5 * rng.gauss();
+            p["desired"][c] = json!(v);
+        }
+    }
+    req["samples"] = json!(5);
+    req["uncertainty"] = json!(true);
+    let a = post(&req).await;
+    assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.body));
+    let v = a.json();
+    let u = &v["uncertainty"];
+    assert_eq!(u["noise_px"], v["plane_evidence"]["noise_px"]);
+    let cov = u["covariances"].as_array().unwrap();
+    assert_eq!(cov.len(), 5);
+    assert_eq!(cov[2].as_array().unwrap().len(), 12);
+    // Positive definite mid-path.
+    let [a_, b_, c_] = [0, 1, 2].map(|i| number(&cov[2][0][i]));
+    assert!(a_ > 0.0 && c_ > 0.0 && a_ * c_ > b_ * b_);
+    assert_eq!(u["camera_sigma"].as_array().unwrap().len(), 5);
+    // Too few points to see the noise.
+    let few = body(&scene, &xs[..6]);
+    let mut few = few;
+    few["uncertainty"] = json!(true);
+    let a = post(&few).await;
+    assert_eq!(a.status, 422);
+    assert!(a.problem().to_string().contains("uncertainty"));
+}

@@ -121,3 +121,52 @@ fn a_virtual_plane_asked_of_coplanar_points_gets_the_homography_and_a_warning() 
         assert!(p.beta.iter().all(|&b| b == 0.0));
     }
 }
+
+#[test]
+fn the_predicted_covariance_covers_the_truth_95_times_in_100() {
+    use servopath::geometry::uncertainty::propagate;
+    use servopath::geometry::{Deadline, Times};
+    let mut rng = Rng::new(2004);
+    let scene = Scene::visible(&mut rng, Class::General);
+    let xs = scene.points(&mut rng, 40, 0);
+    let times = Times::from_list(vec![0.25, 0.5, 0.75]).unwrap();
+    let sigma = 0.5;
+    let (mut inside, mut total) = (0usize, 0usize);
+    for _ in 0..200 {
+        let (initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let input = FeatureInput {
+            initial: &initial,
+            desired: &desired,
+            g0: None,
+            epipole: None,
+            k: Some(&k),
+            motion: MotionRequest::Auto,
+            normal_hint: Some(scene.normal),
+            tolerance: 1e-6,
+            plane_points: None,
+            robust_threshold_px: None,
+            coplanar_tolerance_px: None,
+        };
+        let p = features::plan(&input).unwrap();
+        let noise = p.plane_evidence.unwrap().noise_px;
+        let u = propagate(&input, &p, &times, noise, Deadline::NONE).unwrap();
+        let tr = p.trajectories(&times, None, None).unwrap();
+        for (s, t) in times.iter().enumerate() {
+            for (j, x) in xs.iter().enumerate() {
+                let truth = scene.project(x, t);
+                let got = tr.sample_points(s)[j];
+                let (dx, dy) = (got[0] - truth[0], got[1] - truth[1]);
+                let [a, b, c] = u.covariances[s * xs.len() + j];
+                let det = a * c - b * b;
+                // dᵀ C⁻¹ d against the 95 % quantile of χ² with 2 degrees of freedom.
+                let m2 = (c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / det;
+                inside += usize::from(m2 <= 5.991);
+                total += 1;
+            }
+        }
+    }
+    let coverage = inside as f64 / total as f64;
+    eprintln!("95 % ellipses of the predicted covariance: {inside} of {total} point-samples inside ({:.1} %)", 100.0 * coverage);
+    assert!((0.93..=0.97).contains(&coverage), "coverage {coverage}");
+}

@@ -19,6 +19,7 @@ use crate::geometry::decomposition::{Decomposition, SelectionReason};
 use crate::geometry::features::{self, FeatureInput, FeaturePlan, SampleBuffers};
 use crate::geometry::sensitivity::{self, Probe};
 use crate::geometry::speed::{self, Binding, SpeedLimits, Speeds};
+use crate::geometry::uncertainty;
 use crate::geometry::{
     self as core, CameraPose, CollineationPath, Deadline, InitialCollineation, Intrinsics, Mat3,
     PointArray, SelectionHints, Times, Vec3,
@@ -39,6 +40,8 @@ const LARGE_ANSWER_BYTES: usize = 1 << 20;
 const PATH_SAMPLE_BYTES: usize = 800;
 const FEATURE_SAMPLE_BYTES: usize = 106;
 const FEATURE_CAMERA_BYTES: usize = 256;
+/// Samples × points of a plan with `uncertainty` (8n replans, each sampled at every time).
+const MAX_UNCERTAIN_POINT_SAMPLES: usize = 20_000;
 /// /validate work (samples × probe points × calibrations planned) computed off the async
 /// workers beyond this.
 const LARGE_VALIDATION: usize = 20_000;
@@ -348,6 +351,53 @@ impl PathAnswer {
         });
         Ok(negotiate::streamed(syntax, spliced))
     }
+}
+
+/// `uncertainty: true`: the covariances of the optimal path, from the noise the matches
+/// show; refused where that noise is unknown or the path is a constrained one.
+fn uncertainty_of(
+    input: &FeatureInput<'_>,
+    plan: &FeaturePlan,
+    times: &Times,
+    deadline: Deadline,
+) -> Result<UncertaintyWire, ApiError> {
+    let Some(evidence) = plan.plane_evidence else {
+        return Err(ApiError::field(
+            "uncertainty",
+            "needs the noise the matches show: at least 10 points, no `g0` and no \
+             `coplanar_tolerance_px`",
+        ));
+    };
+    if plan.is_constrained() {
+        return Err(ApiError::field(
+            "uncertainty",
+            "is propagated for the optimal path; this one keeps the target in view \
+             (constraint active): ask without `keep_in_view`",
+        ));
+    }
+    if times.len().saturating_mul(plan.point_count()) > MAX_UNCERTAIN_POINT_SAMPLES {
+        return Err(ApiError::field(
+            "uncertainty",
+            format!(
+                "at most {MAX_UNCERTAIN_POINT_SAMPLES} point-samples with uncertainty: ask for \
+                 fewer samples"
+            ),
+        ));
+    }
+    let u = uncertainty::propagate(input, plan, times, evidence.noise_px, deadline)?;
+    let n = plan.point_count();
+    let finite = u.covariances.iter().flatten().all(|v| v.is_finite())
+        && u.pose_sigma
+            .iter()
+            .flatten()
+            .flatten()
+            .all(|v| v.is_finite());
+    finite_or_422(finite, "uncertainty")?;
+    Ok(UncertaintyWire {
+        noise_px: u.noise_px,
+        covariances: u.covariances.chunks(n.max(1)).map(<[_]>::to_vec).collect(),
+        camera_sigma: u.pose_sigma,
+    })
 }
 
 /// With `limits`, the shortest duration under them (docs/MATH.md, "Speed limits"); they
@@ -692,6 +742,11 @@ pub fn feature_trajectories(
             })
         }
     };
+    let uncertainty = if req.uncertainty {
+        Some(uncertainty_of(&input, &plan, &times, deadline)?)
+    } else {
+        None
+    };
     let mut buffers = SampleBuffers::with_capacity(plan.point_count());
     let timed = timed_by(req.limits.as_ref(), duration, |t| {
         plan.speeds(t, &mut buffers)
@@ -756,6 +811,7 @@ pub fn feature_trajectories(
         camera: plan.camera_pose(0.0).map(|_| Vec::new()),
         constraint,
         limits: timed,
+        uncertainty,
         decomposition: plan.path.decomposition().map(decomposition_wire),
         warnings: plan
             .warnings

@@ -637,6 +637,10 @@ pub struct FeatureTrajectoriesRequest {
     /// Choose `duration_s` as the shortest that keeps the points and the camera within
     /// these speeds (not with `duration_s`).
     pub limits: Option<SpeedLimitsWire>,
+    /// Add the first-order covariance of every sᵢ*(t) and the 1σ of the camera pose, from
+    /// the noise the matches show (needs ≥ 10 estimated points).
+    #[serde(default)]
+    pub uncertainty: bool,
 }
 
 /// One sample of the feature trajectories (schema; serialized from flat storage).
@@ -685,6 +689,19 @@ pub struct PlaneEvidenceWire {
     pub critical: f64,
     /// T ≤ critical: one homography explains the matches within their noise.
     pub coplanar: bool,
+}
+
+/// The first-order uncertainty of the plan (docs/MATH.md, "Uncertainty").
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct UncertaintyWire {
+    /// The image noise propagated, σ̂ (px): `plane_evidence.noise_px`.
+    pub noise_px: f64,
+    /// Per sample, per point: the 2 × 2 covariance of sᵢ*(t) as [σxx, σxy, σyy] (px²).
+    pub covariances: Vec<Vec<[f64; 3]>>,
+    /// Per sample, with a decomposition: the 1σ of the rotation vector (rad) and of b/d*.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub camera_sigma: Option<Vec<[f64; 2]>>,
 }
 
 /// Keep every point in view (needs `image_size` and `k`).
@@ -755,6 +772,10 @@ pub struct FeatureTrajectoriesResponse {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub limits: Option<TimedWire>,
+    /// With `uncertainty: true`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub uncertainty: Option<UncertaintyWire>,
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub visibility: Option<VisibilityWire>,

@@ -11,8 +11,8 @@
 //!
 //! follows Fisher's F(n − 1, n − 8) (RSS_H has 2n − 8 degrees of freedom, RSS_F n − 7, of
 //! which one more is absorbed by the freedom F keeps on planar points): the target is
-//! called coplanar unless T exceeds the 1 − α quantile. σ̂ = √(RSS_F / (n − 8)) is the
-//! noise the data show.
+//! called coplanar unless T exceeds the 1 − α quantile. σ̂, the noise the data show, is
+//! √(RSS_H / (2n − 8)) for a coplanar target and √(RSS_F / (n − 7)) otherwise.
 
 use statrs::distribution::{ContinuousCDF, FisherSnedecor};
 
@@ -91,7 +91,12 @@ pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<
         .ok()?
         .inverse_cdf(1.0 - SIGNIFICANCE);
     Some(PlaneEvidence {
-        noise_px: (rss_f / (nf - 8.0)).sqrt(),
+        // σ̂ from the model chosen: H's 2n − 8 degrees of freedom, or F's n − 7.
+        noise_px: if statistic <= critical {
+            (rss_h / (2.0 * nf - 8.0)).sqrt()
+        } else {
+            (rss_f / (nf - 7.0)).sqrt()
+        },
         homography_rms_px,
         fundamental_rms_px: (rss_f / nf).sqrt(),
         statistic,

@@ -749,6 +749,11 @@ impl FeaturePlan {
         }
     }
 
+    /// Whether a constrained path replaced the optimal one ([`FeaturePlan::keep_in_view`]).
+    pub fn is_constrained(&self) -> bool {
+        self.constrained.is_some()
+    }
+
     /// The plan with the optimal path, whether or not a constrained one replaced it.
     pub fn optimal(&self) -> FeaturePlan {
         FeaturePlan {

@@ -17,6 +17,7 @@ pub mod paper;
 pub mod rotation;
 pub mod sensitivity;
 pub mod speed;
+pub mod uncertainty;
 pub mod warning;
 
 pub use collineation::{
