@@ -28,6 +28,29 @@ fn noisy(
     (initial, desired)
 }
 
+/// The request of the tests: K and the plane's normal known, everything else by default.
+fn input<'a>(
+    k: &'a Intrinsics,
+    normal: V3,
+    initial: &'a [Vector2<f64>],
+    desired: &'a [Vector2<f64>],
+    plane_points: Option<[usize; 3]>,
+) -> FeatureInput<'a> {
+    FeatureInput {
+        initial,
+        desired,
+        g0: None,
+        epipole: None,
+        k: Some(k),
+        motion: MotionRequest::Auto,
+        normal_hint: Some(normal),
+        tolerance: 1e-6,
+        plane_points,
+        robust_threshold_px: None,
+        coplanar_tolerance_px: None,
+    }
+}
+
 fn plan(
     scene: &Scene,
     initial: &[Vector2<f64>],
@@ -35,19 +58,7 @@ fn plan(
     plane_points: Option<[usize; 3]>,
 ) -> Result<features::FeaturePlan, servopath::geometry::GeometryError> {
     let k = Intrinsics::new(scene.k, "k").unwrap();
-    features::plan(&FeatureInput {
-        initial,
-        desired,
-        g0: None,
-        epipole: None,
-        k: Some(&k),
-        motion: MotionRequest::Auto,
-        normal_hint: Some(scene.normal),
-        tolerance: 1e-6,
-        plane_points,
-        robust_threshold_px: None,
-        coplanar_tolerance_px: None,
-    })
+    features::plan(&input(&k, scene.normal, initial, desired, plane_points))
 }
 
 /// Points off the plane by 10–30 % of their depth on it, either side.
@@ -135,19 +146,7 @@ fn the_predicted_covariance_covers_the_truth_95_times_in_100() {
     for _ in 0..200 {
         let (initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
         let k = Intrinsics::new(scene.k, "k").unwrap();
-        let input = FeatureInput {
-            initial: &initial,
-            desired: &desired,
-            g0: None,
-            epipole: None,
-            k: Some(&k),
-            motion: MotionRequest::Auto,
-            normal_hint: Some(scene.normal),
-            tolerance: 1e-6,
-            plane_points: None,
-            robust_threshold_px: None,
-            coplanar_tolerance_px: None,
-        };
+        let input = input(&k, scene.normal, &initial, &desired, None);
         let p = features::plan(&input).unwrap();
         let noise = p.plane_evidence.unwrap().noise_px;
         let u = propagate(&input, &p, &times, noise, Deadline::NONE).unwrap();
