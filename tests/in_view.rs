@@ -119,32 +119,39 @@ fn constrained_paths_keep_every_point_in_view_and_are_imaged_exactly() {
 #[test]
 fn a_path_in_view_is_returned_unchanged_and_a_desired_image_on_the_border_is_refused() {
     let mut rng = Rng::new(7);
-    let scene = Scene::visible(&mut rng, Class::General);
-    let xs = scene.points(&mut rng, 6, 0);
-    let k = Intrinsics::new(scene.k, "k").unwrap();
-    let size = [scene.width, scene.height];
-    let mut plan = plan_of(&scene, &xs, &k).unwrap();
-    let times = Times::evenly(21).unwrap();
-    let before = plan.trajectories(&times, None, Some(size)).unwrap();
-    let margin = before.visibility.as_ref().unwrap().min_margin_px;
-    // The scene's points lie 10 % inside the desired image; a generous margin that the
-    // path keeps leaves it alone, one wider than the desired image allows is refused.
-    let small = (0.5 * margin).max(0.0);
-    match plan.keep_in_view(&k, size, small, Deadline::NONE) {
-        Ok(found) if !found.active => {
-            assert_eq!(plan.trajectories(&times, None, Some(size)).unwrap(), before);
+    let mut checked = 0;
+    while checked < 10 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 4 + 2 * checked, 0);
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let size = [scene.width, scene.height];
+        let mut plan = plan_of(&scene, &xs, &k).unwrap();
+        let times = Times::evenly(21).unwrap();
+        let before = plan.trajectories(&times, None, Some(size)).unwrap();
+        let margin = before.visibility.as_ref().unwrap().min_margin_px;
+        // Only scenes whose every sample is well inside.
+        if margin <= 4.0 {
+            continue;
         }
-        Ok(found) => panic!("active on a path in view: {found:?}"),
-        Err(e) => panic!("{e}"),
+        checked += 1;
+        // A quarter of the margin the samples keep: the path keeps it between them too,
+        // and comes back bit for bit.
+        let found = plan
+            .keep_in_view(&k, size, 0.25 * margin, Deadline::NONE)
+            .unwrap();
+        assert!(!found.active, "{found:?}");
+        assert_eq!(found.cost, found.optimal_cost);
+        assert_eq!(plan.trajectories(&times, None, Some(size)).unwrap(), before);
+        // A margin of nearly half the image: the desired image already violates it.
+        let wide = 0.49 * size[0].min(size[1]);
+        let err = plan
+            .keep_in_view(&k, size, wide, Deadline::NONE)
+            .unwrap_err();
+        assert!(
+            matches!(&err, GeometryError::Invalid { field, .. } if field == "keep_in_view"),
+            "{err}"
+        );
     }
-    let wide = 0.11 * size[0].min(size[1]).max(1.0) + size[0].max(size[1]) * 0.1;
-    let err = plan
-        .keep_in_view(&k, size, wide, Deadline::NONE)
-        .unwrap_err();
-    assert!(
-        matches!(&err, GeometryError::Invalid { field, .. } if field == "keep_in_view"),
-        "{err}"
-    );
 }
 
 #[test]
