@@ -684,7 +684,7 @@ pub struct PlaneEvidenceWire {
     pub homography_rms_px: f64,
     /// RMS Sampson error of the fundamental matrix (px).
     pub fundamental_rms_px: f64,
-    /// The test statistic T and its critical value at the 1 % level.
+    /// The test statistic T and its critical value at the 0.1 % level.
     pub statistic: f64,
     pub critical: f64,
     /// T ≤ critical: one homography explains the matches within their noise.
