@@ -478,10 +478,13 @@ pub fn collineation_path(
         tolerance(req.tolerance)?,
     )?;
     finite_or_422(path.scale().is_finite(), "g0")?;
-    let timed = timed_by(req.limits.as_ref(), duration, |t| Speeds {
-        pixel: None,
-        rotation: path.camera_speeds(t).map(|s| s.0),
-        translation: path.camera_speeds(t).map(|s| s.1),
+    let timed = timed_by(req.limits.as_ref(), duration, |t| {
+        let camera = path.camera_speeds(t);
+        Speeds {
+            pixel: None,
+            rotation: camera.map(|s| s.0),
+            translation: camera.map(|s| s.1),
+        }
     })?;
     if let Some(t) = &timed {
         duration = Some(t.duration_s);

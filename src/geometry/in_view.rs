@@ -14,6 +14,8 @@
 // Index loops read as the sums of the formulas they compute.
 #![allow(clippy::needless_range_loop)]
 
+use std::sync::LazyLock;
+
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 
@@ -252,7 +254,7 @@ impl CameraPath {
     /// optimal path's is 12 (‖r0‖² + ‖b0/d*‖²); the deviations add a positive
     /// quadratic form (their cross terms with q̈ integrate to zero).
     pub fn cost(&self) -> f64 {
-        let gram = gram();
+        let gram = &*GRAM;
         let mut extra = 0.0;
         for j in 0..BASIS {
             for k in 0..BASIS {
@@ -267,11 +269,10 @@ impl CameraPath {
     pub fn optimal_cost(&self) -> f64 {
         12.0 * (self.r0.norm_squared() + self.b0.norm_squared())
     }
-
-    pub fn is_optimal(&self) -> bool {
-        self.coeffs.iter().all(|&c| c == 0.0)
-    }
 }
+
+/// The Gram matrix of the deviations' second derivatives: a constant, computed once.
+static GRAM: LazyLock<[[f64; BASIS]; BASIS]> = LazyLock::new(gram);
 
 /// ∫₀¹ φⱼ″ φₖ″ dt by Simpson's rule on 256 intervals (the integrand is a polynomial of
 /// degree ≤ 10: the rule's error is below 1e-9 of the entries).
@@ -613,7 +614,7 @@ fn qp_step(
     }
     // Variables x = [Δ, σ]. ½xᵀPx + qᵀx with P = 2 G ⊗ I₆ (the cost's quadratic form).
     let nv = PARAMS + 1;
-    let gram = gram();
+    let gram = &*GRAM;
     let mut p_dense = vec![vec![0.0; nv]; nv];
     let mut q = vec![0.0; nv];
     for j in 0..BASIS {
