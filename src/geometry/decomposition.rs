@@ -167,10 +167,14 @@ pub struct Evidence<'a> {
 
 /// Relative score gap under which two candidates count as equally supported.
 const TIE: f64 = 1e-6;
+/// The gap in |cos| between the candidates' translations and the epipole above which the
+/// epipole picks one (the wrong candidate's translation is off by a finite angle; a
+/// noisy epipole's error is a few milliradians).
+const EPIPOLE_GAP: f64 = 0.01;
 
 /// Decompose, drop the candidates that put the reference points behind the desired
-/// camera (n*ᵀ K̂⁻¹ x*ᵢ > 0, docs/MATH.md item 4) and select: normal hint, then epipole,
-/// then the normal closest to the optical axis.
+/// camera (n*ᵀ K̂⁻¹ x*ᵢ > 0, docs/MATH.md item 4) and select: the epipole when it tells
+/// the candidates apart, then the normal hint, then the normal closest to the optical axis.
 pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
     let all = all_solutions(h)?;
     let axis = [Vec3::new(0.0, 0.0, 1.0)];
@@ -206,39 +210,46 @@ pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
         .epipole_direction
         .filter(|e| e.norm() > 0.0)
         .map(|e| e.normalize());
-    let reason = match (hint, epipole) {
-        (Some(_), _) => SelectionReason::NormalHint,
-        (None, Some(_)) => SelectionReason::Epipole,
-        (None, None) => SelectionReason::ClosestToOpticalAxis,
+    // The best of the candidates by a score (larger is better), the first of equals, and
+    // the best score of the others (`candidates` holds two to four).
+    let rank = |score: &dyn Fn(&Candidate) -> f64| {
+        let scores = candidates.iter().map(score).enumerate();
+        let first_best = |best: Option<(usize, f64)>, (j, s): (usize, f64)| match best {
+            Some((_, b)) if s.total_cmp(&b).is_le() => best,
+            _ => Some((j, s)),
+        };
+        let (selected, best) = scores.clone().fold(None, first_best).unwrap_or((0, 0.0));
+        let (_, runner_up) = scores
+            .filter(|&(j, _)| j != selected)
+            .fold(None, first_best)
+            .unwrap_or((0, f64::NEG_INFINITY));
+        (selected, best - runner_up)
     };
-    // How well a candidate fits the evidence (larger is better): its normal against
-    // the hint, its translation's direction against the epipole's, else its normal's
-    // z (the closest to the optical axis).
-    let score = |c: &Candidate| match (hint, epipole) {
-        (Some(hint), _) => c.normal.dot(&hint),
-        (None, Some(e)) => {
+    // An epipole is a measurement of the direction of b0: it decides when it tells the
+    // candidates apart; the caller's rough normal next, then the optical axis.
+    let by_epipole = epipole.map(|e| {
+        rank(&|c: &Candidate| {
             let t = c.translation.norm();
             if t == 0.0 {
                 0.0
             } else {
                 c.translation.dot(&e).abs() / t
             }
-        }
-        (None, None) => c.normal.z,
+        })
+    });
+    let (reason, (selected, gap)) = match (by_epipole, hint) {
+        (Some(r), _) if r.1 > EPIPOLE_GAP => (SelectionReason::Epipole, r),
+        (_, Some(hint)) => (
+            SelectionReason::NormalHint,
+            rank(&|c: &Candidate| c.normal.dot(&hint)),
+        ),
+        (Some(r), None) => (SelectionReason::Epipole, r),
+        (None, None) => (
+            SelectionReason::ClosestToOpticalAxis,
+            rank(&|c: &Candidate| c.normal.z),
+        ),
     };
-    // The best, the first of equals; then the best of the others, for the tie test
-    // (`candidates` holds two to four).
-    let scores = candidates.iter().map(score).enumerate();
-    let first_best = |best: Option<(usize, f64)>, (j, s): (usize, f64)| match best {
-        Some((_, b)) if s.total_cmp(&b).is_le() => best,
-        _ => Some((j, s)),
-    };
-    let (selected, best) = scores.clone().fold(None, first_best).unwrap_or((0, 0.0));
-    let (_, runner_up) = scores
-        .filter(|&(j, _)| j != selected)
-        .fold(None, first_best)
-        .unwrap_or((0, f64::NEG_INFINITY));
-    let tie = best - runner_up <= TIE;
+    let tie = gap <= TIE;
     let ambiguous = reason == SelectionReason::ClosestToOpticalAxis || tie;
     Ok(Decomposition {
         candidates,

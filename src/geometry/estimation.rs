@@ -317,6 +317,90 @@ fn rank2(f: &Mat3) -> Option<Mat3> {
     (n > 0.0 && all_finite(&r)).then(|| r / n)
 }
 
+/// Levenberg–Marquardt on Σ rᵢ² over a state moved by N-vectors (`moved(state, p)`,
+/// `None` where the move leaves the model), the Jacobian by central differences of step
+/// `h`; at most `iterations` steps. Returns the state and its cost.
+fn least_squares<S: Copy, const N: usize>(
+    start: S,
+    iterations: usize,
+    h: f64,
+    moved: impl Fn(&S, &SVector<f64, N>) -> Option<S>,
+    residuals: impl Fn(&S, &mut PointArray<f64>),
+) -> (S, f64) {
+    let cost = |r: &PointArray<f64>| r.iter().map(|v| v * v).sum::<f64>();
+    let (mut state, mut r) = (start, PointArray::new());
+    let (mut plus, mut minus) = (PointArray::new(), PointArray::new());
+    residuals(&state, &mut r);
+    let mut current = cost(&r);
+    let mut mu = 1e-3;
+    for _ in 0..iterations {
+        if !current.is_finite() || current <= 1e-24 * r.len() as f64 {
+            break;
+        }
+        let mut columns: [PointArray<f64>; N] = std::array::from_fn(|_| PointArray::new());
+        for (c, column) in columns.iter_mut().enumerate() {
+            let mut p = SVector::<f64, N>::zeros();
+            p[c] = h;
+            let (Some(a), Some(b)) = (moved(&state, &p), moved(&state, &(-p))) else {
+                return (state, current);
+            };
+            residuals(&a, &mut plus);
+            residuals(&b, &mut minus);
+            column.extend(plus.iter().zip(&minus).map(|(a, b)| (a - b) / (2.0 * h)));
+        }
+        let mut jtj = SMatrix::<f64, N, N>::zeros();
+        let mut jtr = SVector::<f64, N>::zeros();
+        for i in 0..r.len() {
+            let j = SVector::<f64, N>::from_fn(|c, _| columns[c][i]);
+            jtj += j * j.transpose();
+            jtr += j * r[i];
+        }
+        let mut improved = false;
+        for _ in 0..8 {
+            let mut a = jtj;
+            for d in 0..N {
+                a[(d, d)] += mu * (jtj[(d, d)] + 1e-12);
+            }
+            let step = a.cholesky().map(|c| c.solve(&(-jtr)));
+            let Some(candidate) = step.and_then(|p| moved(&state, &p)) else {
+                mu *= 10.0;
+                continue;
+            };
+            residuals(&candidate, &mut plus);
+            let c = cost(&plus);
+            if c < current {
+                let gain = current - c;
+                (state, current) = (candidate, c);
+                std::mem::swap(&mut r, &mut plus);
+                mu = (mu * 0.3).max(1e-12);
+                improved = gain > 1e-12 * current;
+                break;
+            }
+            mu *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    (state, current)
+}
+
+/// The Sampson residuals of every match to the F a state stands for.
+fn sampson_residuals<'a>(
+    desired: &'a [Point],
+    initial: &'a [Point],
+) -> impl Fn(&Mat3, &mut PointArray<f64>) + 'a {
+    move |f, out| {
+        out.clear();
+        out.extend(
+            desired
+                .iter()
+                .zip(initial)
+                .map(|(d, i)| sampson_residual(f, d, i)),
+        );
+    }
+}
+
 /// F refined by Levenberg–Marquardt on the Sampson errors of the matches (the
 /// first-order form of the gold standard, Hartley & Zisserman §11.4.3), each step
 /// projected back to rank 2. The 8-point estimate minimizes an algebraic error, which
@@ -327,72 +411,147 @@ pub fn refine_fundamental(
     initial: &[Point],
     iterations: usize,
 ) -> Mat3 {
-    let residuals = |f: &Mat3, out: &mut PointArray<f64>| {
-        out.clear();
-        out.extend(desired.iter().zip(initial).map(|(d, i)| {
-            let x = Vec3::new(d.x, d.y, 1.0);
-            let y = Vec3::new(i.x, i.y, 1.0);
-            let (fx, fty) = (f * x, f.transpose() * y);
-            let den = (fx.x * fx.x + fx.y * fx.y + fty.x * fty.x + fty.y * fty.y).sqrt();
-            if den > 0.0 {
-                y.dot(&fx) / den
-            } else {
-                f64::INFINITY
-            }
-        }));
-    };
-    let cost = |r: &PointArray<f64>| r.iter().map(|v| v * v).sum::<f64>();
-    let mut f = *f / f.norm();
-    let (mut r, mut moved) = (PointArray::new(), PointArray::new());
-    residuals(&f, &mut r);
-    let mut current = cost(&r);
-    let mut mu = 1e-3;
-    for _ in 0..iterations {
-        if !current.is_finite() || current <= 1e-24 * desired.len() as f64 {
-            break;
-        }
-        // The Jacobian by forward differences (9 entries, n residuals).
-        let h = 1e-7;
-        let mut jtj = Mat9::zeros();
-        let mut jtr = Vec9::zeros();
-        let mut columns: [PointArray<f64>; 9] = Default::default();
-        for (k, column) in columns.iter_mut().enumerate() {
-            let mut g = f;
-            g[(k / 3, k % 3)] += h;
-            residuals(&g, &mut moved);
-            column.extend(moved.iter().zip(&r).map(|(a, b)| (a - b) / h));
-        }
-        for i in 0..r.len() {
-            let j = Vec9::from_fn(|k, _| columns[k][i]);
-            jtj += j * j.transpose();
-            jtr += j * r[i];
-        }
-        let mut improved = false;
-        for _ in 0..8 {
-            let Some(step) = damped_step(&jtj, &jtr, mu) else {
-                mu *= 10.0;
-                continue;
-            };
-            let Some(candidate) = rank2(&(f + mat_of(&step))) else {
-                mu *= 10.0;
-                continue;
-            };
-            residuals(&candidate, &mut moved);
-            let c = cost(&moved);
-            if c < current {
-                (f, current) = (candidate, c);
-                std::mem::swap(&mut r, &mut moved);
-                mu = (mu * 0.3).max(1e-12);
-                improved = true;
-                break;
-            }
-            mu *= 10.0;
-        }
-        if !improved {
-            break;
-        }
+    // Steps are taken on F in Hartley-normalized coordinates, where its entries are of one
+    // size; the residuals are the Sampson distances in pixels of the pixel F.
+    let (nd, ni) = (
+        Normalization::of(desired.iter()),
+        Normalization::of(initial.iter()),
+    );
+    let to_pixels = |g: &Mat3| ni.t.transpose() * g * nd.t;
+    let sampson = sampson_residuals(desired, initial);
+    let start = ni.t_inv.transpose() * f * nd.t_inv;
+    let (g, _) = least_squares::<Mat3, 9>(
+        start / start.norm(),
+        iterations,
+        1e-6,
+        |g, p| rank2(&(g + mat_of(p))),
+        |g, out| sampson(&to_pixels(g), out),
+    );
+    let f = to_pixels(&g);
+    f / f.norm()
+}
+
+/// F refined as a calibrated camera's: F = K⁻ᵀ [t]× R K⁻¹ with R a rotation and t a unit
+/// vector (5 degrees of freedom instead of 7), by Levenberg–Marquardt on the same Sampson
+/// errors in pixels, started from the essential matrix nearest to Kᵀ F K. The four
+/// (R, t) an essential matrix decomposes into give one F up to sign, so any of them
+/// starts the refinement. `None` when Kᵀ F K has no SVD.
+pub fn refine_essential(
+    f: &Mat3,
+    k: &Mat3,
+    k_inv: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    iterations: usize,
+) -> Option<Mat3> {
+    use super::rotation::{exp_so3, skew};
+    let svd = (k.transpose() * f * k).svd(true, true);
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    // The smallest singular value last: then U's third column is t.
+    let s = svd.singular_values;
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| s[b].total_cmp(&s[a]));
+    let mut u = Mat3::from_columns(&order.map(|o| u.column(o)));
+    let mut v_t = Mat3::from_rows(&order.map(|o| v_t.row(o)));
+    if u.determinant() < 0.0 {
+        u.set_column(2, &(-u.column(2)));
     }
-    f
+    if v_t.determinant() < 0.0 {
+        v_t.set_row(2, &(-v_t.row(2)));
+    }
+    let w = Mat3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    let start: (Mat3, Vec3) = (u * w * v_t, u.column(2).into_owned());
+    let fundamental = |(r, t): &(Mat3, Vec3)| k_inv.transpose() * skew(t) * r * k_inv;
+    let sampson = sampson_residuals(desired, initial);
+    // A step: R ← exp([ω]) R, t ← (t + δ₁ b₁ + δ₂ b₂)/‖…‖ with b₁, b₂ ⟂ t.
+    let moved = |(r, t): &(Mat3, Vec3), p: &SVector<f64, 5>| {
+        let b1 = t.cross(&if t.x.abs() < 0.9 {
+            Vec3::x()
+        } else {
+            Vec3::y()
+        });
+        let b1 = b1 / b1.norm();
+        let b2 = t.cross(&b1);
+        let t = t + b1 * p[3] + b2 * p[4];
+        Some((exp_so3(&Vec3::new(p[0], p[1], p[2])) * r, t / t.norm()))
+    };
+    let (pose, cost) = least_squares(start, iterations, 1e-7, moved, |pose, out| {
+        sampson(&fundamental(pose), out)
+    });
+    let f = fundamental(&pose);
+    (cost.is_finite() && all_finite(&f)).then(|| f / f.norm())
+}
+
+/// A match moved onto the epipolar geometry of F (x0ᵀ F x* = 0) by the smallest step in
+/// the 4-D space of (x*, x0): the Sampson correction (Hartley & Zisserman, eq. 12.6),
+/// repeated so that the constraint holds to rounding.
+pub fn onto_epipolar(f: &Mat3, desired: &Point, initial: &Point) -> (Point, Point) {
+    let (mut d, mut i) = (*desired, *initial);
+    for _ in 0..3 {
+        let x = Vec3::new(d.x, d.y, 1.0);
+        let y = Vec3::new(i.x, i.y, 1.0);
+        let (fx, fty) = (f * x, f.transpose() * y);
+        let den = fx.x * fx.x + fx.y * fx.y + fty.x * fty.x + fty.y * fty.y;
+        if den.is_nan() || den <= 0.0 {
+            break;
+        }
+        let s = y.dot(&fx) / den;
+        d -= Point::new(fty.x, fty.y) * s;
+        i -= Point::new(fx.x, fx.y) * s;
+    }
+    (d, i)
+}
+
+/// The homography of the plane through the three matches `plane` that the epipolar
+/// geometry F holds exactly: G = [e0]× F + e0 vᵀ, for which F ∝ [e0]× G (Hartley &
+/// Zisserman, result 13.6; docs/MATH.md, "Estimating from matched points"). The three
+/// matches are first moved onto F (their ML positions given F), which makes each give
+/// one exact equation vᵀx* = −(x0 × A x*)·(x0 × e0)/‖x0 × e0‖², A = [e0]× F: so the
+/// rotation and translation G decomposes into are those of F, not of three noisy points.
+pub fn plane_homography_of_fundamental(
+    f: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    plane: [usize; 3],
+) -> Result<Mat3> {
+    let (nd, ni) = (
+        Normalization::of(desired.iter()),
+        Normalization::of(initial.iter()),
+    );
+    let degenerate = || {
+        GeometryError::degenerate(
+            "plane_points",
+            "the three plane points do not determine a plane with the epipolar geometry \
+             (they are collinear, or one lies at the epipole)",
+        )
+    };
+    // F in normalized coordinates, where [e0]× F is of one scale.
+    let fh = ni.t_inv.transpose() * f * nd.t_inv;
+    let e = epipole_of(&fh).ok_or_else(degenerate)?;
+    let a = super::rotation::skew(&e) * fh;
+    let mut rows = Mat3::zeros();
+    let mut rhs = Vec3::zeros();
+    for (r, &j) in plane.iter().enumerate() {
+        let (d, i) = onto_epipolar(f, &desired[j], &initial[j]);
+        let (x, y) = (nd.apply(&d), ni.apply(&i));
+        let c = y.cross(&e);
+        let cc = c.norm_squared();
+        if cc.is_nan() || cc <= 1e-24 {
+            return Err(degenerate());
+        }
+        rows.set_row(r, &(x / x.norm()).transpose());
+        rhs[r] = -y.cross(&(a * x)).dot(&c) / cc / x.norm();
+    }
+    let norms: f64 = (0..3).map(|r| rows.row(r).norm()).product();
+    let det = rows.determinant().abs();
+    if det.is_nan() || det <= DEGENERATE * norms {
+        return Err(degenerate());
+    }
+    let v = rows.lu().solve(&rhs).ok_or_else(degenerate)?;
+    finite_or(
+        ni.t_inv * (a + e * v.transpose()) * nd.t,
+        "the virtual-plane homography is not finite",
+    )
 }
 
 /// The Sampson error of a homography, ε = (x0 × G x*)₁,₂ over its first-order spread in
@@ -427,14 +586,18 @@ pub fn epipole_of(f: &Mat3) -> Option<Vec3> {
 
 /// The Sampson distance of a correspondence to F, in pixels.
 pub fn sampson_distance(f: &Mat3, desired: &Point, initial: &Point) -> f64 {
+    sampson_residual(f, desired, initial).abs()
+}
+
+/// The signed Sampson distance x0ᵀ F x* / ‖(Fx*)₁,₂, (Fᵀx0)₁,₂‖ (px), infinite where
+/// F vanishes on the match: the residual the refinements of F minimize.
+fn sampson_residual(f: &Mat3, desired: &Point, initial: &Point) -> f64 {
     let x = Vec3::new(desired.x, desired.y, 1.0);
     let y = Vec3::new(initial.x, initial.y, 1.0);
-    let fx = f * x;
-    let fty = f.transpose() * y;
-    let e = y.dot(&fx);
+    let (fx, fty) = (f * x, f.transpose() * y);
     let d = fx.x * fx.x + fx.y * fx.y + fty.x * fty.x + fty.y * fty.y;
     if d > 0.0 {
-        e.abs() / d.sqrt()
+        y.dot(&fx) / d.sqrt()
     } else {
         f64::INFINITY
     }

@@ -465,16 +465,26 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
     };
     let mut warnings = Vec::new();
     let mut data_epipole: Option<(Vec3, Source)> = input.epipole.map(|e| (e, Source::Given));
-    let estimate_epipole = |d: &[Point], i: &[Point]| -> Result<Vec3> {
+    let estimate_epipole = |d: &[Point], i: &[Point]| -> Result<(Mat3, Vec3)> {
         // The 8-point F, refined on its Sampson errors (pixels, not algebra).
-        let f = estimation::refine_fundamental(&fundamental_8point(d, i)?, d, i, F_ITERATIONS);
-        estimation::epipole_of(&f)
-            .ok_or_else(|| GeometryError::degenerate("points", "no epipole from F"))
+        let mut f = estimation::refine_fundamental(&fundamental_8point(d, i)?, d, i, F_ITERATIONS);
+        // With K the epipolar geometry is a calibrated camera's, 5 degrees of freedom.
+        if let Some(k) = input.k {
+            if let Some(e) =
+                estimation::refine_essential(&f, k.matrix(), k.inverse(), d, i, F_ITERATIONS)
+            {
+                f = e;
+            }
+        }
+        let e = estimation::epipole_of(&f)
+            .ok_or_else(|| GeometryError::degenerate("points", "no epipole from F"))?;
+        Ok((f, e))
     };
+    let mut fundamental = None;
     let (g0, g0_source, plane) = match input.g0 {
         Some(g) => {
             if !fits_all(&g) && data_epipole.is_none() && d_in.len() >= 8 {
-                data_epipole = Some((estimate_epipole(&d_in, &i_in)?, Source::Estimated));
+                data_epipole = Some((estimate_epipole(&d_in, &i_in)?.1, Source::Estimated));
             }
             (g, Source::Given, Plane::Given)
         }
@@ -493,8 +503,9 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
                 let e0 = match data_epipole {
                     Some((e, _)) => e,
                     None => {
-                        let e = estimate_epipole(&d_in, &i_in)?;
+                        let (f, e) = estimate_epipole(&d_in, &i_in)?;
                         data_epipole = Some((e, Source::Estimated));
+                        fundamental = Some(f);
                         e
                     }
                 };
@@ -517,7 +528,14 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
                         )
                     })?;
                 }
-                let g = plane_homography(&d_in, &i_in, &e0, local)?;
+                // With F from the data the plane is the one F holds exactly; with the
+                // caller's epipole alone, the least-squares plane through it.
+                let g = match fundamental {
+                    Some(f) => {
+                        estimation::plane_homography_of_fundamental(&f, &d_in, &i_in, local)?
+                    }
+                    None => plane_homography(&d_in, &i_in, &e0, local)?,
+                };
                 (g, Source::Estimated, Plane::Virtual(three))
             }
         }
@@ -580,8 +598,10 @@ fn trajectory_epipole(
     }
 }
 
-/// Stage 6: βᵢ by least squares over (G(0)x*ᵢ + βᵢe0) × x0ᵢ = 0 (docs/MATH.md item 5), and
-/// the residual of each point at t = 0. Without an epipole (a plane, a rotation) βᵢ = 0.
+/// Stage 6: βᵢ from the point of x0ᵢ's epipolar line l = e0 × G(0)x*ᵢ nearest to x0ᵢ,
+/// where G(0)x*ᵢ + βᵢe0 must project (docs/MATH.md, "β and the image trajectories"), and
+/// the residual of each point at t = 0, its distance to that line in pixels. Without an
+/// epipole (a plane, a rotation) βᵢ = 0 and the residual is the transfer error.
 fn fit_beta(
     g_init: &Mat3,
     epipole: Option<Vec3>,
@@ -595,16 +615,7 @@ fn fit_beta(
         let x0h = Vec3::new(x0.x, x0.y, 1.0);
         let gx = g_init * x_star;
         let b = match epipole {
-            Some(e) => {
-                let c = e.cross(&x0h);
-                let a = gx.cross(&x0h);
-                let cc = c.norm_squared();
-                if cc > 0.0 {
-                    -a.dot(&c) / cc
-                } else {
-                    0.0
-                }
-            }
+            Some(e) => beta_on_line(&gx, &e, &x0h),
             None => 0.0,
         };
         let h = gx + epipole.map_or(Vec3::zeros(), |e| e * b);
@@ -619,6 +630,28 @@ fn fit_beta(
         residual_px.push(r);
     }
     Ok((beta, residual_px))
+}
+
+/// β with a + βe ∝ m, m the foot of x0 on the line through a and e (geometric, not the
+/// algebraic least squares of (a + βe) × x0, which weighs the point by |a + βe| and pulls
+/// β toward 0 when e is far); 0 when the line or m is undetermined.
+fn beta_on_line(a: &Vec3, e: &Vec3, x0: &Vec3) -> f64 {
+    let line = e.cross(a);
+    let ll = line.x * line.x + line.y * line.y;
+    let m = if ll > 0.0 {
+        let s = line.dot(x0) / ll;
+        Vec3::new(x0.x - s * line.x, x0.y - s * line.y, 1.0)
+    } else {
+        *x0
+    };
+    // m × (a + βe) = 0: two vectors along one direction, β by their ratio.
+    let (ma, me) = (m.cross(a), m.cross(e));
+    let mm = me.norm_squared();
+    if mm > 0.0 && mm.is_finite() {
+        -ma.dot(&me) / mm
+    } else {
+        0.0
+    }
 }
 
 impl FeaturePlan {
