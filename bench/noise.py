@@ -14,8 +14,10 @@ the projection of the 3-D points from the true optimal camera path at t = 0.5.
 OpenCV pipeline: coplanar — cv2.findHomography(desired, initial, 0) (least squares and
 Levenberg–Marquardt) as G0, planned by /collineation-path, s*(0.5) = G(0.5) x*;
 non-coplanar — cv2.findFundamentalMat (8-point) for the epipole and
-cv2.findHomography of the four plane points as G0, both given to /feature-trajectories.
-Errors are pooled over every point of every scene: median, 95th percentile, worst.
+cv2.findHomography of the four plane points as G0, both given to /feature-trajectories;
+and, as a second peer that uses K as servopath does, OpenCV's calibrated pipeline:
+cv2.findEssentialMat (5-point, LMedS), cv2.recoverPose, cv2.triangulatePoints, the points
+moved along the same optimal camera path and projected. Errors are pooled over every point of every scene: median, 95th percentile, worst.
 """
 import argparse
 import json
@@ -91,6 +93,19 @@ def post(url, path, body):
         return {"refused": e.code, "detail": json.load(e).get("detail")}
 
 
+def essential_pipeline(k, desired, initial):
+    """s*(0.5) by OpenCV's calibrated two-view geometry: (R, t) of the essential matrix,
+    the points triangulated in the desired camera's frame, moved along the optimal path
+    (geodesic rotation, straight translation, the timing q) and projected."""
+    e, _ = cv2.findEssentialMat(desired, initial, k, method=cv2.LMEDS)
+    _, r, t, _ = cv2.recoverPose(e[:3], desired, initial, k)
+    p_desired = k @ np.c_[np.eye(3), np.zeros(3)]
+    x = cv2.triangulatePoints(p_desired, k @ np.c_[r, t], desired.T, initial.T)
+    x = (x[:3] / x[3]).T
+    r0, _ = cv2.Rodrigues(r)
+    return project(k, r0.ravel(), t.ravel(), x, 0.5)
+
+
 def stats(errors):
     e = np.sort(np.asarray(errors))
     if e.size == 0:
@@ -103,7 +118,8 @@ def run(url, scenes, seed):
     for coplanar in (True, False):
         for sigma in (0.25, 0.5, 1.0):
             rng = np.random.default_rng(seed)
-            ours, theirs, refused = [], [], {"servopath": 0, "opencv": 0}
+            ours, theirs, calibrated = [], [], []
+            refused = {"servopath": 0, "opencv": 0}
             for _ in range(scenes):
                 k, n, d, r0, b0, x = scene(rng, coplanar)
                 initial = project(k, r0, b0, x, 0.0) + rng.normal(scale=sigma, size=(len(x), 2))
@@ -147,7 +163,10 @@ def run(url, scenes, seed):
                         continue
                     got = np.array(c["samples"][1]["points"])
                     theirs.extend(np.linalg.norm(got - truth, axis=1))
-            rows.append((coplanar, sigma, stats(ours), stats(theirs), refused))
+                    calibrated.extend(np.linalg.norm(essential_pipeline(k, desired, initial)
+                                                     - truth, axis=1))
+            rows.append((coplanar, sigma, stats(ours), stats(theirs), refused,
+                         stats(calibrated) if calibrated else None))
     return rows
 
 
@@ -161,11 +180,18 @@ def main():
     print(f"s*(0.5) error against the noise-free truth, px, {args.scenes} scenes per row "
           f"(seed {args.seed}): median / 95th percentile / worst")
     print(f"{'target':<13}{'σ px':>6}  {'servopath':>26}  {'OpenCV':>26}  ratios      refused")
-    for coplanar, sigma, ours, theirs, refused in rows:
+    fmt = lambda s: " / ".join(f"{v:.3g}" for v in s)
+    for coplanar, sigma, ours, theirs, refused, _ in rows:
         ratio = " ".join(f"{a / b:.2f}" for a, b in zip(ours, theirs))
-        fmt = lambda s: " / ".join(f"{v:.3g}" for v in s)
         print(f"{'coplanar' if coplanar else 'non-coplanar':<13}{sigma:>6}  {fmt(ours):>26}  "
               f"{fmt(theirs):>26}  {ratio:<11} {refused}")
+    print("non-coplanar against OpenCV's calibrated pipeline (essential matrix, "
+          "triangulation):")
+    for _, sigma, ours, _, _, calibrated in rows:
+        if calibrated:
+            ratio = " ".join(f"{a / b:.2f}" for a, b in zip(ours, calibrated))
+            print(f"{'non-coplanar':<13}{sigma:>6}  {fmt(ours):>26}  {fmt(calibrated):>26}  "
+                  f"{ratio}")
     print("targets (coplanar): ratios ≤ 1.05 median, 1.1 95th, 1.5 worst; nothing refused "
           "that OpenCV answers")
 
