@@ -542,3 +542,96 @@ fn general_with_k_plans_pure_rotations_and_no_motion() {
         }
     }
 }
+
+/// Every motion request with K over a swept set of displacements: rotation angles from 0
+/// to within 1e-6 of π, translations from 0 to 0.3 d*. Each answer is the true path to
+/// within what its class leaves out (a rotation class ignores b0, a translation class
+/// R0), or, with the "two geodesics" warning, one of the two geodesics of R0; a forced
+/// class that cannot hold (a rotation asked of a 0.3 d* translation) may instead be
+/// refused with a reason. `auto` and `general` always plan.
+#[test]
+fn swept_displacements_for_every_motion_request() {
+    use servopath::geometry::Warning;
+    use std::f64::consts::PI;
+    let angles = [0.0, 1e-9, 1e-6, 1e-3, 0.5, 2.0, 3.0, PI - 1e-3, PI - 1e-6];
+    let translations = [0.0, 1e-9, 1e-6, 1e-3, 0.3];
+    let requests = [
+        MotionRequest::Auto,
+        MotionRequest::General,
+        MotionRequest::Rotation,
+        MotionRequest::Translation,
+    ];
+    let mut rng = Rng::new(61);
+    let mut failures = Vec::new();
+    for &angle in &angles {
+        for &b in &translations {
+            let mut scene = Scene::visible(&mut rng, Class::General);
+            scene.r0 = scene.r0.normalize() * angle;
+            scene.b0 = scene.b0.normalize() * b * scene.distance;
+            // The other geodesic of the same R0, the long way round.
+            let mut other = scene.clone();
+            if angle > 0.0 {
+                other.r0 = -scene.r0.normalize() * (2.0 * PI - angle);
+            }
+            let g0 = InitialCollineation::new(scene.collineation_at(0.0) * -2.3).unwrap();
+            let k = Intrinsics::new(scene.k, "k").unwrap();
+            let hints = SelectionHints {
+                normal: Some(scene.normal),
+                ..Default::default()
+            };
+            for request in requests {
+                let cell = format!("{request:?} angle {angle:e} b0 {b:e} d*");
+                // A class forced on a displacement it leaves a large part of.
+                let forced_misfit = match request {
+                    MotionRequest::Rotation => b >= 0.3,
+                    MotionRequest::Translation => angle >= 0.5,
+                    _ => false,
+                };
+                let path = match CollineationPath::plan(&g0, request, Some(&k), &hints, 1e-6) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        if !forced_misfit || e.message().is_empty() {
+                            failures.push(format!("{cell}: refused: {e}"));
+                        }
+                        continue;
+                    }
+                };
+                if forced_misfit {
+                    // Planned anyway: the answer must say how badly the class fits.
+                    if path.fit_residual() < 1e-4 {
+                        failures.push(format!(
+                            "{cell}: planned with fit residual {:e}",
+                            path.fit_residual()
+                        ));
+                    }
+                    continue;
+                }
+                // What the planned class leaves out of the true displacement.
+                let left_out = match path.motion() {
+                    Motion::General => 0.0,
+                    Motion::Rotation => b,
+                    Motion::Translation => angle,
+                    Motion::None => angle + b,
+                };
+                let tol = 10.0 * left_out + 1e-7;
+                let two = path.warnings().contains(&Warning::HalfTurn);
+                let worst = |s: &Scene| {
+                    times()
+                        .iter()
+                        .map(|&t| rel(&path.sample(t).g, &s.collineation_at(t)))
+                        .fold(0.0, f64::max)
+                };
+                let (truth, long_way) = (worst(&scene), worst(&other));
+                let ok = truth <= tol || (two && long_way <= tol);
+                if !ok {
+                    failures.push(format!(
+                        "{cell}: planned {:?}, off the truth by {truth:e} (the other geodesic \
+                         {long_way:e}), tolerance {tol:e}, two-geodesics warning {two}",
+                        path.motion()
+                    ));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -12,7 +12,9 @@ use smallvec::{smallvec, SmallVec};
 
 use super::decomposition::{decompose, Decomposition, Evidence};
 use super::error::{GeometryError, Result};
-use super::rotation::{exp_so3, log_so3, nearest_rotation, SimilarRotation};
+use super::rotation::{
+    direction_undetermined, exp_so3, log_so3, nearest_rotation, SimilarRotation,
+};
 use super::warning::Warning;
 use super::{all_finite, timing_q, timing_q_dot, Mat3, PointArray, Vec3};
 
@@ -329,6 +331,12 @@ pub struct CollineationPath {
     warnings: Vec<Warning>,
 }
 
+/// Within this angle of π a rotation is read in the calibrated frame when K is given:
+/// Proposition 1 divides by sin φ and, from a pixel collineation, keeps about
+/// 1e-16 · cond(M) / sin φ of accuracy: G(t) off by 2.8e-7 (relative) at π − 1e-3 and
+/// 1.3e-4 at π − 1e-6 from an exact G0 (`swept_displacements_for_every_motion_request`).
+pub const CALIBRATED_NEAR_PI: f64 = 0.02;
+
 /// Decide the motion class of G0 without K (docs/MATH.md, `motion = auto`): `Some(class)`,
 /// or `None` when G0 is neither ∝ I, nor a pure translation, nor a pure rotation within
 /// `tol` (then only K can make it a general motion).
@@ -385,37 +393,43 @@ fn half_turn_like(m: &Mat3, tol: f64) -> bool {
     (m * m - Mat3::identity()).norm() / 3f64.sqrt() <= tol && (m.trace() + 1.0).abs() <= tol * 3.0
 }
 
-/// Real roots (and real parts of a complex pair) of a x³ + b x² + c x + d, polished by
-/// Newton's method.
+/// Real roots (and the real part of a complex pair) of a x³ + b x² + c x + d, the real
+/// roots polished by Newton's method (the real part of a pair, a double root that noise
+/// split, has no root nearby for Newton to converge to: it stays as it is).
 fn cubic_roots(a: f64, b: f64, c: f64, d: f64) -> Roots {
     let shift = b / (3.0 * a);
     let p = (3.0 * a * c - b * b) / (3.0 * a * a);
     let q = (2.0 * b * b * b - 9.0 * a * b * c + 27.0 * a * a * d) / (27.0 * a * a * a);
     let disc = q * q / 4.0 + p * p * p / 27.0;
-    let ys: Roots = if disc <= 0.0 && p < 0.0 {
+    // Polishing corrects rounding, never more: near a double root f' → 0 and a full
+    // Newton step can jump to another root (a near-identity G0 lands on −1/2).
+    let polish = |y: f64| {
+        let f = |x: f64| ((a * x + b) * x + c) * x + d;
+        let mut x = y - shift;
+        for _ in 0..3 {
+            let df = (3.0 * a * x + 2.0 * b) * x + c;
+            let step = f(x) / df;
+            if !step.is_finite() || step.abs() > 1e-6 * (1.0 + x.abs()) {
+                break;
+            }
+            if f(x - step).abs() >= f(x).abs() {
+                break;
+            }
+            x -= step;
+        }
+        x
+    };
+    if disc <= 0.0 && p < 0.0 {
         let m = 2.0 * (-p / 3.0).sqrt();
         let theta = ((3.0 * q / (p * m)).clamp(-1.0, 1.0)).acos() / 3.0;
         (0..3)
-            .map(|k| m * (theta - 2.0 * std::f64::consts::PI * k as f64 / 3.0).cos())
+            .map(|k| polish(m * (theta - 2.0 * std::f64::consts::PI * k as f64 / 3.0).cos()))
             .collect()
     } else {
         let s = disc.max(0.0).sqrt();
         let y = (-q / 2.0 + s).cbrt() + (-q / 2.0 - s).cbrt();
-        smallvec![y, -y / 2.0]
-    };
-    ys.into_iter()
-        .map(|y| {
-            let mut x = y - shift;
-            for _ in 0..3 {
-                let f = ((a * x + b) * x + c) * x + d;
-                let df = (3.0 * a * x + 2.0 * b) * x + c;
-                if df != 0.0 && (f / df).is_finite() {
-                    x -= f / df;
-                }
-            }
-            x
-        })
-        .collect()
+        smallvec![polish(y), -y / 2.0 - shift]
+    }
 }
 
 /// The real roots of a cubic: at most three, kept inline (no allocation).
@@ -442,9 +456,11 @@ pub fn translation_scale(g0: &Mat3) -> (f64, f64) {
         v.sort_by(|x, y| y.total_cmp(x));
         v[1] / norm
     };
+    // α > 0: det G(0) = 1 + n*ᵀb0/d* > 0 for a camera in front of the plane (the root
+    // −1/2 of a near-identity G0 is never the translation's).
     let Some(best) = eq19_roots(&g)
         .into_iter()
-        .filter(|a| a.is_finite() && *a != 0.0)
+        .filter(|a| a.is_finite() && *a > 0.0)
         .map(|a| (a, residual(a)))
         .min_by(|x, y| x.1.total_cmp(&y.1))
     else {
@@ -461,7 +477,7 @@ pub fn translation_scale(g0: &Mat3) -> (f64, f64) {
         }
     }
     let refined = num / den;
-    if den > (1e-6 * norm).powi(2) && refined.is_finite() && refined != 0.0 {
+    if den > (1e-6 * norm).powi(2) && refined.is_finite() && refined > 0.0 {
         let r = residual(refined);
         if r <= best.1 {
             return (refined, r);
@@ -569,20 +585,40 @@ impl CollineationPath {
         p
     }
 
+    /// The rotation class by Proposition 1, which needs no K and so is exactly the same
+    /// for every K̂; within [`CALIBRATED_NEAR_PI`] of π, where its division by sin φ loses
+    /// the digits, R0 is read in the calibrated frame when K is given (the rotation
+    /// nearest to K⁻¹G(0)K, its logarithm by a quaternion). "Two geodesics" is said when
+    /// what G0 holds besides the rotation could reverse its direction
+    /// ([`direction_undetermined`]; the misfit measured in the calibrated frame with K).
     fn rotation(g0: &InitialCollineation, k: Option<&Intrinsics>) -> Result<Self> {
         let scale = g0.matrix().determinant().cbrt();
         let g_initial = g0.matrix() / scale;
-        let rotation = match (SimilarRotation::from_collineation(&g_initial), k) {
-            (Ok(r), _) => r,
-            (Err(_), Some(k)) => {
-                let r0 =
-                    nearest_rotation(&(k.inverse() * g_initial * k.matrix())).ok_or_else(|| {
-                        GeometryError::degenerate("g0", "K⁻¹ G0 K has no rotation part")
-                    })?;
-                SimilarRotation::from_rotation_vector(&log_so3(&r0).0, k.matrix(), k.inverse())
+        let k_free = SimilarRotation::from_collineation(&g_initial);
+        let (mut rotation, misfit) = match (k_free, k) {
+            (Ok(r), Some(k)) if std::f64::consts::PI - r.angle >= CALIBRATED_NEAR_PI => {
+                let h = k.inverse() * g_initial * k.matrix();
+                let misfit =
+                    nearest_rotation(&h).map_or(f64::INFINITY, |r0| (h - r0).norm() / 3f64.sqrt());
+                (r, misfit)
+            }
+            (_, Some(k)) => {
+                let h = k.inverse() * g_initial * k.matrix();
+                let r0 = nearest_rotation(&h).ok_or_else(|| {
+                    GeometryError::degenerate("g0", "K⁻¹ G0 K has no rotation part")
+                })?;
+                let r =
+                    SimilarRotation::from_rotation_vector(&log_so3(&r0).0, k.matrix(), k.inverse());
+                (r, (h - r0).norm() / 3f64.sqrt())
+            }
+            (Ok(r), None) => {
+                let (m, g) = (balanced(&r.power(1.0)), balanced(&g_initial));
+                let misfit = (g - m).norm() / g.norm();
+                (r, misfit)
             }
             (Err(e), None) => return Err(e),
         };
+        rotation.half_turn |= direction_undetermined(rotation.angle, misfit);
         let mut path = Self::assemble(Motion::Rotation, scale, g_initial, rotation, Mat3::zeros());
         if let Some(k) = k {
             let m = path.rotation.power(1.0);
@@ -697,8 +733,11 @@ impl CollineationPath {
         };
         let decomposition = decompose(&hn, &evidence)?;
         let c = decomposition.chosen().clone();
-        let rotation =
+        let mut rotation =
             SimilarRotation::from_rotation_vector(&c.rotation_vector, k.matrix(), k.inverse());
+        let euclidean = exp_so3(&c.rotation_vector) + c.translation * c.normal.transpose();
+        rotation.half_turn |=
+            direction_undetermined(rotation.angle, (hn - euclidean).norm() / 3f64.sqrt());
         let model = k.matrix() * c.translation * (c.normal.transpose() * k.inverse());
         let mut path = Self::assemble(Motion::General, scale, g0.matrix() / scale, rotation, model);
         path.epipole = Some(k.matrix() * c.translation);

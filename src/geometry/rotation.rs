@@ -10,6 +10,14 @@ use super::{Mat3, Vec3};
 /// Angles within this distance of π are reported as a half-turn: two geodesics exist.
 pub const HALF_TURN_EPS: f64 = 1e-7;
 
+/// Whether G0 fails to say which way R0 turns: within [`HALF_TURN_EPS`] of π, or where the
+/// part of G0 the planned motion leaves out (`misfit`, relative, in the frame R0 is
+/// read in) could reverse the antisymmetric part of R0, whose size near π is
+/// cos(φ/2) = π/2 − φ/2 to first order (docs/MATH.md, "Near a half-turn").
+pub fn direction_undetermined(angle: f64, misfit: f64) -> bool {
+    std::f64::consts::PI - angle < HALF_TURN_EPS || (0.5 * angle).cos() <= 2.0 * misfit
+}
+
 /// The skew-symmetric matrix [r] of the paper (Section 3.1), [r] x = r × x.
 pub fn skew(r: &Vec3) -> Mat3 {
     Mat3::new(0.0, -r.z, r.y, r.z, 0.0, -r.x, -r.y, r.x, 0.0)
