@@ -5,7 +5,7 @@ mod support;
 
 use nalgebra::Vector2;
 use servopath::geometry::features::{self, FeatureInput, Plane};
-use servopath::geometry::{Intrinsics, MotionRequest, Warning};
+use servopath::geometry::{Intrinsics, MotionRequest, Undetermined, Warning};
 use support::scene::{Class, Rng, Scene, V3};
 
 /// The projections of `xs` in both images, with Gaussian noise of `sigma` px.
@@ -128,9 +128,62 @@ fn a_virtual_plane_asked_of_coplanar_points_gets_the_homography_and_a_warning() 
         let p = plan(&scene, &initial, &desired, Some([0, 1, 2])).unwrap();
         assert_eq!(p.plane, Plane::Coplanar);
         assert!(p.epipole.is_none() || p.epipole_source != Some(features::Source::Estimated));
-        assert!(p.warnings.contains(&Warning::EpipoleUndetermined));
+        assert!(p
+            .warnings
+            .contains(&Warning::EpipoleUndetermined(Undetermined::NoParallax)));
         assert!(p.beta.iter().all(|&b| b == 0.0));
     }
+}
+
+/// A plane and one point off it leave a family of fundamental matrices: the test finds
+/// the parallax, and the plan says that F is not determined instead of taking an epipole
+/// from it; the point off the plane is the one with the largest residual.
+#[test]
+fn one_point_off_the_plane_does_not_determine_f() {
+    let mut rng = Rng::new(2005);
+    let mut planned = 0;
+    for _ in 0..1000 {
+        if planned == 20 {
+            break;
+        }
+        let scene = Scene::visible(&mut rng, Class::General);
+        let mut xs = scene.points(&mut rng, 16, 0);
+        xs[15] *= 1.25;
+        let truth_parallax = {
+            let [u, v] = scene.project(&xs[15], 0.0);
+            let [a, b] = scene.project(&(xs[15] / 1.25), 0.0);
+            (u - a).hypot(v - b)
+        };
+        // A tracker sees its points in both images.
+        let inside = xs.iter().all(|x| {
+            let [u, v] = scene.project(x, 0.0);
+            (0.0..scene.width).contains(&u) && (0.0..scene.height).contains(&v)
+        });
+        if truth_parallax < 10.0 || !inside {
+            continue;
+        }
+        planned += 1;
+        let (initial, desired) = noisy(&scene, &xs, 0.5, &mut rng);
+        let p = plan(&scene, &initial, &desired, None).unwrap();
+        assert_eq!(p.plane, Plane::Coplanar, "{:?}", p.plane_evidence);
+        assert!(
+            p.warnings
+                .contains(&Warning::EpipoleUndetermined(Undetermined::FewOffPlane {
+                    off_plane: 1
+                })),
+            "{:?}",
+            p.warnings
+        );
+        assert!(p.beta.iter().all(|&b| b == 0.0));
+        let worst = (0..16)
+            .max_by(|&a, &b| p.residual_px[a].total_cmp(&p.residual_px[b]))
+            .unwrap();
+        assert_eq!(worst, 15);
+    }
+    assert!(
+        planned >= 10,
+        "only {planned} scenes with 10 px of parallax"
+    );
 }
 
 #[test]

@@ -100,7 +100,7 @@ fn normalized_pairs<'a>(
 }
 
 /// Conditioning below which a linear system counts as degenerate.
-const DEGENERATE: f64 = 1e-7;
+pub const DEGENERATE: f64 = 1e-7;
 
 /// Normalized DLT of the homography (Hartley & Zisserman, Alg. 4.2), ≥ 4 points.
 pub fn homography_dlt(desired: &[Point], initial: &[Point]) -> Result<Mat3> {

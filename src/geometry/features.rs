@@ -21,7 +21,7 @@ use super::estimation::{
 };
 use super::in_view::{self, CameraPath, Imaging, InView};
 use super::speed::Speeds;
-use super::warning::Warning;
+use super::warning::{Undetermined, Warning};
 use super::{timing_q, timing_q_dot, Mat3, Motion, PointArray, Times, Vec3};
 
 /// Pixel tolerance under which a homography "fits every point" (coplanar target) when the
@@ -491,13 +491,23 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
         None => {
             let h = estimate_homography(&d_in, &i_in)?;
             let coplanar = fits_all(&h);
-            // A virtual plane asked for on points that show no parallax: F is not
-            // determined by them, so the homography of all of them is the plane.
-            let undetermined = coplanar && input.plane_points.is_some() && evidence.is_some();
-            if undetermined {
-                warnings.push(Warning::EpipoleUndetermined);
+            // Points that do not determine F (no parallax where a virtual plane is asked
+            // for, fewer than two points off the plane, an 8-point system with several
+            // null directions): the homography of all of them is the plane.
+            let undetermined = if coplanar {
+                (input.plane_points.is_some() && evidence.is_some())
+                    .then_some((Undetermined::NoParallax, h))
+            } else if data_epipole.is_none() {
+                fundamental_undetermined(&h, &d_in, &i_in, evidence.as_ref())
+            } else {
+                None
+            };
+            if let Some((why, _)) = undetermined {
+                warnings.push(Warning::EpipoleUndetermined(why));
             }
-            if coplanar && (input.plane_points.is_none() || undetermined) {
+            if let Some((_, plane)) = undetermined {
+                (plane, Source::Estimated, Plane::Coplanar)
+            } else if coplanar && input.plane_points.is_none() {
                 (h, Source::Estimated, Plane::Coplanar)
             } else {
                 let e0 = match data_epipole {
@@ -548,6 +558,38 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
         evidence,
         warnings,
     })
+}
+
+/// Why the points, judged not coplanar, still do not determine F, if they do not, with
+/// the homography to plan with: every point but the worst-fitting one passing the test
+/// of the plane (only one point off it: a plane and a point leave a family of F), or an
+/// 8-point system without a single null direction.
+fn fundamental_undetermined(
+    h: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    evidence: Option<&PlaneEvidence>,
+) -> Option<(Undetermined, Mat3)> {
+    if evidence.is_some() && desired.len() > coplanarity::MIN_POINTS {
+        let worst = (0..desired.len()).max_by(|&a, &b| {
+            let e = |j: usize| estimation::homography_sampson_squared(h, &desired[j], &initial[j]);
+            e(a).total_cmp(&e(b))
+        })?;
+        let mut rest = vec![true; desired.len()];
+        rest[worst] = false;
+        let (d, i) = (kept(desired, &rest), kept(initial, &rest));
+        if let Ok(plane) = estimate_homography(&d, &i) {
+            if coplanarity::plane_evidence(&plane, &d, &i).is_some_and(|e| e.coplanar) {
+                return Some((Undetermined::FewOffPlane { off_plane: 1 }, plane));
+            }
+        }
+    }
+    match estimation::fundamental_8point_conditioned(desired, initial) {
+        Ok((_, conditioning)) if conditioning < estimation::DEGENERATE => {
+            Some((Undetermined::IllConditioned, *h))
+        }
+        _ => None,
+    }
 }
 
 /// Stage 4: the collineation path of G0, its decomposition settled by the points on Π

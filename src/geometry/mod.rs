@@ -27,7 +27,7 @@ pub use collineation::{
 pub use deadline::Deadline;
 pub use decomposition::{Candidate, Decomposition, SelectionReason};
 pub use error::GeometryError;
-pub use warning::Warning;
+pub use warning::{Undetermined, Warning};
 
 /// Scalar type of the core.
 pub type Real = f64;

@@ -6,32 +6,66 @@ use std::fmt;
 /// A warning attached to a plan.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Warning {
-    /// The rotation angle is π (within the tolerance): two geodesics are equally short.
+    /// The rotation angle is π, or so near it that what G0 holds besides the rotation
+    /// could reverse its direction: two geodesics are (as good as) equally short.
     HalfTurn,
     /// Several physically valid decompositions and nothing outside G0 to choose.
     AmbiguousDecomposition { candidates: usize },
+    /// The points do not determine the fundamental matrix, so no epipole is taken from
+    /// it: the homography of the points is the plane (β = 0).
+    EpipoleUndetermined(Undetermined),
+}
+
+/// Why the points do not determine F.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Undetermined {
     /// `plane_points` asked for a virtual plane, but the points show no parallax beyond
-    /// their noise: the fundamental matrix is not determined, the homography is used.
-    EpipoleUndetermined,
+    /// their noise.
+    NoParallax,
+    /// Fewer than two points lie off the plane beyond the noise: a plane and one point
+    /// leave a family of F.
+    FewOffPlane { off_plane: usize },
+    /// The 8-point system has more than one null direction.
+    IllConditioned,
 }
 
 impl fmt::Display for Warning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::HalfTurn => f.write_str(
-                "the rotation angle is π (within 1e-7): two geodesics are equally short; \
-                 the one with the rotation vector reported is planned",
+                "the rotation angle is π, or so near it that G0 does not say which way the \
+                 camera turns (docs/MATH.md, \"Near a half-turn\"): two geodesics are as good as \
+                 equally short; the one with the rotation vector reported is planned",
             ),
             Self::AmbiguousDecomposition { candidates } => write!(
                 f,
                 "{candidates} physically valid decompositions and nothing outside G0 to choose \
                  between them; give `normal_hint` or an epipole"
             ),
-            Self::EpipoleUndetermined => f.write_str(
-                "the points show no parallax beyond their noise (plane_evidence): the fundamental \
-                 matrix is not determined, so no epipole is taken from it and the homography of \
-                 all points is the plane; give `epipole` to plan a virtual plane",
-            ),
+            Self::EpipoleUndetermined(why) => {
+                f.write_str(match why {
+                    Undetermined::NoParallax => {
+                        "the points show no parallax beyond their noise (plane_evidence)"
+                    }
+                    Undetermined::FewOffPlane { .. } => "",
+                    Undetermined::IllConditioned => {
+                        "the points do not determine a fundamental matrix (nearly coplanar, \
+                         or the camera only rotated)"
+                    }
+                })?;
+                if let Undetermined::FewOffPlane { off_plane } = why {
+                    write!(
+                        f,
+                        "only {off_plane} point(s) lie off the plane beyond the noise \
+                         (plane_evidence); a fundamental matrix needs two"
+                    )?;
+                }
+                f.write_str(
+                    ": no epipole is taken from F, the homography of all points is the plane \
+                     (β = 0) and residual_px shows each point's misfit; give `epipole` to plan \
+                     a virtual plane",
+                )
+            }
         }
     }
 }
