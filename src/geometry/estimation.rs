@@ -220,13 +220,119 @@ pub fn refine_homography(
     ni.t_inv * h * nd.t
 }
 
-/// DLT followed by refinement.
+/// DLT, refinement on the transfer error (cheap, a good start), then on the Sampson
+/// error in both images.
 pub fn estimate_homography(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
     let g = homography_dlt(desired, initial)?;
+    let g = refine_homography(&g, desired, initial, 30);
     finite_or(
-        refine_homography(&g, desired, initial, 30),
+        refine_homography_sampson(&g, desired, initial, SAMPSON_PASSES),
         "the refined homography is not finite",
     )
+}
+
+/// Passes of the reweighted DLT on the Sampson error.
+const SAMPSON_PASSES: usize = 3;
+
+/// The homography refined on the noise of both images: Σ εᵢᵀ(JᵢJᵢᵀ)⁻¹εᵢ, the Sampson
+/// error (Hartley & Zisserman eq. 4.13, the first-order form of the gold standard of
+/// Alg. 4.3), by reweighted DLT: ε = (x0 × G x*)₁,₂ is linear in G, so with the weights
+/// (JJᵀ)⁻¹ of the previous pass each pass is one 9 × 9 eigenproblem. Kept only if it
+/// lowers the Sampson error (in pixels) of the start.
+pub fn refine_homography_sampson(
+    g: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    passes: usize,
+) -> Mat3 {
+    let (nd, ni) = (
+        Normalization::of(desired.iter()),
+        Normalization::of(initial.iter()),
+    );
+    // Pixels per normalized unit in each image: J in pixels weighs the images alike.
+    let (sd, si) = (1.0 / nd.t[(0, 0)], 1.0 / ni.t[(0, 0)]);
+    let cost = |g: &Mat3| -> f64 {
+        desired
+            .iter()
+            .zip(initial)
+            .map(|(d, i)| homography_sampson_squared(g, d, i))
+            .sum()
+    };
+    let mut best = (*g, cost(g));
+    let mut h = ni.t * g * nd.t_inv;
+    // An exact fit (1e-12 px RMS) has nothing left to weigh.
+    let floor = 1e-24 * desired.len() as f64;
+    for _ in 0..passes {
+        if best.1.is_nan() || best.1 <= floor {
+            break;
+        }
+        let mut ata = Mat9::zeros();
+        for (d, i) in desired.iter().zip(initial) {
+            let (x, y) = (nd.apply(d), ni.apply(i));
+            let (u, v) = (y.x, y.y);
+            let w = h.row(2).dot(&x.transpose());
+            // ∂ε/∂(x*, y*) · sd and ∂ε/∂(u, v) · si: J per pixel of each image.
+            let j = [
+                [
+                    (v * h.m31 - h.m21) / sd,
+                    (v * h.m32 - h.m22) / sd,
+                    0.0,
+                    w / si,
+                ],
+                [
+                    (h.m11 - u * h.m31) / sd,
+                    (h.m12 - u * h.m32) / sd,
+                    -w / si,
+                    0.0,
+                ],
+            ];
+            let dot = |a: &[f64; 4], b: &[f64; 4]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>();
+            let (a, b, c) = (dot(&j[0], &j[0]), dot(&j[0], &j[1]), dot(&j[1], &j[1]));
+            let det = a * c - b * b;
+            if det.is_nan() || det <= 0.0 {
+                continue;
+            }
+            // (JJᵀ)⁻¹ = [c −b; −b a]/det.
+            let r1 = Vec9::from_column_slice(&[
+                0.0,
+                0.0,
+                0.0,
+                -x.x,
+                -x.y,
+                -x.z,
+                v * x.x,
+                v * x.y,
+                v * x.z,
+            ]);
+            let r2 = Vec9::from_column_slice(&[
+                x.x,
+                x.y,
+                x.z,
+                0.0,
+                0.0,
+                0.0,
+                -u * x.x,
+                -u * x.y,
+                -u * x.z,
+            ]);
+            ata += (r1 * r1.transpose() * c - (r1 * r2.transpose() + r2 * r1.transpose()) * b
+                + r2 * r2.transpose() * a)
+                / det;
+        }
+        let (next, _) = null_vector(&ata);
+        h = mat_of(&next);
+        let candidate = ni.t_inv * h * nd.t;
+        let c = cost(&candidate);
+        if !(c.is_finite() && c < best.1) {
+            break;
+        }
+        let settled = best.1 - c <= 1e-9 * best.1;
+        best = (candidate, c);
+        if settled {
+            break;
+        }
+    }
+    best.0
 }
 
 /// Normalized 8-point fundamental matrix with rank 2 enforced (x0ᵀ F x* = 0), ≥ 8 points.
