@@ -92,7 +92,7 @@ fn bench_pipeline(c: &mut Criterion) {
             normal_hint: Some(scene.normal),
             tolerance: 1e-6,
             plane_points: None,
-            robust_threshold_px: None,
+            robust: None,
             coplanar_tolerance_px: None,
         };
         group.throughput(Throughput::Elements((n * samples) as u64));
@@ -264,7 +264,7 @@ fn bench_in_view(c: &mut Criterion) {
             normal_hint: Some(scene.normal),
             tolerance: 1e-6,
             plane_points: None,
-            robust_threshold_px: None,
+            robust: None,
             coplanar_tolerance_px: None,
         })
         .unwrap();

@@ -3,7 +3,7 @@
 mod support;
 
 use nalgebra::Vector2;
-use servopath::geometry::features::{self, FeatureInput, Plane, Source};
+use servopath::geometry::features::{self, FeatureInput, InlierThreshold, Plane, Source};
 use servopath::geometry::{Intrinsics, Motion, MotionRequest, Times, INLINE_POINTS};
 use support::scene::{matches, plane_through, Class, Rng, Scene, V3};
 
@@ -24,7 +24,7 @@ fn input<'a>(
         normal_hint: None,
         tolerance: 1e-6,
         plane_points: None,
-        robust_threshold_px: None,
+        robust: None,
         coplanar_tolerance_px: None,
     }
 }
@@ -304,7 +304,7 @@ fn gross_outliers_are_flagged_with_robust_estimation() {
         }
         let mut inp = input(&initial, &desired, Some(&k));
         inp.normal_hint = Some(scene.normal);
-        inp.robust_threshold_px = Some(2.0);
+        inp.robust = Some(InlierThreshold::Pixels(2.0));
         let plan = features::plan(&inp).unwrap();
         for i in 0..xs.len() {
             assert_eq!(plan.inliers[i], !outliers.contains(&i), "point {i}");
@@ -403,7 +403,7 @@ fn gross_outliers_on_a_non_coplanar_target_are_flagged() {
             initial[i] += across * (sign * rng.range(20.0, 100.0));
         }
         let mut inp = input(&initial, &desired, Some(&k));
-        inp.robust_threshold_px = Some(1.0);
+        inp.robust = Some(InlierThreshold::Pixels(1.0));
         let plan = features::plan(&inp).unwrap();
         assert!(matches!(plan.plane, Plane::Virtual(_)));
         for i in 0..xs.len() {

@@ -23,7 +23,7 @@ fn plan_of(scene: &Scene, xs: &[V3], k: &Intrinsics) -> Result<FeaturePlan, Geom
         normal_hint: Some(scene.normal),
         tolerance: 1e-6,
         plane_points: None,
-        robust_threshold_px: None,
+        robust: None,
         coplanar_tolerance_px: None,
     })
 }

@@ -46,7 +46,7 @@ fn input<'a>(
         normal_hint: Some(normal),
         tolerance: 1e-6,
         plane_points,
-        robust_threshold_px: None,
+        robust: None,
         coplanar_tolerance_px: None,
     }
 }
@@ -221,4 +221,97 @@ fn the_predicted_covariance_covers_the_truth_95_times_in_100() {
     let coverage = inside as f64 / total as f64;
     eprintln!("95 % ellipses of the predicted covariance: {inside} of {total} point-samples inside ({:.1} %)", 100.0 * coverage);
     assert!((0.93..=0.97).contains(&coverage), "coverage {coverage}");
+}
+
+/// Outliers among noisy matches of a plane with no threshold given: the threshold comes
+/// from the noise the matches show, so it follows σ where a fixed one cannot. Targets of
+/// 20 points with 4 gross mismatches each, moved 30–80 px across their true epipolar
+/// line in the initial image; σ = 0.5 and 2 px, 30 scenes each. Every mismatch is
+/// flagged, ≥ 95 % of the good matches are kept, σ̂ is within 15 % of σ in the median
+/// and within a factor 2 in every scene. (A fixed 2 px on the transfer error keeps far
+/// fewer at σ = 2: printed.)
+#[test]
+fn outliers_are_found_with_a_threshold_from_the_noise() {
+    use servopath::geometry::features::InlierThreshold;
+    let mut rng = Rng::new(2006);
+    for sigma in [0.5, 2.0] {
+        let (mut kept, mut good, mut kept_fixed) = (0usize, 0usize, 0usize);
+        let mut ratios = Vec::new();
+        while ratios.len() < 30 {
+            let scene = Scene::visible(&mut rng, Class::General);
+            let xs = scene.points(&mut rng, 20, 0);
+            let inside = xs.iter().all(|x| {
+                let [u, v] = scene.project(x, 0.0);
+                (0.0..scene.width).contains(&u) && (0.0..scene.height).contains(&v)
+            });
+            if !inside {
+                continue;
+            }
+            let (mut initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
+            let n = xs.len();
+            let e0 = scene.epipole();
+            for j in n - 4..n {
+                let [u, v] = scene.project(&xs[j], 0.0);
+                // Across the epipolar line through the true x0 and e0.
+                let along = Vector2::new(u - e0.x / e0.z, v - e0.y / e0.z).normalize();
+                let across = Vector2::new(-along.y, along.x);
+                let sign = if rng.unit() < 0.5 { -1.0 } else { 1.0 };
+                initial[j] += across * sign * rng.range(30.0, 80.0);
+            }
+            let k = Intrinsics::new(scene.k, "k").unwrap();
+            let mut inp = input(&k, scene.normal, &initial, &desired, None);
+            inp.robust = Some(InlierThreshold::FromNoise);
+            let p = features::plan(&inp).unwrap_or_else(|e| panic!("σ {sigma}: {e}"));
+            assert!(
+                p.inliers[n - 4..].iter().all(|&m| !m),
+                "σ {sigma}: a mismatch kept: {:?} {:?}",
+                p.inliers,
+                p.robust
+            );
+            good += n - 4;
+            kept += p.inliers[..n - 4].iter().filter(|&&m| m).count();
+            let noise = p.robust.and_then(|r| r.noise_px).expect("σ̂ reported");
+            ratios.push(noise / sigma);
+            inp.robust = Some(InlierThreshold::Pixels(2.0));
+            if let Ok(p) = features::plan(&inp) {
+                kept_fixed += p.inliers[..n - 4].iter().filter(|&&m| m).count();
+            }
+        }
+        ratios.sort_by(f64::total_cmp);
+        let median = ratios[ratios.len() / 2];
+        eprintln!(
+            "σ {sigma}: good matches kept {kept} of {good} (a fixed 2 px: {kept_fixed}); \
+             σ̂/σ median {median:.3}, range {:.3}–{:.3}",
+            ratios[0],
+            ratios[ratios.len() - 1]
+        );
+        assert!(
+            kept as f64 >= 0.95 * good as f64,
+            "σ {sigma}: kept {kept} of {good}"
+        );
+        assert!(
+            (median - 1.0).abs() <= 0.15,
+            "σ {sigma}: σ̂/σ median {median}"
+        );
+        assert!(
+            ratios[0] >= 0.5 && ratios[ratios.len() - 1] <= 2.0,
+            "σ {sigma}: σ̂/σ {ratios:?}"
+        );
+    }
+}
+
+/// Too few matches to estimate the noise: a 422 that says to give a threshold.
+#[test]
+fn a_threshold_from_the_noise_needs_eight_matches() {
+    use servopath::geometry::features::InlierThreshold;
+    let mut rng = Rng::new(2007);
+    let scene = Scene::visible(&mut rng, Class::General);
+    let xs = scene.points(&mut rng, 6, 0);
+    let (initial, desired) = noisy(&scene, &xs, 0.5, &mut rng);
+    let k = Intrinsics::new(scene.k, "k").unwrap();
+    let mut inp = input(&k, scene.normal, &initial, &desired, None);
+    inp.robust = Some(InlierThreshold::FromNoise);
+    let err = features::plan(&inp).unwrap_err();
+    assert_eq!(err.field(), "robust.threshold_px");
+    assert!(err.message().contains("threshold_px"), "{err}");
 }

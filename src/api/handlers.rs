@@ -16,7 +16,7 @@ use super::state::{AppState, Limits};
 use super::stream::{self, Spliced, Syntax};
 use super::types::*;
 use crate::geometry::decomposition::{Decomposition, SelectionReason};
-use crate::geometry::features::{self, FeatureInput, FeaturePlan, SampleBuffers};
+use crate::geometry::features::{self, FeatureInput, FeaturePlan, InlierThreshold, SampleBuffers};
 use crate::geometry::sensitivity::{self, Probe};
 use crate::geometry::speed::{self, Binding, SpeedLimits, Speeds};
 use crate::geometry::uncertainty;
@@ -710,7 +710,10 @@ pub fn feature_trajectories(
             .transpose()?,
         tolerance: tolerance(req.tolerance)?,
         plane_points: req.plane_points.map(|p| p.0),
-        robust_threshold_px: req.robust.map(|r| r.threshold_px),
+        robust: req.robust.map(|r| {
+            r.threshold_px
+                .map_or(InlierThreshold::FromNoise, InlierThreshold::Pixels)
+        }),
         coplanar_tolerance_px: req.coplanar_tolerance_px,
     };
     // What keep_in_view needs is said before anything else can fail for its lack.
@@ -789,6 +792,10 @@ pub fn feature_trajectories(
             statistic: e.statistic,
             critical: e.critical,
             coplanar: e.coplanar,
+        }),
+        robust: plan.robust.map(|r| RobustWire {
+            threshold_px: r.threshold_px,
+            noise_px: r.noise_px,
         }),
         scale: plan.path.scale(),
         epipole: plan.epipole.as_ref().map(wire_vec),
@@ -892,7 +899,7 @@ pub fn validate(
                 normal_hint,
                 tolerance: tol,
                 plane_points: None,
-                robust_threshold_px: None,
+                robust: None,
                 coplanar_tolerance_px: None,
             })
         }

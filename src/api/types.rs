@@ -584,14 +584,24 @@ pub struct PointPair {
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Robust {
-    /// Inlier threshold in pixels (default 2).
-    #[serde(default = "default_threshold")]
-    #[serde(deserialize_with = "any_number")]
-    pub threshold_px: f64,
+    /// Inlier threshold on the transfer error in the initial image (px). Without it the
+    /// threshold comes from the noise the matches show (≥ 8 points; docs/MATH.md,
+    /// "Outliers").
+    #[serde(default, deserialize_with = "optional_number")]
+    #[schema(nullable = false)]
+    pub threshold_px: Option<f64>,
 }
 
-fn default_threshold() -> f64 {
-    2.0
+/// What robust estimation used.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct RobustWire {
+    /// The inlier threshold of the model whose inliers were taken (px): the caller's, or
+    /// the 99 % radius at σ̂ of its Sampson error (3.03 σ̂ for the homography, 2.58 σ̂ for F).
+    pub threshold_px: f64,
+    /// σ̂ by least median of squares, when the threshold came from it (px).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub noise_px: Option<f64>,
 }
 
 /// POST /feature-trajectories.
@@ -747,6 +757,10 @@ pub struct FeatureTrajectoriesResponse {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub plane_evidence: Option<PlaneEvidenceWire>,
+    /// What robust estimation used, when `robust` was given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub robust: Option<RobustWire>,
     /// λ with G0 = λ G(0), G0 the given or estimated collineation (an estimate has an arbitrary scale).
     pub scale: f64,
     /// e0 (null for pure rotation).

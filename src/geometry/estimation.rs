@@ -832,6 +832,55 @@ impl SampleRng {
 pub const RANSAC_MAX_ITERATIONS: usize = 2000;
 const RANSAC_CONFIDENCE: f64 = 0.999;
 
+/// Least median of squares (Rousseeuw): over `iterations` random minimal samples, the
+/// model whose median squared residual is smallest; returns that median and its model.
+/// It needs no threshold, so it gives the noise scale MSAC's threshold comes from. No
+/// adaptive stop: the median's own scale would always call half the points inliers, so
+/// the count is the caller's, for its worst outlier fraction ([`lmeds_iterations`]).
+/// Deterministic; `None` when no sample gave a model.
+pub fn lmeds<M>(
+    n: usize,
+    sample_size: usize,
+    iterations: usize,
+    fit: impl Fn(&[usize]) -> Option<M>,
+    residual: impl Fn(&M, usize) -> f64,
+) -> Option<(f64, M)> {
+    if n <= sample_size {
+        return None;
+    }
+    let mut rng = SampleRng::new(0x5EED_1A3D_5000_0001 ^ n as u64);
+    let mut best: Option<(f64, M)> = None;
+    let (mut sample, mut squares) = (Vec::with_capacity(sample_size), Vec::with_capacity(n));
+    for _ in 0..iterations.min(RANSAC_MAX_ITERATIONS) {
+        rng.sample(n, sample_size, &mut sample);
+        let Some(model) = fit(&sample) else { continue };
+        // The median over the matches outside the sample, which the model fits exactly:
+        // with 16 matches and 8-point samples the median would otherwise be the sample's.
+        squares.clear();
+        squares.extend((0..n).filter(|j| !sample.contains(j)).map(|j| {
+            let r = residual(&model, j);
+            if r.is_finite() {
+                r * r
+            } else {
+                f64::INFINITY
+            }
+        }));
+        let middle = squares.len() / 2;
+        let median = *squares.select_nth_unstable_by(middle, f64::total_cmp).1;
+        if best.as_ref().is_none_or(|(b, _)| median < *b) {
+            best = Some((median, model));
+        }
+    }
+    best
+}
+
+/// Samples for one all-inlier minimal sample at `confidence` when half the matches are
+/// outliers, the most the median tolerates: 72 of 4 points, 1,177 of 8 at 99 %.
+pub fn lmeds_iterations(sample_size: usize, confidence: f64) -> usize {
+    let p_good = 0.5f64.powi(sample_size as i32);
+    ((1.0 - confidence).ln() / (1.0 - p_good).ln()).ceil() as usize
+}
+
 /// MSAC: fit a model to random minimal samples, score Σ min(r², τ²), keep the best.
 /// Deterministic for a given input (fixed seed). Returns the inlier mask of the best
 /// model (r ≤ τ), or `None` when no sample gave a model.

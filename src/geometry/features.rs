@@ -85,11 +85,32 @@ pub struct FeatureInput<'a> {
     pub normal_hint: Option<Vec3>,
     pub tolerance: f64,
     pub plane_points: Option<[usize; 3]>,
-    /// Inlier threshold in pixels for robust estimation.
-    pub robust_threshold_px: Option<f64>,
+    /// Robust estimation (outliers flagged), and its inlier threshold; `None`: every
+    /// match is an inlier.
+    pub robust: Option<InlierThreshold>,
     /// A pixel tolerance under which one homography "fits every point": the caller's
     /// override of the test of the data ([`coplanarity`]), `None` to let the data decide.
     pub coplanar_tolerance_px: Option<f64>,
+}
+
+/// The inlier threshold of robust estimation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum InlierThreshold {
+    /// The caller's, on the transfer error in the initial image (px).
+    Pixels(f64),
+    /// From the noise the matches show (docs/MATH.md, "Outliers"): σ̂ by least median of
+    /// squares, the thresholds the 99 % radii of the Sampson errors at σ̂.
+    FromNoise,
+}
+
+/// What robust estimation used.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustReport {
+    /// The threshold of the model whose mask was taken (px): the caller's, or the 99 %
+    /// radius at σ̂ of its Sampson error (3.03 σ̂ for H, 2.58 σ̂ for F).
+    pub threshold_px: f64,
+    /// σ̂ by least median of squares, when the threshold came from it.
+    pub noise_px: Option<f64>,
 }
 
 /// The planned features, ready to be sampled.
@@ -106,6 +127,8 @@ pub struct FeaturePlan {
     pub inliers: Vec<bool>,
     /// What the data said about the plane, when they decided it.
     pub plane_evidence: Option<PlaneEvidence>,
+    /// What robust estimation used, when it was asked for.
+    pub robust: Option<RobustReport>,
     /// The pipeline's warnings (the path's are [`CollineationPath::warnings`]).
     pub warnings: Vec<Warning>,
     desired_h: PointArray<Vec3>,
@@ -276,10 +299,96 @@ const F_ITERATIONS: usize = 15;
 /// H-MSAC iterations when F-MSAC can take over.
 const H_ITERATIONS_WITH_F_FALLBACK: usize = 500;
 
-/// Robust inlier mask: MSAC on the homography; when it explains fewer than half of the
-/// points and there are ≥ 8, MSAC on the fundamental matrix (Sampson distance).
-fn robust_inliers(desired: &[Point], initial: &[Point], threshold: f64) -> Result<Vec<bool>> {
+/// Matches the noise estimate of robust estimation needs (LMedS on H: 4-point samples,
+/// and a median that 50 % of outliers cannot move).
+pub const MIN_POINTS_FOR_NOISE: usize = 8;
+/// χ² quantiles: medians of χ²(2) and χ²(1), and their 99 % points.
+const CHI2_2: (f64, f64) = (1.386_294, 9.210_340);
+const CHI2_1: (f64, f64) = (0.454_936, 6.634_897);
+/// The smallest σ̂ a threshold is derived from: exact matches give a σ̂ of rounding.
+const MIN_NOISE_PX: f64 = 0.005;
+/// Confidence that least median of squares drew one all-inlier sample.
+const LMEDS_CONFIDENCE: f64 = 0.99;
+
+/// The noise the matches show, robustly (docs/MATH.md, "Outliers"): least median of
+/// squares of the homography's Sampson errors, the homography refitted to the matches
+/// within the 99 % radius of that median's scale, and σ from the refitted homography's
+/// matches within that radius over their 2m − 8 degrees of freedom. The noise itself for
+/// a plane's matches; raised by parallax for a target off its plane. (F's would not be,
+/// but F fits a plane's matches far too well — to a tenth of the noise in the tests —
+/// and no test on matches that still hold mismatches told the two cases apart.)
+fn robust_noise(desired: &[Point], initial: &[Point]) -> Option<f64> {
     let n = desired.len();
+    let (median_chi2, inlier_chi2) = CHI2_2;
+    let error =
+        |g: &Mat3, j: usize| estimation::homography_sampson_squared(g, &desired[j], &initial[j]);
+    let pick = |mask: &[bool]| (kept(desired, mask), kept(initial, mask));
+    let (m0, first) = estimation::lmeds(
+        n,
+        4,
+        estimation::lmeds_iterations(4, LMEDS_CONFIDENCE),
+        |s| {
+            let (d, i): (Vec<Point>, Vec<Point>) =
+                s.iter().map(|&j| (desired[j], initial[j])).unzip();
+            estimation::homography_dlt(&d, &i).ok()
+        },
+        |g, j| error(g, j).sqrt(),
+    )?;
+    let bound = m0 / median_chi2 * inlier_chi2;
+    let mask: Vec<bool> = (0..n).map(|j| error(&first, j) <= bound).collect();
+    let (d, i) = pick(&mask);
+    let h = estimate_homography(&d, &i).unwrap_or(first);
+    let r2: Vec<f64> = (0..n).map(|j| error(&h, j)).collect();
+    let mut sorted = r2.clone();
+    let median = *sorted.select_nth_unstable_by(n / 2, f64::total_cmp).1;
+    let bound = median / median_chi2 * inlier_chi2;
+    let (sum, count) = r2
+        .iter()
+        .filter(|&&v| v <= bound)
+        .fold((0.0f64, 0.0f64), |(s, c), v| (s + v, c + 1.0));
+    let sigma = (sum / (2.0 * count - 8.0).max(1.0)).sqrt();
+    sigma.is_finite().then_some(sigma.max(MIN_NOISE_PX))
+}
+
+/// Robust inlier mask: MSAC on the homography; when it explains fewer than half of the
+/// points and there are ≥ 8, MSAC on the fundamental matrix (Sampson distance). With the
+/// caller's threshold the homography's residual is the transfer error; with one from
+/// σ̂, both models' Sampson errors, against their 99 % radii.
+fn robust_inliers(
+    desired: &[Point],
+    initial: &[Point],
+    threshold: InlierThreshold,
+) -> Result<(Vec<bool>, RobustReport)> {
+    let n = desired.len();
+    // The caller's threshold, or the 99 % radii of both models' Sampson errors at σ̂.
+    let (tau_h, tau_f, noise) = match threshold {
+        InlierThreshold::Pixels(t) => (t, t, None),
+        InlierThreshold::FromNoise => {
+            if n < MIN_POINTS_FOR_NOISE {
+                return Err(GeometryError::invalid(
+                    "robust.threshold_px",
+                    format!(
+                        "without a threshold the noise is estimated from the matches, which \
+                         needs at least {MIN_POINTS_FOR_NOISE} of them ({n} given): give \
+                         `threshold_px`"
+                    ),
+                ));
+            }
+            let sigma = robust_noise(desired, initial).ok_or_else(|| {
+                GeometryError::degenerate("points", "robust estimation found no homography")
+            })?;
+            (
+                CHI2_2.1.sqrt() * sigma,
+                CHI2_1.1.sqrt() * sigma,
+                Some(sigma),
+            )
+        }
+    };
+    let noise_px = noise;
+    let mut report = RobustReport {
+        threshold_px: tau_h,
+        noise_px,
+    };
     let fit_h = |s: &[usize]| {
         let d: Vec<Point> = s.iter().map(|&i| desired[i]).collect();
         let p: Vec<Point> = s.iter().map(|&i| initial[i]).collect();
@@ -292,13 +401,28 @@ fn robust_inliers(desired: &[Point], initial: &[Point], threshold: f64) -> Resul
     } else {
         estimation::RANSAC_MAX_ITERATIONS
     };
-    let h_mask = estimation::msac(n, 4, h_iterations, threshold, fit_h, |g, j| {
-        transfer_error(g, &desired[j], &initial[j])
-    })
-    .ok_or_else(|| GeometryError::degenerate("points", "robust estimation found no homography"))?;
+    let h_residual = |g: &Mat3, j: usize| {
+        if noise_px.is_some() {
+            estimation::homography_sampson_squared(g, &desired[j], &initial[j]).sqrt()
+        } else {
+            transfer_error(g, &desired[j], &initial[j])
+        }
+    };
+    let h_mask =
+        estimation::msac(n, 4, h_iterations, tau_h, fit_h, h_residual).ok_or_else(|| {
+            GeometryError::degenerate("points", "robust estimation found no homography")
+        })?;
+    let h_mask = refit_mask(
+        h_mask,
+        desired,
+        initial,
+        |d, i| estimate_homography(d, i).ok(),
+        h_residual,
+        tau_h,
+    );
     let h_count = h_mask.iter().filter(|m| **m).count();
     if h_count * 2 >= n || n < 8 {
-        return Ok(h_mask);
+        return Ok((h_mask, report));
     }
     let fit_f = |s: &[usize]| {
         let d: Vec<Point> = s.iter().map(|&i| desired[i]).collect();
@@ -309,13 +433,58 @@ fn robust_inliers(desired: &[Point], initial: &[Point], threshold: f64) -> Resul
         n,
         8,
         estimation::RANSAC_MAX_ITERATIONS,
-        threshold,
+        tau_f,
         fit_f,
         |f, j| sampson_distance(f, &desired[j], &initial[j]),
     );
-    Ok(f_mask
+    let f_residual = |f: &Mat3, j: usize| sampson_distance(f, &desired[j], &initial[j]);
+    let f_mask = f_mask.map(|m| {
+        refit_mask(
+            m,
+            desired,
+            initial,
+            |d, i| {
+                fundamental_8point(d, i)
+                    .ok()
+                    .map(|f| estimation::refine_fundamental(&f, d, i, F_ITERATIONS))
+            },
+            f_residual,
+            tau_f,
+        )
+    });
+    let mask = f_mask
         .filter(|m| m.iter().filter(|x| **x).count() > h_count)
-        .unwrap_or(h_mask))
+        .map_or(h_mask, |m| {
+            report.threshold_px = tau_f;
+            m
+        });
+    Ok((mask, report))
+}
+
+/// MSAC's mask is that of its best minimal sample, whose model carries the noise of 4
+/// or 8 matches: the model refitted to the mask's matches, and the mask of that model,
+/// twice, kept while it does not shrink.
+fn refit_mask<M>(
+    mut mask: Vec<bool>,
+    desired: &[Point],
+    initial: &[Point],
+    fit: impl Fn(&[Point], &[Point]) -> Option<M>,
+    residual: impl Fn(&M, usize) -> f64,
+    threshold: f64,
+) -> Vec<bool> {
+    for _ in 0..2 {
+        let (d, i) = (kept(desired, &mask), kept(initial, &mask));
+        let Some(model) = fit(&d, &i) else { break };
+        let next: Vec<bool> = (0..mask.len())
+            .map(|j| residual(&model, j) <= threshold)
+            .collect();
+        let count = |m: &[bool]| m.iter().filter(|&&x| x).count();
+        if count(&next) < count(&mask) {
+            break;
+        }
+        mask = next;
+    }
+    mask
 }
 
 /// Plan the features, stage by stage: check the input, find the inliers, estimate G0
@@ -323,7 +492,7 @@ fn robust_inliers(desired: &[Point], initial: &[Point], threshold: f64) -> Resul
 /// Sampling ([`FeaturePlan::trajectories`]) and the visibility check follow.
 pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
     check_input(input)?;
-    let inliers = inlier_mask(input)?;
+    let (inliers, robust) = inlier_mask(input)?;
     let reference = reference_plane(input, &inliers)?;
     let desired_h: PointArray<Vec3> = input
         .desired
@@ -350,6 +519,7 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         residual_px,
         inliers,
         plane_evidence: reference.evidence,
+        robust,
         warnings: reference.warnings,
         desired_h,
         constrained: None,
@@ -406,17 +576,21 @@ fn check_input(input: &FeatureInput<'_>) -> Result<()> {
     Ok(())
 }
 
-/// Stage 2: which points are inliers (all of them without `robust`).
-fn inlier_mask(input: &FeatureInput<'_>) -> Result<Vec<bool>> {
-    let inliers = match input.robust_threshold_px {
-        Some(t) if t.is_finite() && t > 0.0 => robust_inliers(input.desired, input.initial, t)?,
-        Some(_) => {
+/// Stage 2: which points are inliers (all of them without `robust`), and what robust
+/// estimation used.
+fn inlier_mask(input: &FeatureInput<'_>) -> Result<(Vec<bool>, Option<RobustReport>)> {
+    let (inliers, report) = match input.robust {
+        Some(InlierThreshold::Pixels(t)) if !(t.is_finite() && t > 0.0) => {
             return Err(GeometryError::invalid(
                 "robust.threshold_px",
                 "must be a number > 0",
             ))
         }
-        None => vec![true; input.initial.len()],
+        Some(threshold) => {
+            let (mask, report) = robust_inliers(input.desired, input.initial, threshold)?;
+            (mask, Some(report))
+        }
+        None => (vec![true; input.initial.len()], None),
     };
     let count = inliers.iter().filter(|&&m| m).count();
     if count < 4 {
@@ -425,7 +599,7 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<Vec<bool>> {
             format!("only {count} inliers: at least 4 are needed"),
         ));
     }
-    Ok(inliers)
+    Ok((inliers, report))
 }
 
 /// What stage 3 found: G0, the plane it belongs to, and an epipole from the data.
