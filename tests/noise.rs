@@ -154,12 +154,7 @@ fn one_point_off_the_plane_does_not_determine_f() {
             let [a, b] = scene.project(&(xs[15] / 1.25), 0.0);
             (u - a).hypot(v - b)
         };
-        // A tracker sees its points in both images.
-        let inside = xs.iter().all(|x| {
-            let [u, v] = scene.project(x, 0.0);
-            (0.0..scene.width).contains(&u) && (0.0..scene.height).contains(&v)
-        });
-        if truth_parallax < 10.0 || !inside {
+        if truth_parallax < 10.0 || !in_view(&scene, &xs) {
             continue;
         }
         planned += 1;
@@ -223,6 +218,27 @@ fn the_predicted_covariance_covers_the_truth_95_times_in_100() {
     assert!((0.93..=0.97).contains(&coverage), "coverage {coverage}");
 }
 
+/// Every point inside the initial image, as a tracker sees them.
+fn in_view(scene: &Scene, xs: &[V3]) -> bool {
+    xs.iter().all(|x| {
+        let [u, v] = scene.project(x, 0.0);
+        (0.0..scene.width).contains(&u) && (0.0..scene.height).contains(&v)
+    })
+}
+
+/// The last four matches made gross mismatches: moved 30–80 px across the true
+/// epipolar line of their initial position.
+fn mismatch_last_four(scene: &Scene, xs: &[V3], initial: &mut [Vector2<f64>], rng: &mut Rng) {
+    let (n, e0) = (xs.len(), scene.epipole());
+    for j in n - 4..n {
+        let [u, v] = scene.project(&xs[j], 0.0);
+        let along = Vector2::new(u - e0.x / e0.z, v - e0.y / e0.z).normalize();
+        let across = Vector2::new(-along.y, along.x);
+        let sign = if rng.unit() < 0.5 { -1.0 } else { 1.0 };
+        initial[j] += across * sign * rng.range(30.0, 80.0);
+    }
+}
+
 /// Outliers among noisy matches of a plane with no threshold given: the threshold comes
 /// from the noise the matches show, so it follows σ where a fixed one cannot. Targets of
 /// 20 points with 4 gross mismatches each, moved 30–80 px across their true epipolar
@@ -240,24 +256,13 @@ fn outliers_are_found_with_a_threshold_from_the_noise() {
         while ratios.len() < 30 {
             let scene = Scene::visible(&mut rng, Class::General);
             let xs = scene.points(&mut rng, 20, 0);
-            let inside = xs.iter().all(|x| {
-                let [u, v] = scene.project(x, 0.0);
-                (0.0..scene.width).contains(&u) && (0.0..scene.height).contains(&v)
-            });
+            let inside = in_view(&scene, &xs);
             if !inside {
                 continue;
             }
             let (mut initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
             let n = xs.len();
-            let e0 = scene.epipole();
-            for j in n - 4..n {
-                let [u, v] = scene.project(&xs[j], 0.0);
-                // Across the epipolar line through the true x0 and e0.
-                let along = Vector2::new(u - e0.x / e0.z, v - e0.y / e0.z).normalize();
-                let across = Vector2::new(-along.y, along.x);
-                let sign = if rng.unit() < 0.5 { -1.0 } else { 1.0 };
-                initial[j] += across * sign * rng.range(30.0, 80.0);
-            }
+            mismatch_last_four(&scene, &xs, &mut initial, &mut rng);
             let k = Intrinsics::new(scene.k, "k").unwrap();
             let mut inp = input(&k, scene.normal, &initial, &desired, None);
             inp.robust = Some(InlierThreshold::FromNoise);
@@ -314,4 +319,68 @@ fn a_threshold_from_the_noise_needs_eight_matches() {
     let err = features::plan(&inp).unwrap_err();
     assert_eq!(err.field(), "robust.threshold_px");
     assert!(err.message().contains("threshold_px"), "{err}");
+}
+
+/// The same off the plane, where σ̂ from the homography is raised by the parallax and
+/// only F's σ (which runs low on a plane) bounds it: 4 points on the plane and 12 off by
+/// 10–30 % of their depth, 4 of them mismatched as above, σ = 0.5 and 2 px, 30 scenes
+/// each, against a fixed 2 px. What holds (docs/MATH.md, "Outliers"): at σ = 0.5 at most
+/// 10 of the 120 mismatches kept and 85 % of the good matches; at σ = 2 no more mismatches
+/// kept and no fewer good matches than with the fixed 2 px.
+#[test]
+fn outliers_off_the_plane_with_a_threshold_from_the_noise() {
+    use servopath::geometry::features::InlierThreshold;
+    let mut rng = Rng::new(2008);
+    for sigma in [0.5, 2.0] {
+        let mut scenes = 0;
+        let (mut missed, mut kept, mut good) = (0usize, 0usize, 0usize);
+        let (mut missed_fixed, mut kept_fixed) = (0usize, 0usize);
+        while scenes < 30 {
+            let scene = Scene::visible(&mut rng, Class::General);
+            let xs = off_plane(&scene, &mut rng, 4, 12);
+            let inside = in_view(&scene, &xs);
+            if !inside {
+                continue;
+            }
+            scenes += 1;
+            let (mut initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
+            let n = xs.len();
+            mismatch_last_four(&scene, &xs, &mut initial, &mut rng);
+            let k = Intrinsics::new(scene.k, "k").unwrap();
+            let mut inp = input(&k, scene.normal, &initial, &desired, None);
+            for (threshold, missed, kept) in [
+                (InlierThreshold::FromNoise, &mut missed, &mut kept),
+                (
+                    InlierThreshold::Pixels(2.0),
+                    &mut missed_fixed,
+                    &mut kept_fixed,
+                ),
+            ] {
+                inp.robust = Some(threshold);
+                if let Ok(p) = features::plan(&inp) {
+                    *missed += p.inliers[n - 4..].iter().filter(|&&m| m).count();
+                    *kept += p.inliers[..n - 4].iter().filter(|&&m| m).count();
+                }
+            }
+            good += n - 4;
+        }
+        eprintln!(
+            "σ {sigma}: mismatches kept {missed} of {}, good kept {kept} of {good}; \
+             a fixed 2 px: {missed_fixed} and {kept_fixed}",
+            4 * scenes
+        );
+        if sigma < 1.0 {
+            assert!(missed <= 10, "σ {sigma}: {missed} mismatches kept");
+            assert!(
+                kept as f64 >= 0.85 * good as f64,
+                "σ {sigma}: {kept} of {good}"
+            );
+        } else {
+            assert!(
+                missed <= missed_fixed,
+                "σ {sigma}: {missed} > {missed_fixed}"
+            );
+            assert!(kept >= kept_fixed, "σ {sigma}: {kept} < {kept_fixed}");
+        }
+    }
 }

@@ -596,9 +596,10 @@ pub struct Robust {
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct RobustWire {
     /// The inlier threshold of the model whose inliers were taken (px): the caller's, or
-    /// the 99 % radius at σ̂ of its Sampson error (3.03 σ̂ for the homography, 2.58 σ̂ for F).
+    /// the 99.9 % radius at σ̂ of its Sampson error (3.72 σ̂ for the homography, 3.29 σ̂
+    /// for F).
     pub threshold_px: f64,
-    /// σ̂ by least median of squares, when the threshold came from it (px).
+    /// σ̂ by least quantile of squares, when the threshold came from it (px).
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub noise_px: Option<f64>,

@@ -832,16 +832,18 @@ impl SampleRng {
 pub const RANSAC_MAX_ITERATIONS: usize = 2000;
 const RANSAC_CONFIDENCE: f64 = 0.999;
 
-/// Least median of squares (Rousseeuw): over `iterations` random minimal samples, the
-/// model whose median squared residual is smallest; returns that median and its model.
-/// It needs no threshold, so it gives the noise scale MSAC's threshold comes from. No
-/// adaptive stop: the median's own scale would always call half the points inliers, so
-/// the count is the caller's, for its worst outlier fraction ([`lmeds_iterations`]).
-/// Deterministic; `None` when no sample gave a model.
-pub fn lmeds<M>(
+/// Least quantile of squares (Rousseeuw's least median, at any `quantile`): over
+/// `iterations` random minimal samples, the model whose `quantile` of squared residuals
+/// over the matches outside its sample (which it fits exactly) is smallest; returns that
+/// quantile and its model. It needs no threshold, so it gives the noise scale MSAC's
+/// threshold comes from. No adaptive stop: its own scale would always call the quantile
+/// inliers, so the count is the caller's ([`lqs_iterations`]). Deterministic; `None`
+/// when no sample gave a model.
+pub fn lqs<M>(
     n: usize,
     sample_size: usize,
     iterations: usize,
+    quantile: f64,
     fit: impl Fn(&[usize]) -> Option<M>,
     residual: impl Fn(&M, usize) -> f64,
 ) -> Option<(f64, M)> {
@@ -854,8 +856,8 @@ pub fn lmeds<M>(
     for _ in 0..iterations.min(RANSAC_MAX_ITERATIONS) {
         rng.sample(n, sample_size, &mut sample);
         let Some(model) = fit(&sample) else { continue };
-        // The median over the matches outside the sample, which the model fits exactly:
-        // with 16 matches and 8-point samples the median would otherwise be the sample's.
+        // Over the matches outside the sample, which the model fits exactly: with 16
+        // matches and 8-point samples the quantile would otherwise be the sample's.
         squares.clear();
         squares.extend((0..n).filter(|j| !sample.contains(j)).map(|j| {
             let r = residual(&model, j);
@@ -865,8 +867,8 @@ pub fn lmeds<M>(
                 f64::INFINITY
             }
         }));
-        let middle = squares.len() / 2;
-        let median = *squares.select_nth_unstable_by(middle, f64::total_cmp).1;
+        let at = ((squares.len() as f64 * quantile) as usize).min(squares.len() - 1);
+        let median = *squares.select_nth_unstable_by(at, f64::total_cmp).1;
         if best.as_ref().is_none_or(|(b, _)| median < *b) {
             best = Some((median, model));
         }
@@ -875,8 +877,8 @@ pub fn lmeds<M>(
 }
 
 /// Samples for one all-inlier minimal sample at `confidence` when half the matches are
-/// outliers, the most the median tolerates: 72 of 4 points, 1,177 of 8 at 99 %.
-pub fn lmeds_iterations(sample_size: usize, confidence: f64) -> usize {
+/// outliers: 72 of 4 points, 1,177 of 8 at 99 %.
+pub fn lqs_iterations(sample_size: usize, confidence: f64) -> usize {
     let p_good = 0.5f64.powi(sample_size as i32);
     ((1.0 - confidence).ln() / (1.0 - p_good).ln()).ceil() as usize
 }

@@ -98,18 +98,18 @@ pub struct FeatureInput<'a> {
 pub enum InlierThreshold {
     /// The caller's, on the transfer error in the initial image (px).
     Pixels(f64),
-    /// From the noise the matches show (docs/MATH.md, "Outliers"): σ̂ by least median of
-    /// squares, the thresholds the 99 % radii of the Sampson errors at σ̂.
+    /// From the noise the matches show (docs/MATH.md, "Outliers"): σ̂ by least quantile
+    /// of squares, the thresholds the 99.9 % radii of the Sampson errors at σ̂.
     FromNoise,
 }
 
 /// What robust estimation used.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RobustReport {
-    /// The threshold of the model whose mask was taken (px): the caller's, or the 99 %
-    /// radius at σ̂ of its Sampson error (3.03 σ̂ for H, 2.58 σ̂ for F).
+    /// The threshold of the model whose mask was taken (px): the caller's, or the 99.9 %
+    /// radius at σ̂ of its Sampson error (3.72 σ̂ for H, 3.29 σ̂ for F).
     pub threshold_px: f64,
-    /// σ̂ by least median of squares, when the threshold came from it.
+    /// σ̂ by least quantile of squares, when the threshold came from it.
     pub noise_px: Option<f64>,
 }
 
@@ -302,43 +302,53 @@ const H_ITERATIONS_WITH_F_FALLBACK: usize = 500;
 /// Matches the noise estimate of robust estimation needs (LMedS on H: 4-point samples,
 /// and a median that 50 % of outliers cannot move).
 pub const MIN_POINTS_FOR_NOISE: usize = 8;
-/// χ² quantiles: medians of χ²(2) and χ²(1), and their 99 % points.
-const CHI2_2: (f64, f64) = (1.386_294, 9.210_340);
-const CHI2_1: (f64, f64) = (0.454_936, 6.634_897);
+/// χ² quantiles of χ²(2) and χ²(1): at [`LQS_QUANTILE`], the median, and 99.9 %.
+const CHI2_2: (f64, f64, f64) = (0.713_350, 1.386_294, 13.815_511);
+const CHI2_1: (f64, f64, f64) = (0.148_472, 0.454_936, 10.827_566);
+/// The most F's σ falls below the noise on a plane's matches, as a factor (6.6 seen).
+const OVERFIT_RATIO: f64 = 8.0;
+/// The quantile least-quantile-of-squares minimizes over the matches outside a sample:
+/// below the median, since an 8-point sample of 16 matches with 4 mismatches leaves
+/// half of the other 8 wrong.
+const LQS_QUANTILE: f64 = 0.3;
 /// The smallest σ̂ a threshold is derived from: exact matches give a σ̂ of rounding.
 const MIN_NOISE_PX: f64 = 0.005;
-/// Confidence that least median of squares drew one all-inlier sample.
-const LMEDS_CONFIDENCE: f64 = 0.99;
+/// Confidence that least quantile of squares drew one all-inlier sample.
+const LQS_CONFIDENCE: f64 = 0.99;
 
-/// The noise the matches show, robustly (docs/MATH.md, "Outliers"): least median of
-/// squares of the homography's Sampson errors, the homography refitted to the matches
-/// within the 99 % radius of that median's scale, and σ from the refitted homography's
-/// matches within that radius over their 2m − 8 degrees of freedom. The noise itself for
-/// a plane's matches; raised by parallax for a target off its plane. (F's would not be,
-/// but F fits a plane's matches far too well — to a tenth of the noise in the tests —
-/// and no test on matches that still hold mismatches told the two cases apart.)
-fn robust_noise(desired: &[Point], initial: &[Point]) -> Option<f64> {
+/// σ of one model by least quantile of squares (its squared errors `error`, minimal
+/// samples of `sample_size` fitted by `fit`): the matches within the 99.9 % radius of the
+/// best quantile's scale, the model refitted to them (`refit`), and σ = √(Σ r² / dof)
+/// over the refitted model's matches within the 99.9 % radius of its median,
+/// dof = `per_match` · m − `params`.
+#[allow(clippy::too_many_arguments)]
+fn lqs_sigma<M>(
+    desired: &[Point],
+    initial: &[Point],
+    sample_size: usize,
+    (quantile_chi2, median_chi2, inlier_chi2): (f64, f64, f64),
+    (per_match, params): (f64, f64),
+    fit: impl Fn(&[Point], &[Point]) -> Option<M>,
+    refit: impl Fn(&[Point], &[Point]) -> Option<M>,
+    error: impl Fn(&M, usize) -> f64,
+) -> Option<f64> {
     let n = desired.len();
-    let (median_chi2, inlier_chi2) = CHI2_2;
-    let error =
-        |g: &Mat3, j: usize| estimation::homography_sampson_squared(g, &desired[j], &initial[j]);
-    let pick = |mask: &[bool]| (kept(desired, mask), kept(initial, mask));
-    let (m0, first) = estimation::lmeds(
+    let (m0, first) = estimation::lqs(
         n,
-        4,
-        estimation::lmeds_iterations(4, LMEDS_CONFIDENCE),
+        sample_size,
+        estimation::lqs_iterations(sample_size, LQS_CONFIDENCE),
+        LQS_QUANTILE,
         |s| {
             let (d, i): (Vec<Point>, Vec<Point>) =
                 s.iter().map(|&j| (desired[j], initial[j])).unzip();
-            estimation::homography_dlt(&d, &i).ok()
+            fit(&d, &i)
         },
-        |g, j| error(g, j).sqrt(),
+        |m, j| error(m, j).sqrt(),
     )?;
-    let bound = m0 / median_chi2 * inlier_chi2;
+    let bound = m0 / quantile_chi2 * inlier_chi2;
     let mask: Vec<bool> = (0..n).map(|j| error(&first, j) <= bound).collect();
-    let (d, i) = pick(&mask);
-    let h = estimate_homography(&d, &i).unwrap_or(first);
-    let r2: Vec<f64> = (0..n).map(|j| error(&h, j)).collect();
+    let model = refit(&kept(desired, &mask), &kept(initial, &mask)).unwrap_or(first);
+    let r2: Vec<f64> = (0..n).map(|j| error(&model, j)).collect();
     let mut sorted = r2.clone();
     let median = *sorted.select_nth_unstable_by(n / 2, f64::total_cmp).1;
     let bound = median / median_chi2 * inlier_chi2;
@@ -346,21 +356,63 @@ fn robust_noise(desired: &[Point], initial: &[Point]) -> Option<f64> {
         .iter()
         .filter(|&&v| v <= bound)
         .fold((0.0f64, 0.0f64), |(s, c), v| (s + v, c + 1.0));
-    let sigma = (sum / (2.0 * count - 8.0).max(1.0)).sqrt();
-    sigma.is_finite().then_some(sigma.max(MIN_NOISE_PX))
+    let sigma = (sum / (per_match * count - params).max(1.0)).sqrt();
+    sigma.is_finite().then_some(sigma)
+}
+
+/// The noise the matches show, robustly (docs/MATH.md, "Outliers"): σ_h of the
+/// homography's Sampson errors, and with more than 8 matches σ_f of F's ([`lqs_sigma`]).
+/// The noise lies between: parallax raises σ_h, and F fits a plane's matches too well,
+/// which lowers σ_f (to 1/6.6 of σ_h on planes in the tests). So σ̂ is σ_h, but at most
+/// [`OVERFIT_RATIO`] σ_f: off a plane, where σ_h is the parallax's, the thresholds are
+/// then a few times the noise's instead of the parallax's.
+fn robust_noise(desired: &[Point], initial: &[Point]) -> Option<f64> {
+    let n = desired.len();
+    let h_error =
+        |g: &Mat3, j: usize| estimation::homography_sampson_squared(g, &desired[j], &initial[j]);
+    let sigma_h = lqs_sigma(
+        desired,
+        initial,
+        4,
+        CHI2_2,
+        (2.0, 8.0),
+        |d, i| estimation::homography_dlt(d, i).ok(),
+        |d, i| estimate_homography(d, i).ok(),
+        h_error,
+    )?;
+    let sigma_f = (n > 8)
+        .then(|| {
+            lqs_sigma(
+                desired,
+                initial,
+                8,
+                CHI2_1,
+                (1.0, 7.0),
+                |d, i| fundamental_8point(d, i).ok(),
+                |d, i| {
+                    fundamental_8point(d, i)
+                        .ok()
+                        .map(|f| estimation::refine_fundamental(&f, d, i, F_ITERATIONS))
+                },
+                |f, j| sampson_distance(f, &desired[j], &initial[j]).powi(2),
+            )
+        })
+        .flatten();
+    let sigma = sigma_f.map_or(sigma_h, |f| sigma_h.min(OVERFIT_RATIO * f));
+    Some(sigma.max(MIN_NOISE_PX))
 }
 
 /// Robust inlier mask: MSAC on the homography; when it explains fewer than half of the
 /// points and there are ≥ 8, MSAC on the fundamental matrix (Sampson distance). With the
 /// caller's threshold the homography's residual is the transfer error; with one from
-/// σ̂, both models' Sampson errors, against their 99 % radii.
+/// σ̂, both models' Sampson errors, against their 99.9 % radii.
 fn robust_inliers(
     desired: &[Point],
     initial: &[Point],
     threshold: InlierThreshold,
 ) -> Result<(Vec<bool>, RobustReport)> {
     let n = desired.len();
-    // The caller's threshold, or the 99 % radii of both models' Sampson errors at σ̂.
+    // The caller's threshold, or the 99.9 % radii of both models' Sampson errors at σ̂.
     let (tau_h, tau_f, noise) = match threshold {
         InlierThreshold::Pixels(t) => (t, t, None),
         InlierThreshold::FromNoise => {
@@ -378,8 +430,8 @@ fn robust_inliers(
                 GeometryError::degenerate("points", "robust estimation found no homography")
             })?;
             (
-                CHI2_2.1.sqrt() * sigma,
-                CHI2_1.1.sqrt() * sigma,
+                CHI2_2.2.sqrt() * sigma,
+                CHI2_1.2.sqrt() * sigma,
                 Some(sigma),
             )
         }
@@ -424,34 +476,7 @@ fn robust_inliers(
     if h_count * 2 >= n || n < 8 {
         return Ok((h_mask, report));
     }
-    let fit_f = |s: &[usize]| {
-        let d: Vec<Point> = s.iter().map(|&i| desired[i]).collect();
-        let p: Vec<Point> = s.iter().map(|&i| initial[i]).collect();
-        fundamental_8point(&d, &p).ok()
-    };
-    let f_mask = estimation::msac(
-        n,
-        8,
-        estimation::RANSAC_MAX_ITERATIONS,
-        tau_f,
-        fit_f,
-        |f, j| sampson_distance(f, &desired[j], &initial[j]),
-    );
-    let f_residual = |f: &Mat3, j: usize| sampson_distance(f, &desired[j], &initial[j]);
-    let f_mask = f_mask.map(|m| {
-        refit_mask(
-            m,
-            desired,
-            initial,
-            |d, i| {
-                fundamental_8point(d, i)
-                    .ok()
-                    .map(|f| estimation::refine_fundamental(&f, d, i, F_ITERATIONS))
-            },
-            f_residual,
-            tau_f,
-        )
-    });
+    let f_mask = f_inliers(desired, initial, tau_f);
     let mask = f_mask
         .filter(|m| m.iter().filter(|x| **x).count() > h_count)
         .map_or(h_mask, |m| {
@@ -459,6 +484,36 @@ fn robust_inliers(
             m
         });
     Ok((mask, report))
+}
+
+/// F-MSAC's mask at threshold `tau` on the Sampson distance, refitted ([`refit_mask`]).
+fn f_inliers(desired: &[Point], initial: &[Point], tau: f64) -> Option<Vec<bool>> {
+    let n = desired.len();
+    let fit_f = |s: &[usize]| {
+        let (d, p): (Vec<Point>, Vec<Point>) = s.iter().map(|&i| (desired[i], initial[i])).unzip();
+        fundamental_8point(&d, &p).ok()
+    };
+    let f_residual = |f: &Mat3, j: usize| sampson_distance(f, &desired[j], &initial[j]);
+    let mask = estimation::msac(
+        n,
+        8,
+        estimation::RANSAC_MAX_ITERATIONS,
+        tau,
+        fit_f,
+        f_residual,
+    )?;
+    Some(refit_mask(
+        mask,
+        desired,
+        initial,
+        |d, i| {
+            fundamental_8point(d, i)
+                .ok()
+                .map(|f| estimation::refine_fundamental(&f, d, i, F_ITERATIONS))
+        },
+        f_residual,
+        tau,
+    ))
 }
 
 /// MSAC's mask is that of its best minimal sample, whose model carries the noise of 4
