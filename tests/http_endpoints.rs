@@ -219,3 +219,55 @@ async fn zeros_are_written_without_a_sign() {
     }
     server.stop().await;
 }
+
+/// `robust: {}` over HTTP: exact matches of a plane and two gross mismatches; the
+/// threshold comes from the matches (reported with σ̂), the mismatches are flagged and
+/// the plan is the truth. With six matches the noise cannot be estimated: a 422 naming
+/// `robust.threshold_px`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn robust_without_a_threshold_reports_the_one_it_derived() {
+    let server = spawn_default().await;
+    let client = reqwest::Client::new();
+    let mut rng = Rng::new(43);
+    let scene = Scene::visible(&mut rng, Class::General);
+    let xs = scene.points(&mut rng, 14, 0);
+    let mut points = points_json(&scene, &xs);
+    for j in [3, 9] {
+        let u = points[j]["initial"][0].as_f64().unwrap();
+        points[j]["initial"][0] = json!(u + 40.0);
+    }
+    let body = json!({"points": points, "k": mat_json(&scene.k), "samples": 3,
+        "normal_hint": [scene.normal.x, scene.normal.y, scene.normal.z], "robust": {}});
+    let (status, v) = post(&client, server.url("/feature-trajectories"), &body).await;
+    assert_eq!(status, 200, "{v}");
+    let inliers: Vec<bool> = v["inliers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b.as_bool().unwrap())
+        .collect();
+    assert_eq!(
+        inliers,
+        (0..14).map(|j| j != 3 && j != 9).collect::<Vec<_>>()
+    );
+    let threshold = v["robust"]["threshold_px"].as_f64().unwrap();
+    let noise = v["robust"]["noise_px"].as_f64().unwrap();
+    assert!(
+        noise > 0.0 && noise < 0.01 && threshold < 0.05,
+        "{}",
+        v["robust"]
+    );
+    let mid = &v["samples"][1];
+    for (i, x) in xs.iter().enumerate().filter(|(i, _)| inliers[*i]) {
+        let truth = scene.project(x, mid["t"].as_f64().unwrap());
+        let p = &mid["points"][i];
+        let e = (p[0].as_f64().unwrap() - truth[0]).hypot(p[1].as_f64().unwrap() - truth[1]);
+        assert!(e < 1e-6, "point {i}: {e:e} px");
+    }
+    let few =
+        json!({"points": points_json(&scene, &xs[..6]), "k": mat_json(&scene.k), "robust": {}});
+    let (status, v) = post(&client, server.url("/feature-trajectories"), &few).await;
+    assert_eq!(status, 422, "{v}");
+    assert!(v.to_string().contains("robust.threshold_px"), "{v}");
+    server.stop().await;
+}
