@@ -16,18 +16,13 @@
 
 use statrs::distribution::{ContinuousCDF, FisherSnedecor};
 
-use super::estimation::{
-    fundamental_8point_conditioned, homography_sampson_squared, refine_fundamental,
-    sampson_distance, Point,
-};
+use super::estimation::{fit_fundamental, homography_sampson_squared, sampson_distance, Point};
 use super::Mat3;
 
 /// The test's level: a coplanar target is called non-coplanar in 1 of 1,000 noisy draws.
 pub const SIGNIFICANCE: f64 = 0.001;
 /// Matches the test needs (n − 8 ≥ 2 degrees of freedom for the noise).
 pub const MIN_POINTS: usize = 10;
-/// Levenberg–Marquardt iterations of F on its Sampson errors.
-const REFINE_ITERATIONS: usize = 15;
 /// An RMS Sampson error of the homography below this is an exact fit, whatever F does.
 const EXACT_PX: f64 = 1e-6;
 
@@ -44,6 +39,9 @@ pub struct PlaneEvidence {
     pub statistic: f64,
     pub critical: f64,
     pub coplanar: bool,
+    /// The F fitted for the test and its 8-point conditioning ([`fit_fundamental`]), for
+    /// the epipole to reuse; `None` on an exact fit of the homography.
+    pub fundamental: Option<(Mat3, f64)>,
 }
 
 /// The test on the matches `desired[i] ↔ initial[i]` with the homography `h` fitted to all
@@ -65,17 +63,19 @@ pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<
     }
     // An exact fit needs no F (and a coplanar F is not determined): F fits at least as
     // well as H, so H's error stands for both.
-    let rss_f = if homography_rms_px <= EXACT_PX {
-        rss_h
+    let fundamental = if homography_rms_px <= EXACT_PX {
+        None
     } else {
-        let (f, _) = fundamental_8point_conditioned(desired, initial).ok()?;
-        let f = refine_fundamental(&f, desired, initial, REFINE_ITERATIONS);
-        desired
+        Some(fit_fundamental(desired, initial).ok()?)
+    };
+    let rss_f = match fundamental {
+        None => rss_h,
+        Some((f, _)) => desired
             .iter()
             .zip(initial)
             .map(|(d, i)| sampson_distance(&f, d, i).powi(2))
             .sum::<f64>()
-            .min(rss_h)
+            .min(rss_h),
     };
     if !rss_f.is_finite() {
         return None;
@@ -102,5 +102,6 @@ pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<
         statistic,
         critical,
         coplanar: statistic <= critical,
+        fundamental,
     })
 }

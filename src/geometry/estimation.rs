@@ -337,7 +337,12 @@ pub fn refine_homography_sampson(
 
 /// Normalized 8-point fundamental matrix with rank 2 enforced (x0ᵀ F x* = 0), ≥ 8 points.
 pub fn fundamental_8point(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
-    let (f, conditioning) = fundamental_8point_conditioned(desired, initial)?;
+    determined(fundamental_8point_conditioned(desired, initial)?)
+}
+
+/// An F with the conditioning of its 8-point system, refused where the points do not
+/// determine it.
+pub fn determined((f, conditioning): (Mat3, f64)) -> Result<Mat3> {
     if conditioning < DEGENERATE {
         return Err(GeometryError::degenerate(
             "points",
@@ -346,6 +351,25 @@ pub fn fundamental_8point(desired: &[Point], initial: &[Point]) -> Result<Mat3> 
         ));
     }
     Ok(f)
+}
+
+/// Levenberg–Marquardt iterations of an estimated fundamental matrix.
+pub const F_ITERATIONS: usize = 15;
+
+/// F fitted to the matches, whatever their configuration: the 8-point estimate refined
+/// on its Sampson errors ([`refine_fundamental`]), with the 8-point system's
+/// conditioning (small where the points do not determine F).
+pub fn fit_fundamental(desired: &[Point], initial: &[Point]) -> Result<(Mat3, f64)> {
+    let (f, conditioning) = fundamental_8point_conditioned(desired, initial)?;
+    Ok((
+        refine_fundamental(&f, desired, initial, F_ITERATIONS),
+        conditioning,
+    ))
+}
+
+/// [`fit_fundamental`], refused where the points do not determine F.
+pub fn estimate_fundamental(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
+    determined(fit_fundamental(desired, initial)?)
 }
 
 /// [`fundamental_8point`] and the conditioning of its null space (small when the points

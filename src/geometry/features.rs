@@ -293,8 +293,10 @@ fn kept<'a>(points: &'a [Point], mask: &[bool]) -> Cow<'a, [Point]> {
     Cow::Owned(out)
 }
 
-/// Levenberg–Marquardt iterations of an estimated fundamental matrix.
-const F_ITERATIONS: usize = 15;
+/// The matches of the sample `s`, desired and initial.
+fn subset(desired: &[Point], initial: &[Point], s: &[usize]) -> (Vec<Point>, Vec<Point>) {
+    s.iter().map(|&j| (desired[j], initial[j])).unzip()
+}
 
 /// H-MSAC iterations when F-MSAC can take over.
 const H_ITERATIONS_WITH_F_FALLBACK: usize = 500;
@@ -339,8 +341,7 @@ fn lqs_sigma<M>(
         estimation::lqs_iterations(sample_size, LQS_CONFIDENCE),
         LQS_QUANTILE,
         |s| {
-            let (d, i): (Vec<Point>, Vec<Point>) =
-                s.iter().map(|&j| (desired[j], initial[j])).unzip();
+            let (d, i) = subset(desired, initial, s);
             fit(&d, &i)
         },
         |m, j| error(m, j).sqrt(),
@@ -389,11 +390,7 @@ fn robust_noise(desired: &[Point], initial: &[Point]) -> Option<f64> {
                 CHI2_1,
                 (1.0, 7.0),
                 |d, i| fundamental_8point(d, i).ok(),
-                |d, i| {
-                    fundamental_8point(d, i)
-                        .ok()
-                        .map(|f| estimation::refine_fundamental(&f, d, i, F_ITERATIONS))
-                },
+                |d, i| estimation::estimate_fundamental(d, i).ok(),
                 |f, j| sampson_distance(f, &desired[j], &initial[j]).powi(2),
             )
         })
@@ -442,8 +439,7 @@ fn robust_inliers(
         noise_px,
     };
     let fit_h = |s: &[usize]| {
-        let d: Vec<Point> = s.iter().map(|&i| desired[i]).collect();
-        let p: Vec<Point> = s.iter().map(|&i| initial[i]).collect();
+        let (d, p) = subset(desired, initial, s);
         estimation::homography_dlt(&d, &p).ok()
     };
     // With ≥ 8 points F-MSAC follows when the plane explains less than half of them, so
@@ -490,7 +486,7 @@ fn robust_inliers(
 fn f_inliers(desired: &[Point], initial: &[Point], tau: f64) -> Option<Vec<bool>> {
     let n = desired.len();
     let fit_f = |s: &[usize]| {
-        let (d, p): (Vec<Point>, Vec<Point>) = s.iter().map(|&i| (desired[i], initial[i])).unzip();
+        let (d, p) = subset(desired, initial, s);
         fundamental_8point(&d, &p).ok()
     };
     let f_residual = |f: &Mat3, j: usize| sampson_distance(f, &desired[j], &initial[j]);
@@ -506,11 +502,7 @@ fn f_inliers(desired: &[Point], initial: &[Point], tau: f64) -> Option<Vec<bool>
         mask,
         desired,
         initial,
-        |d, i| {
-            fundamental_8point(d, i)
-                .ok()
-                .map(|f| estimation::refine_fundamental(&f, d, i, F_ITERATIONS))
-        },
+        |d, i| estimation::estimate_fundamental(d, i).ok(),
         f_residual,
         tau,
     ))
@@ -694,26 +686,36 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
     };
     let mut warnings = Vec::new();
     let mut data_epipole: Option<(Vec3, Source)> = input.epipole.map(|e| (e, Source::Given));
-    let estimate_epipole = |d: &[Point], i: &[Point]| -> Result<(Mat3, Vec3)> {
-        // The 8-point F, refined on its Sampson errors (pixels, not algebra).
-        let mut f = estimation::refine_fundamental(&fundamental_8point(d, i)?, d, i, F_ITERATIONS);
+    // F refined on its Sampson errors (pixels, not algebra): the plane test's when it
+    // fitted one to these matches, else fitted here.
+    let estimate_epipole = |d: &[Point], i: &[Point], evidence: Option<PlaneEvidence>| {
+        let fitted = match evidence.and_then(|e| e.fundamental) {
+            Some(fit) => fit,
+            None => estimation::fit_fundamental(d, i)?,
+        };
+        let mut f = estimation::determined(fitted)?;
         // With K the epipolar geometry is a calibrated camera's, 5 degrees of freedom.
         if let Some(k) = input.k {
-            if let Some(e) =
-                estimation::refine_essential(&f, k.matrix(), k.inverse(), d, i, F_ITERATIONS)
-            {
+            if let Some(e) = estimation::refine_essential(
+                &f,
+                k.matrix(),
+                k.inverse(),
+                d,
+                i,
+                estimation::F_ITERATIONS,
+            ) {
                 f = e;
             }
         }
         let e = estimation::epipole_of(&f)
             .ok_or_else(|| GeometryError::degenerate("points", "no epipole from F"))?;
-        Ok((f, e))
+        Ok::<_, GeometryError>((f, e))
     };
-    let mut fundamental = None;
     let (g0, g0_source, plane) = match input.g0 {
         Some(g) => {
             if !fits_all(&g) && data_epipole.is_none() && d_in.len() >= 8 {
-                data_epipole = Some((estimate_epipole(&d_in, &i_in)?.1, Source::Estimated));
+                let (_, e) = estimate_epipole(&d_in, &i_in, evidence)?;
+                data_epipole = Some((e, Source::Estimated));
             }
             (g, Source::Given, Plane::Given)
         }
@@ -731,21 +733,19 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
             } else {
                 None
             };
-            if let Some((why, _)) = undetermined {
+            if let Some((why, plane)) = undetermined {
                 warnings.push(Warning::EpipoleUndetermined(why));
-            }
-            if let Some((_, plane)) = undetermined {
                 (plane, Source::Estimated, Plane::Coplanar)
             } else if coplanar && input.plane_points.is_none() {
                 (h, Source::Estimated, Plane::Coplanar)
             } else {
-                let e0 = match data_epipole {
-                    Some((e, _)) => e,
+                // F from the data, or the caller's epipole alone.
+                let (e0, fundamental) = match data_epipole {
+                    Some((e, _)) => (e, None),
                     None => {
-                        let (f, e) = estimate_epipole(&d_in, &i_in)?;
+                        let (f, e) = estimate_epipole(&d_in, &i_in, evidence)?;
                         data_epipole = Some((e, Source::Estimated));
-                        fundamental = Some(f);
-                        e
+                        (e, Some(f))
                     }
                 };
                 let idx_in: Vec<usize> = (0..desired.len()).filter(|&i| inliers[i]).collect();
@@ -813,10 +813,13 @@ fn fundamental_undetermined(
             }
         }
     }
-    match estimation::fundamental_8point_conditioned(desired, initial) {
-        Ok((_, conditioning)) if conditioning < estimation::DEGENERATE => {
-            Some((Undetermined::IllConditioned, *h))
-        }
+    // The test's own F when it fitted one, else the 8-point system alone.
+    let conditioning = match evidence.and_then(|e| e.fundamental) {
+        Some((_, c)) => Ok(c),
+        None => estimation::fundamental_8point_conditioned(desired, initial).map(|(_, c)| c),
+    };
+    match conditioning {
+        Ok(c) if c < estimation::DEGENERATE => Some((Undetermined::IllConditioned, *h)),
         _ => None,
     }
 }
