@@ -1,5 +1,5 @@
 //! The serving ceiling of the load test: servopath's own stack (its accept loop, every
-//! layer, admission, the body extractor, the wire types, serde_json straight to bytes)
+//! layer, admission and its work budget, the body extractor, the wire types, serde_json straight to bytes)
 //! parsing every request and answering the very bytes servopath answers, without the
 //! geometry. Each endpoint plans the first request it gets, once, and answers every
 //! request after it with that answer, serialized anew: the same numbers cost the same to
@@ -13,10 +13,11 @@ use axum::extract::State;
 use axum::response::Response;
 use axum::routing::post;
 use axum::Router;
+use servopath::api::cost;
 use servopath::api::errors::ApiError;
-use servopath::api::extract::ApiBody;
+use servopath::api::extract::{Admitted, ApiBody};
 use servopath::api::handlers::{collineation_path, feature_trajectories};
-use servopath::api::negotiate::answer_bytes;
+use servopath::api::negotiate::{answer_bytes, Representation};
 use servopath::api::state::AppState;
 use servopath::api::stream::{write_json, Syntax};
 use servopath::api::types::*;
@@ -45,8 +46,10 @@ fn written<T: serde::Serialize>(planned: &Planned<T>) -> Result<Response, ApiErr
 
 async fn collineation(
     State(state): State<Arc<AppState>>,
+    Admitted(mut ticket): Admitted,
     ApiBody(req): ApiBody<CollineationPathRequest>,
 ) -> Result<Response, ApiError> {
+    ticket.reserve(cost::path(&req, Representation::Json, false), "samples")?;
     written(PATH.get_or_init(|| {
         Ok(sized(
             collineation_path(&req, &state.limits, Deadline::NONE)?.response()?,
@@ -56,8 +59,10 @@ async fn collineation(
 
 async fn features(
     State(state): State<Arc<AppState>>,
+    Admitted(mut ticket): Admitted,
     ApiBody(req): ApiBody<FeatureTrajectoriesRequest>,
 ) -> Result<Response, ApiError> {
+    ticket.reserve(cost::features(&req, Representation::Json, false), "samples")?;
     written(FEATURES.get_or_init(|| {
         Ok(sized(
             feature_trajectories(&req, &state.limits, Deadline::NONE)?.response()?,
@@ -75,7 +80,6 @@ async fn main() -> std::io::Result<()> {
     let routes = Router::new()
         .route("/collineation-path", post(collineation))
         .route("/feature-trajectories", post(features))
-        .route_layer(servopath::server::admission(&config))
         .with_state(state.clone());
     let app = servopath::server::with_layers(routes, &state, &config);
     let listener = tokio::net::TcpListener::bind(&addr).await?;

@@ -94,6 +94,8 @@ fn bench_pipeline(c: &mut Criterion) {
             plane_points: None,
             robust: None,
             coplanar_tolerance_px: None,
+            held_inliers: None,
+            deadline: Deadline::NONE,
         };
         group.throughput(Throughput::Elements((n * samples) as u64));
         group.bench_with_input(
@@ -266,6 +268,8 @@ fn bench_in_view(c: &mut Criterion) {
             plane_points: None,
             robust: None,
             coplanar_tolerance_px: None,
+            held_inliers: None,
+            deadline: Deadline::NONE,
         })
         .unwrap();
         (plan, k, [scene.width, scene.height])

@@ -20,6 +20,8 @@ pub mod defaults {
     pub const MAX_REFERENCES: usize = 1_000;
     pub const REQUEST_TIMEOUT_S: f64 = 10.0;
     pub const CONCURRENCY_LIMIT: usize = 256;
+    /// 256 MiB: with the body budget and the process itself, within a `memory: 512Mi` pod.
+    pub const WORK_BUDGET_BYTES: usize = 256 << 20;
     pub const HEADER_TIMEOUT_S: f64 = 75.0;
     pub const SEND_TIMEOUT_S: f64 = 10.0;
     pub const SHUTDOWN_DELAY_S: f64 = 0.0;
@@ -81,9 +83,16 @@ pub struct Config {
     /// stops then too.
     #[arg(long, env = "SERVOPATH_REQUEST_TIMEOUT_S", default_value_t = defaults::REQUEST_TIMEOUT_S)]
     pub request_timeout_s: f64,
-    /// Planning requests served at once; more get 503 with Retry-After instead of queueing.
+    /// Planning requests served at once, counted until their work has ended (a timed-out
+    /// request's too); more get 503 with Retry-After instead of queueing.
     #[arg(long, env = "SERVOPATH_CONCURRENCY_LIMIT", default_value_t = defaults::CONCURRENCY_LIMIT)]
     pub concurrency_limit: usize,
+    /// Bytes that the work of all planning requests may hold at once, each request's
+    /// estimated from what it asks (points, samples, references, robust, uncertainty,
+    /// keep_in_view, the representation): 503 with Retry-After beyond, 422 for a request
+    /// that alone needs more.
+    #[arg(long, env = "SERVOPATH_WORK_BUDGET_BYTES", default_value_t = defaults::WORK_BUDGET_BYTES)]
+    pub work_budget_bytes: usize,
     /// Bearer token required by the three planning endpoints (none: open).
     #[arg(long, env = "SERVOPATH_AUTH_TOKEN", hide_env_values = true)]
     pub auth_token: Option<String>,
@@ -128,6 +137,7 @@ impl Default for Config {
             max_references: defaults::MAX_REFERENCES,
             request_timeout_s: defaults::REQUEST_TIMEOUT_S,
             concurrency_limit: defaults::CONCURRENCY_LIMIT,
+            work_budget_bytes: defaults::WORK_BUDGET_BYTES,
             auth_token: None,
             log_format: LogFormat::Text,
             log: defaults::LOG.into(),
@@ -185,6 +195,8 @@ impl Config {
             max_output: self.max_output,
             max_references: self.max_references,
             request_timeout: Duration::from_secs_f64(self.request_timeout_s),
+            concurrency_limit: self.concurrency_limit,
+            work_budget_bytes: self.work_budget_bytes,
         }
     }
 

@@ -3,27 +3,25 @@
 //! From the outside in, every request passes: its `x-request-id` (the caller's, else a
 //! UUID, echoed on the answer), one span and one log line (method, matched route,
 //! request id, status, latency), the metrics, problem+json for the bare statuses of
-//! axum and tower-http, the request-head limit (431), the request timeout (503), the
-//! body limit (413) and a caught panic (500). The planning routes add the bearer token,
-//! load shedding and the concurrency limit (503), in `api/routes.rs`'s order.
+//! axum and tower-http, `Connection: close` while draining, the request-head limit
+//! (431), the request timeout (503), the body limit (413) and a caught panic (500). The
+//! planning routes add the bearer token (`api/routes.rs`), then admission, held until the
+//! work ends (`api/admission.rs`). Requests from a socket are checked for one `Host`
+//! (400) before all of it.
 
 use std::future::Future;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use axum::error_handling::HandleErrorLayer;
 use axum::extract::{MatchedPath, Request, State};
-use axum::http::{header, HeaderName, StatusCode};
+use axum::http::{header, HeaderName, HeaderValue, StatusCode, Version};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::{BoxError, Router};
+use axum::Router;
 use hyper_util::rt::{TokioIo, TokioTimer};
 use hyper_util::server::graceful::GracefulShutdown;
 use hyper_util::service::TowerToHyperService;
 use tokio::net::{TcpListener, TcpStream};
-use tower::limit::GlobalConcurrencyLimitLayer;
-use tower::load_shed::LoadShedLayer;
-use tower::ServiceBuilder;
 use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::limit::RequestBodyLimitLayer;
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
@@ -51,35 +49,8 @@ static X_REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 /// The service servopath answers with, and its state.
 pub fn app(config: &Config) -> (Router, Arc<AppState>) {
     let state = AppState::new(config.limits(), config.auth_token.as_deref());
-    let routes = routes::router(state.clone(), admission(config));
+    let routes = routes::router(state.clone());
     (with_layers(routes, &state, config), state)
-}
-
-/// The planning routes' admission: at most `--concurrency-limit` at once, and 503 with
-/// Retry-After beyond it rather than a queue.
-pub fn admission(
-    config: &Config,
-) -> impl tower::Layer<
-    axum::routing::Route,
-    Service: tower::Service<
-        Request,
-        Response = Response,
-        Error = std::convert::Infallible,
-        Future: Send + 'static,
-    > + Clone
-                 + Send
-                 + Sync
-                 + 'static,
-> + Clone
-       + Send
-       + Sync
-       + 'static {
-    ServiceBuilder::new()
-        .layer(HandleErrorLayer::new(|_: BoxError| async {
-            ApiError::overloaded(1)
-        }))
-        .layer(LoadShedLayer::new())
-        .layer(GlobalConcurrencyLimitLayer::new(config.concurrency_limit))
 }
 
 /// `routes` inside every layer but admission (see the module's doc), with `state`'s
@@ -127,6 +98,10 @@ pub fn with_layers(routes: Router, state: &Arc<AppState>, config: &Config) -> Ro
         .layer(middleware::map_response(problem_for_bare_errors))
         .layer(middleware::from_fn_with_state(
             state.clone(),
+            close_while_draining,
+        ))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
             record_metrics,
         ))
         .layer(trace)
@@ -160,6 +135,47 @@ async fn record_metrics(State(state): State<Arc<AppState>>, req: Request, next: 
         metrics::counter!(REQUESTS, &labels).increment(1);
         metrics::histogram!(LATENCY, &labels).record(start.elapsed().as_secs_f64());
     });
+    response
+}
+
+/// 400 for an HTTP/1.1 request without exactly one `Host` (RFC 9112 §3.2: a proxy or
+/// a virtual host would route it by a guess). Around the whole app, on the requests that
+/// come from a socket ([`serve_app`]): the in-process requests of the tests have none.
+async fn require_one_host(req: Request, next: Next) -> Response {
+    let hosts = req.headers().get_all(header::HOST).iter().count();
+    if req.version() == Version::HTTP_11 && hosts != 1 {
+        let detail = if hosts == 0 {
+            "an HTTP/1.1 request needs a `Host` header"
+        } else {
+            "an HTTP/1.1 request takes one `Host` header, not several"
+        };
+        tracing::debug!(hosts, "answered 400: Host");
+        return ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "bad-host",
+            "Bad Host header",
+            detail,
+        )
+        .into_response();
+    }
+    next.run(req).await
+}
+
+/// While draining (after SIGTERM, for `--shutdown-delay-s`) every answer carries
+/// `Connection: close`, as envoy's and nginx's do: each client leaves its connection
+/// after the answer it is reading, before the listener closes, instead of sending its
+/// next request on a connection that is about to be closed under it.
+async fn close_while_draining(
+    State(state): State<Arc<AppState>>,
+    req: Request,
+    next: Next,
+) -> Response {
+    let mut response = next.run(req).await;
+    if !state.is_ready() {
+        response
+            .headers_mut()
+            .insert(header::CONNECTION, HeaderValue::from_static("close"));
+    }
     response
 }
 
@@ -259,6 +275,7 @@ pub async fn serve_app(
     http.timer(TokioTimer::new())
         .header_read_timeout(config.header_timeout())
         .max_buf_size(READ_BUFFER_BYTES);
+    let app = app.layer(middleware::from_fn(require_one_host));
     let graceful = GracefulShutdown::new();
     let delay = config.shutdown_delay();
     let draining = {

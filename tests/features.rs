@@ -4,7 +4,7 @@ mod support;
 
 use nalgebra::Vector2;
 use servopath::geometry::features::{self, FeatureInput, InlierThreshold, Plane, Source};
-use servopath::geometry::{Intrinsics, Motion, MotionRequest, Times, INLINE_POINTS};
+use servopath::geometry::{Deadline, Intrinsics, Motion, MotionRequest, Times, INLINE_POINTS};
 use support::scene::{matches, plane_through, Class, Rng, Scene, V3};
 
 const SCENES: usize = 30;
@@ -26,6 +26,8 @@ fn input<'a>(
         plane_points: None,
         robust: None,
         coplanar_tolerance_px: None,
+        held_inliers: None,
+        deadline: Deadline::NONE,
     }
 }
 

@@ -279,3 +279,40 @@ struct Typed {
     #[serde(skip_serializing_if = "Option::is_none")]
     times: Option<Vec<f64>>,
 }
+
+/// A body that begins with the self-described CBOR tag (55799, which cbor2 and many
+/// encoders write first) is the body without it.
+#[tokio::test]
+async fn the_self_described_cbor_tag_is_taken_off() {
+    let body = json!({"g0": [[1.0, 0.0, 5.0], [0.0, 1.0, -3.0], [0.0, 0.0, 1.0]], "samples": 3});
+    let plain = ask(
+        "/collineation-path",
+        "application/cbor",
+        "application/json",
+        cbor_of(&body),
+    )
+    .await;
+    assert_eq!(plain.status, 200);
+    let mut tagged = vec![0xd9, 0xd9, 0xf7];
+    tagged.extend(cbor_of(&body));
+    let a = ask(
+        "/collineation-path",
+        "application/cbor",
+        "application/json",
+        tagged,
+    )
+    .await;
+    assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.body));
+    assert_eq!(a.body, plain.body);
+    // Only as the first item's tag: twice is one tag on a tagged item, a schema mismatch.
+    let mut twice = vec![0xd9, 0xd9, 0xf7, 0xd9, 0xd9, 0xf7];
+    twice.extend(cbor_of(&body));
+    let a = ask(
+        "/collineation-path",
+        "application/cbor",
+        "application/json",
+        twice,
+    )
+    .await;
+    assert_eq!(a.status, 422);
+}

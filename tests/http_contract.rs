@@ -297,3 +297,31 @@ async fn every_request_example_of_the_spec_plans_without_warnings() {
     }
     assert!(tried >= 3, "{tried} examples");
 }
+
+/// The schema says that `samples`, `times` and `times_s` exclude each other, as the 422
+/// of a request with two of them does.
+#[tokio::test]
+async fn the_schema_says_which_timing_fields_exclude_each_other() {
+    let spec: Value = serde_json::from_str(&servopath::api::docs::openapi_json()).unwrap();
+    for schema in [
+        "CollineationPathRequest",
+        "FeatureTrajectoriesRequest",
+        "ValidateRequest",
+    ] {
+        let props = &spec["components"]["schemas"][schema]["properties"];
+        for field in ["samples", "times"] {
+            let text = props[field]["description"].as_str().unwrap_or("");
+            let text = text.split_whitespace().collect::<Vec<_>>().join(" ");
+            assert!(
+                text.contains("Not with") || text.contains("at most one of"),
+                "{schema}.{field}: {text}"
+            );
+        }
+    }
+    let (status, field) = status_and_field(
+        "/collineation-path",
+        r#"{"g0": [[1,0,0],[0,1,0],[0,0,1]], "samples": 5, "times": []}"#,
+    )
+    .await;
+    assert_eq!((status, field.as_str()), (422, "times"));
+}

@@ -231,3 +231,32 @@ async fn uncertainty_is_answered_from_the_noise_of_the_matches_or_refused_naming
     assert_eq!(a.status, 422);
     assert!(a.problem().to_string().contains("uncertainty"));
 }
+
+/// A limit on a speed the path does not have (a rotation limit on a pure translation)
+/// never binds: the 422 says so, and not that the path does not move.
+#[tokio::test]
+async fn a_limit_that_never_binds_is_named_as_such() {
+    let k = json!([[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]);
+    let ask = |g0: Value| {
+        let body = json!({"g0": g0, "k": k, "motion": "auto",
+            "limits": {"max_rotation_speed": 0.5}, "samples": 3});
+        async move {
+            oneshot(
+                &Config::default(),
+                json_post("/collineation-path", &body.to_string()),
+            )
+            .await
+        }
+    };
+    // G0 = I + t n*ᵀ in pixels: a pure translation.
+    let a = ask(json!([
+        [1.0, 0.0, 40.0],
+        [0.0, 1.0, -20.0],
+        [0.0, 0.0, 1.0]
+    ]))
+    .await;
+    assert_eq!(a.status, 422, "{}", String::from_utf8_lossy(&a.body));
+    let detail = a.problem()["detail"].as_str().unwrap().to_string();
+    assert!(detail.contains("never bind"), "{detail}");
+    assert!(!detail.contains("does not move"), "{detail}");
+}

@@ -1,7 +1,9 @@
 //! What a hostile client must not be able to do: hold the async workers with heavy work
-//! (D1), the memory of answers it does not read (D2), of huge heads (D3), or the body
-//! budget with bodies it declares and never sends (D4); and what shutdown must still
-//! do for a load balancer (D5). Real sockets, real processes where memory is measured.
+//! (D1), the memory of answers it does not read (D2, R2), of huge heads (D3), or the body
+//! budget with bodies it declares and never sends (D4); work on past its deadline and
+//! its permit (R1) or hold memory with many heavy requests (R3); and what shutdown must
+//! still do for a load balancer (D5, R4). Real sockets, real processes where memory is
+//! measured.
 
 mod support;
 
@@ -9,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use servopath::config::Config;
 use support::http::{post_raw, problem, raw_exchange};
+use support::json::{mat_json, points_json};
 use support::server::{spawn, spawn_binary};
 use tokio::io::AsyncWriteExt;
 use tokio::net::TcpStream;
@@ -170,6 +173,14 @@ async fn a_request_head_over_16_kib_is_refused_with_431() {
     let (status, v) = problem(r).await;
     assert_eq!(status, 431, "{v}");
     assert_eq!(v["type"], "urn:servopath:problem:head-too-large");
+    // Up to hyper's buffer of 32 KiB, the 431 is ours (beyond, it depends on its reads).
+    let r = c
+        .get(server.url("/healthz"))
+        .header("x-padding", "a".repeat(31 * 1024))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(problem(r).await.0, 431);
     // A head far beyond the limit is cut off by hyper's own buffer (431, no body).
     let huge = format!(
         "GET /healthz HTTP/1.1\r\nhost: x\r\nx-padding: {}\r\n\r\n",
@@ -303,4 +314,260 @@ async fn after_sigterm_readiness_fails_while_requests_are_still_served() {
     };
     assert!(exit.success(), "{exit:?}");
     assert!(TcpStream::connect(addr).await.is_err());
+}
+
+/// A /feature-trajectories body: `n` coplanar points of a scene whose optimal path leaves
+/// the image, with `extra` fields.
+fn leaving_view_body(n: usize, extra: serde_json::Value) -> String {
+    let mut rng = support::scene::Rng::new(5);
+    let (scene, xs) = support::scene::leaving_view(&mut rng, 10.0, n, true);
+    let mut body = serde_json::json!({
+        "points": points_json(&scene, &xs),
+        "k": mat_json(&scene.k),
+        "motion": "general",
+        "normal_hint": [scene.normal.x, scene.normal.y, scene.normal.z],
+        "image_size": [scene.width, scene.height],
+    });
+    for (key, value) in extra.as_object().unwrap() {
+        body[key] = value.clone();
+    }
+    body.to_string()
+}
+
+/// R1: a timed-out `keep_in_view` request (5,000 points, 200 samples) stops computing at
+/// its deadline, and holds its concurrency permit until it has: with
+/// `--concurrency-limit 1` a second request is refused while the first works, and one
+/// admitted after the 503 finds the process idle.
+#[cfg(target_os = "linux")]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_timed_out_keep_in_view_stops_and_holds_its_permit_until_it_has() {
+    let _alone = ONE_AT_A_TIME.lock().await;
+    let (guard, addr) = spawn_binary(&["--request-timeout-s", "1", "--concurrency-limit", "1"]);
+    let pid = guard.0.id().to_string();
+    let heavy = leaving_view_body(
+        5000,
+        serde_json::json!({"samples": 200, "keep_in_view": {"margin_px": 10.0}}),
+    );
+    assert!(heavy.len() > 400_000, "{} bytes", heavy.len());
+    let c = reqwest::Client::new();
+    let url = format!("http://{addr}/feature-trajectories");
+    let started = Instant::now();
+    let first = {
+        let (c, url, heavy) = (c.clone(), url.clone(), heavy.clone());
+        tokio::spawn(async move { post_raw(&c, url, &heavy).await })
+    };
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    let second = post_raw(&c, url.clone(), &heavy).await;
+    assert_eq!(second.headers()["retry-after"], "1");
+    let (status, v) = problem(second).await;
+    assert_eq!(
+        (status, v["type"].as_str()),
+        (503, Some("urn:servopath:problem:overloaded"))
+    );
+    let first = first.await.unwrap();
+    let (status, v) = problem(first).await;
+    assert_eq!(
+        (status, v["type"].as_str()),
+        (503, Some("urn:servopath:problem:timeout"))
+    );
+    assert!(
+        started.elapsed() < Duration::from_secs(3),
+        "{:?}",
+        started.elapsed()
+    );
+    // A cheap request right after the 503: refused while the work goes on, or, once it has
+    // stopped, served by an idle process.
+    let cheap = format!(r#"{{"g0": {G0}, "k": {K}}}"#);
+    let at = cpu_seconds(&pid);
+    let r = post_raw(&c, format!("http://{addr}/collineation-path"), &cheap).await;
+    let status = r.status().as_u16();
+    assert!(matches!(status, 200 | 503), "{status}");
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let before = cpu_seconds(&pid);
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let burnt = cpu_seconds(&pid) - before;
+    assert!(
+        burnt < 0.3,
+        "{burnt} CPU-s in the second after the 503 ({status} answered)"
+    );
+    assert!(
+        before - at < 0.35,
+        "{} CPU-s in the 0.1 s after the 503",
+        before - at
+    );
+    let r = post_raw(&c, format!("http://{addr}/collineation-path"), &cheap).await;
+    assert_eq!(r.status(), 200, "the permit came back");
+}
+
+/// R2: 10 clients that ask for a 121 MB CSV (100 points × 10,000 samples) and never read
+/// it hold a piece each: the table is written row by row as the socket takes it.
+#[cfg(target_os = "linux")]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clients_that_never_read_a_large_table_hold_a_piece_of_it() {
+    let _alone = ONE_AT_A_TIME.lock().await;
+    let (guard, addr) = spawn_binary(&["--send-timeout-s", "60"]);
+    let pid = guard.0.id();
+    let mut rng = support::scene::Rng::new(11);
+    let scene = support::scene::Scene::visible(&mut rng, support::scene::Class::General);
+    let xs = scene.points(&mut rng, 100, 0);
+    let body = serde_json::json!({
+        "points": points_json(&scene, &xs),
+        "k": mat_json(&scene.k),
+        "motion": "general",
+        "samples": 10_000,
+    })
+    .to_string();
+    let request = format!(
+        "POST /feature-trajectories HTTP/1.1\r\nhost: servopath\r\naccept: text/csv\r\ncontent-type: application/json\r\ncontent-length: {}\r\n\r\n{body}",
+        body.len()
+    );
+    // One client reads the table: it is the size the issue measured, and well formed.
+    let mut reader = TcpStream::connect(addr).await.unwrap();
+    reader.write_all(request.as_bytes()).await.unwrap();
+    let mut all = Vec::new();
+    tokio::io::AsyncReadExt::read_to_end(
+        &mut tokio::io::AsyncReadExt::take(&mut reader, 200 << 20),
+        &mut all,
+    )
+    .await
+    .ok();
+    let text = String::from_utf8_lossy(&all);
+    assert!(
+        text.starts_with("HTTP/1.1 200"),
+        "{}",
+        &text[..200.min(text.len())]
+    );
+    assert!(text.contains("transfer-encoding: chunked"));
+    assert!(all.len() > 100_000_000, "{} bytes", all.len());
+    let mut stalled = Vec::new();
+    for _ in 0..10 {
+        let mut s = TcpStream::connect(addr).await.unwrap();
+        s.write_all(request.as_bytes()).await.unwrap();
+        stalled.push(s);
+    }
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    let peak = status_mib(pid, "VmHWM:");
+    assert!(peak < 256.0, "peak RSS {peak:.1} MiB");
+    println!("10 stalled CSV clients: peak RSS {peak:.1} MiB");
+}
+
+/// R3: 16 heavy /validate requests at once (1,000 references × 100,001 samples each)
+/// keep the peak RSS under 1 GiB: the plans are compared one time at a time.
+#[cfg(target_os = "linux")]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn heavy_validations_at_once_stay_within_a_gibibyte() {
+    let _alone = ONE_AT_A_TIME.lock().await;
+    let (guard, addr) = spawn_binary(&["--request-timeout-s", "3"]);
+    let pid = guard.0.id();
+    let references = vec![K; 1000].join(",");
+    let body =
+        format!(r#"{{"g0": {G0}, "k_hat": {K}, "samples": 100001, "references": [{references}]}}"#);
+    let c = reqwest::Client::new();
+    let tasks: Vec<_> = (0..16)
+        .map(|_| {
+            let (c, url, body) = (c.clone(), format!("http://{addr}/validate"), body.clone());
+            tokio::spawn(async move { post_raw(&c, url, &body).await.status().as_u16() })
+        })
+        .collect();
+    for task in tasks {
+        let status = task.await.unwrap();
+        assert!(matches!(status, 200 | 503), "{status}");
+    }
+    let peak = status_mib(pid, "VmHWM:");
+    assert!(peak < 1024.0, "peak RSS {peak:.1} MiB");
+    println!("16 heavy validations: peak RSS {peak:.1} MiB");
+}
+
+/// R4: no request fails while the server drains under keep-alive load: during
+/// `--shutdown-delay-s` every answer says `Connection: close`, and each client, told so,
+/// moves on (to another instance, in a deployment) before the listener closes.
+#[cfg(unix)]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_drain_under_keep_alive_load_fails_no_request() {
+    let _alone = ONE_AT_A_TIME.lock().await;
+    let (mut guard, addr) = spawn_binary(&["--shutdown-delay-s", "2"]);
+    let c = reqwest::Client::new();
+    let body = format!(r#"{{"g0": {G0}, "k": {K}}}"#);
+    let started = Instant::now();
+    let clients: Vec<_> = (0..16)
+        .map(|_| {
+            let (c, url, body) = (
+                c.clone(),
+                format!("http://{addr}/collineation-path"),
+                body.clone(),
+            );
+            tokio::spawn(async move {
+                let (mut served, mut failed, mut told) = (0, Vec::new(), false);
+                while started.elapsed() < Duration::from_secs(8) {
+                    let sent = c
+                        .post(url.clone())
+                        .header("content-type", "application/json")
+                        .body(body.clone())
+                        .send()
+                        .await;
+                    match sent {
+                        Ok(r) => {
+                            served += 1;
+                            let close = r.headers().get("connection").is_some_and(|v| v == "close");
+                            if r.status() != 200 {
+                                failed.push(format!("status {}", r.status()));
+                            }
+                            let _ = r.bytes().await;
+                            if close {
+                                told = true;
+                                break;
+                            }
+                        }
+                        Err(e) => failed.push(e.to_string()),
+                    }
+                }
+                (served, failed, told)
+            })
+        })
+        .collect();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let killed = std::process::Command::new("kill")
+        .args(["-TERM", &guard.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    for client in clients {
+        let (served, failed, told) = client.await.unwrap();
+        assert!(failed.is_empty(), "{failed:?} after {served} served");
+        assert!(told, "never told to close, {served} served");
+    }
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while guard.0.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "no exit within 10 s of SIGTERM");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// R5: an HTTP/1.1 request without `Host`, or with two, is a 400 (RFC 9112 §3.2).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_missing_or_repeated_host_is_a_400() {
+    let server = spawn(Config::default()).await;
+    for (head, status) in [
+        ("GET /healthz HTTP/1.1\r\nconnection: close\r\n\r\n", "400"),
+        (
+            "GET /healthz HTTP/1.1\r\nhost: a\r\nhost: b\r\nconnection: close\r\n\r\n",
+            "400",
+        ),
+        (
+            "GET /healthz HTTP/1.1\r\nhost: a\r\nconnection: close\r\n\r\n",
+            "200",
+        ),
+        ("GET /healthz HTTP/1.0\r\n\r\n", "200"),
+    ] {
+        let answer = raw_exchange(server.addr, head.as_bytes()).await;
+        let line = answer.lines().next().unwrap_or("");
+        assert!(line.contains(status), "{head:?}: {line}");
+        if status == "400" {
+            assert!(
+                answer.contains("urn:servopath:problem:bad-host"),
+                "{answer}"
+            );
+        }
+    }
+    server.stop().await;
 }

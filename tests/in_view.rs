@@ -25,6 +25,8 @@ fn plan_of(scene: &Scene, xs: &[V3], k: &Intrinsics) -> Result<FeaturePlan, Geom
         plane_points: None,
         robust: None,
         coplanar_tolerance_px: None,
+        held_inliers: None,
+        deadline: Deadline::NONE,
     })
 }
 
@@ -248,7 +250,9 @@ fn speed_limits_choose_the_shortest_duration_on_optimal_and_constrained_paths() 
             ),
         ] {
             let mut buffers = SampleBuffers::default();
-            let timed = shortest_duration(&limits, |t| plan.speeds(t, &mut buffers)).unwrap();
+            let timed =
+                shortest_duration(&limits, Deadline::NONE, |t| plan.speeds(t, &mut buffers))
+                    .unwrap();
             assert_eq!(timed.binding, binding, "case {case}");
             let (pixel, rotation, translation) = dense_peaks(&plan, timed.duration_s);
             let peaks = [

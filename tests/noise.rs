@@ -5,7 +5,7 @@ mod support;
 
 use nalgebra::Vector2;
 use servopath::geometry::features::{self, FeatureInput, Plane};
-use servopath::geometry::{Intrinsics, MotionRequest, Undetermined, Warning};
+use servopath::geometry::{Deadline, Intrinsics, MotionRequest, Undetermined, Warning};
 use support::scene::{Class, Rng, Scene, V3};
 
 /// The projections of `xs` in both images, with Gaussian noise of `sigma` px.
@@ -48,6 +48,8 @@ fn input<'a>(
         plane_points,
         robust: None,
         coplanar_tolerance_px: None,
+        held_inliers: None,
+        deadline: Deadline::NONE,
     }
 }
 

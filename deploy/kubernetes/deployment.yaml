@@ -74,11 +74,12 @@ spec:
               memory: 32Mi
             limits:
               cpu: "1"
-              # Large JSON answers are written 64 KiB at a time as the client reads
-              # them (200 clients not reading 7 MB answers: 36 MiB peak); request
-              # bodies hold at most SERVOPATH_BODY_BUDGET_BYTES (64 MiB) at once; CSV
-              # and SVG answers are held whole, up to SERVOPATH_MAX_OUTPUT.
-              memory: 256Mi
+              # Large JSON, CBOR and CSV answers are written 64 KiB at a time as the
+              # client reads them (200 clients not reading 7 MB answers: 36 MiB peak);
+              # request bodies hold at most SERVOPATH_BODY_BUDGET_BYTES (64 MiB) at
+              # once, and the planning work at most SERVOPATH_WORK_BUDGET_BYTES
+              # (256 MiB): with the process itself, within 512Mi.
+              memory: 512Mi
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true

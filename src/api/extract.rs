@@ -9,6 +9,7 @@ use axum::http::{header, HeaderValue, StatusCode};
 use http_body_util::{BodyExt, LengthLimitError};
 use serde::de::DeserializeOwned;
 
+use super::admission::Ticket;
 use super::errors::{bare_status, ApiError};
 use super::state::AppState;
 use super::types::FieldError;
@@ -35,6 +36,19 @@ impl FromRequestParts<Arc<AppState>> for RequestDeadline {
         state: &Arc<AppState>,
     ) -> Result<Self, Self::Rejection> {
         Ok(Self(state.deadline_from_now()))
+    }
+}
+
+/// A planning request's admission ([`Ticket`]), taken before its body is read: 503 with
+/// Retry-After when `--concurrency-limit` requests are working already.
+#[derive(Debug)]
+pub struct Admitted(pub Ticket);
+
+impl FromRequestParts<Arc<AppState>> for Admitted {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(_: &mut Parts, state: &Arc<AppState>) -> Result<Self, ApiError> {
+        state.admission.admit().map(Self)
     }
 }
 
@@ -176,7 +190,12 @@ fn parse_json_tracked<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> 
 
 /// Parse a CBOR body into `T`, with the errors a JSON body of the same fault gets: 400
 /// for what is not CBOR, 422 naming the field for CBOR of the wrong shape.
+/// The self-described CBOR tag (RFC 8949 §3.4.6, 55799 = 0xd9f7), which many encoders
+/// write first: it says only "this is CBOR", and is taken off before decoding.
+const SELF_DESCRIBED: [u8; 3] = [0xd9, 0xd9, 0xf7];
+
 pub fn parse_cbor<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    let bytes = bytes.strip_prefix(&SELF_DESCRIBED[..]).unwrap_or(bytes);
     let mut de = minicbor_serde::Deserializer::new(bytes);
     let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let path = e.path().to_string();

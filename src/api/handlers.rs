@@ -8,12 +8,14 @@ use axum::http::StatusCode;
 use axum::response::Response;
 use nalgebra::Vector2;
 
+use super::admission::Ticket;
+use super::cost;
 use super::errors::{bare_status, ApiError};
-use super::extract::{ApiBody, RequestDeadline};
+use super::extract::{Admitted, ApiBody, RequestDeadline};
 use super::negotiate::{self, Accept};
 use super::render;
 use super::state::{AppState, Limits};
-use super::stream::{self, Spliced, Syntax};
+use super::stream::{self, Rows, Spliced, Syntax};
 use super::types::*;
 use crate::geometry::decomposition::{Decomposition, SelectionReason};
 use crate::geometry::features::{self, FeatureInput, FeaturePlan, InlierThreshold, SampleBuffers};
@@ -104,7 +106,7 @@ pub(crate) struct Timing<'a> {
 
 impl Timing<'_> {
     /// How many samples it asks for, before validation (for [`compute`]'s choice).
-    fn count(&self) -> usize {
+    pub(crate) fn count(&self) -> usize {
         self.times.or(self.times_s).map_or_else(
             || usize::try_from(self.samples.unwrap_or(DEFAULT_SAMPLES)).unwrap_or(usize::MAX),
             <[f64]>::len,
@@ -308,6 +310,27 @@ impl PathAnswer {
         Ok(())
     }
 
+    /// The samples a picture of it draws.
+    pub fn point_samples(&self) -> usize {
+        self.times.len()
+    }
+
+    /// The table, whole, or `streamed` row by row once every sample has been checked.
+    pub fn csv(self, streamed: bool) -> Result<Response, ApiError> {
+        if !streamed {
+            return Ok(negotiate::table(render::path_csv(&self.response()?)));
+        }
+        self.check()?;
+        let timed = self.duration.is_some() && !self.times.is_empty();
+        let header = render::path_csv_header(timed, self.head.camera.is_some());
+        let rows = Rows::new(header, self.times.len(), move |k, out| {
+            let t = self.times.at(k);
+            let camera = self.head.camera.as_ref().and_then(|_| self.camera(t));
+            render::path_csv_row(out, &self.sample(t), camera.as_ref());
+        });
+        Ok(negotiate::streamed_table(rows))
+    }
+
     /// The answer in `syntax`: in one buffer, checked as it is written, or `streamed`
     /// piece by piece once every sample has been checked.
     pub fn serialized(self, syntax: Syntax, streamed: bool) -> Result<Response, ApiError> {
@@ -405,6 +428,7 @@ fn uncertainty_of(
 fn timed_by(
     wire: Option<&SpeedLimitsWire>,
     duration: Option<f64>,
+    deadline: Deadline,
     speeds: impl FnMut(f64) -> Speeds,
 ) -> Result<Option<TimedWire>, ApiError> {
     let Some(wire) = wire else {
@@ -421,7 +445,7 @@ fn timed_by(
         rotation: wire.max_rotation_speed,
         translation: wire.max_translation_speed,
     };
-    let timed = speed::shortest_duration(&limits, speeds)?;
+    let timed = speed::shortest_duration(&limits, deadline, speeds)?;
     finite_or_422(timed.duration_s.is_finite(), "limits")?;
     Ok(Some(TimedWire {
         duration_s: timed.duration_s,
@@ -478,7 +502,7 @@ pub fn collineation_path(
         tolerance(req.tolerance)?,
     )?;
     finite_or_422(path.scale().is_finite(), "g0")?;
-    let timed = timed_by(req.limits.as_ref(), duration, |t| {
+    let timed = timed_by(req.limits.as_ref(), duration, deadline, |t| {
         let camera = path.camera_speeds(t);
         Speeds {
             pixel: None,
@@ -578,6 +602,27 @@ impl FeatureAnswer {
         self.image_size
     }
 
+    /// The point-samples a picture of it draws.
+    pub fn point_samples(&self) -> usize {
+        self.times.len().saturating_mul(self.plan.point_count())
+    }
+
+    /// The table, whole, or `streamed` sample by sample once every sample has been checked.
+    pub fn csv(self, streamed: bool) -> Result<Response, ApiError> {
+        if !streamed {
+            return Ok(negotiate::table(render::features_csv(&self.response()?)));
+        }
+        self.plan
+            .check(&self.times, self.duration, self.image_size, self.deadline)?;
+        let header = render::features_csv_header(self.duration.is_some());
+        let mut buffers = SampleBuffers::with_capacity(self.plan.point_count());
+        let rows = Rows::new(header, self.times.len(), move |k, out| {
+            let view = view_at(&self.plan, self.duration, self.times.at(k), &mut buffers);
+            render::features_csv_rows(out, &view, &self.head.beta, &self.head.inliers);
+        });
+        Ok(negotiate::streamed_table(rows))
+    }
+
     fn camera(&self, t: f64) -> Option<CameraWire> {
         Some(camera_wire(t, self.duration, &self.plan.camera_pose(t)?))
     }
@@ -643,7 +688,6 @@ impl FeatureAnswer {
         let head = stream::write(syntax, &mut template, &self.head);
         finite_or_422(!head.non_finite, "points")?;
         let mut buffers = SampleBuffers::with_capacity(self.plan.point_count());
-        let per = self.duration.map_or(1.0, |d| 1.0 / d);
         let len = self.times.len();
         let keys = ["samples", "camera"];
         let spliced = Spliced::new(syntax, template, &keys, len, move |key, k, out| {
@@ -651,19 +695,29 @@ impl FeatureAnswer {
             if key == 1 {
                 return stream::write_item(syntax, out, &self.camera(t));
             }
-            buffers.clear();
-            // The same computation as the check's, so it succeeds again.
-            let _ = self.plan.sample_at(t, per, &mut buffers);
-            let view = SampleView {
-                t,
-                time_s: self.duration.map(|d| t * d),
-                points: &buffers.points,
-                velocities: &buffers.velocities,
-                depth_ratios: &buffers.depth_ratios,
-            };
+            let view = view_at(&self.plan, self.duration, t, &mut buffers);
             stream::write_item(syntax, out, &view)
         });
         Ok(negotiate::streamed(syntax, spliced))
+    }
+}
+
+/// The sample at `t` of `plan`, computed into `buffers` as a streamed answer writes it:
+/// the same computation as the check's before the answer began, so it succeeds again.
+fn view_at<'b>(
+    plan: &FeaturePlan,
+    duration: Option<f64>,
+    t: f64,
+    buffers: &'b mut SampleBuffers,
+) -> SampleView<'b> {
+    buffers.clear();
+    let _ = plan.sample_at(t, duration.map_or(1.0, |d| 1.0 / d), buffers);
+    SampleView {
+        t,
+        time_s: duration.map(|d| t * d),
+        points: &buffers.points,
+        velocities: &buffers.velocities,
+        depth_ratios: &buffers.depth_ratios,
     }
 }
 
@@ -715,6 +769,8 @@ pub fn feature_trajectories(
                 .map_or(InlierThreshold::FromNoise, InlierThreshold::Pixels)
         }),
         coplanar_tolerance_px: req.coplanar_tolerance_px,
+        held_inliers: None,
+        deadline,
     };
     // What keep_in_view needs is said before anything else can fail for its lack.
     let keep = match (req.keep_in_view, image_size, k.as_ref()) {
@@ -754,7 +810,7 @@ pub fn feature_trajectories(
         None
     };
     let mut buffers = SampleBuffers::with_capacity(plan.point_count());
-    let timed = timed_by(req.limits.as_ref(), duration, |t| {
+    let timed = timed_by(req.limits.as_ref(), duration, deadline, |t| {
         plan.speeds(t, &mut buffers)
     })?;
     if let Some(t) = &timed {
@@ -889,7 +945,7 @@ pub fn validate(
                     ),
                 ));
             }
-            Probe::Points(FeatureInput {
+            Probe::Points(Box::new(FeatureInput {
                 initial: &initial,
                 desired: &desired,
                 g0: g0.as_ref().map(mat),
@@ -901,7 +957,9 @@ pub fn validate(
                 plane_points: None,
                 robust: None,
                 coplanar_tolerance_px: None,
-            })
+                held_inliers: None,
+                deadline,
+            }))
         }
     };
     let comparison = sensitivity::Comparison {
@@ -945,7 +1003,7 @@ pub fn validate(
     })
 }
 
-fn path_timing(req: &CollineationPathRequest) -> Timing<'_> {
+pub(crate) fn path_timing(req: &CollineationPathRequest) -> Timing<'_> {
     Timing {
         samples: req.samples,
         times: req.times.as_deref(),
@@ -954,7 +1012,7 @@ fn path_timing(req: &CollineationPathRequest) -> Timing<'_> {
     }
 }
 
-fn feature_timing(req: &FeatureTrajectoriesRequest) -> Timing<'_> {
+pub(crate) fn feature_timing(req: &FeatureTrajectoriesRequest) -> Timing<'_> {
     Timing {
         samples: req.samples,
         times: req.times.as_deref(),
@@ -984,15 +1042,22 @@ fn validate_work(req: &ValidateRequest) -> usize {
 
 /// Run `f` inline when it is small, on the blocking pool when it is `large`, so that a
 /// long computation never holds up the async workers (and with them `/healthz`). `f`
-/// stops by itself at the request's deadline ([`Deadline`]).
+/// stops by itself at the request's deadline ([`Deadline`]); `ticket`, its admission,
+/// goes with it and is given back when it ends, even after the timeout has answered.
 async fn compute<T: Send + 'static>(
     large: bool,
+    ticket: Ticket,
     f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
 ) -> Result<T, ApiError> {
     if !large {
         return f();
     }
-    match tokio::task::spawn_blocking(f).await {
+    let work = move || {
+        let result = f();
+        drop(ticket);
+        result
+    };
+    match tokio::task::spawn_blocking(work).await {
         Ok(result) => result,
         Err(e) if e.is_panic() => {
             tracing::error!("a request panicked on the blocking pool: {e}");
@@ -1019,6 +1084,7 @@ async fn compute<T: Send + 'static>(
 )]
 pub async fn post_collineation_path(
     State(state): State<Arc<AppState>>,
+    Admitted(mut ticket): Admitted,
     RequestDeadline(deadline): RequestDeadline,
     accept: Accept,
     ApiBody(req): ApiBody<CollineationPathRequest>,
@@ -1026,7 +1092,8 @@ pub async fn post_collineation_path(
     let repr = negotiate::choose(&accept, req.k.is_some())?;
     let limits = state.limits;
     let large = path_timing(&req).count().saturating_mul(PATH_SAMPLE_BYTES) > LARGE_ANSWER_BYTES;
-    compute(large, move || {
+    ticket.reserve(cost::path(&req, repr, large), "samples")?;
+    compute(large, ticket, move || {
         let answer = collineation_path(&req, &limits, deadline)?;
         negotiate::render_path(repr, answer, large)
     })
@@ -1049,18 +1116,22 @@ pub async fn post_collineation_path(
 )]
 pub async fn post_feature_trajectories(
     State(state): State<Arc<AppState>>,
+    Admitted(mut ticket): Admitted,
     RequestDeadline(deadline): RequestDeadline,
     accept: Accept,
     ApiBody(req): ApiBody<FeatureTrajectoriesRequest>,
 ) -> Result<Response, ApiError> {
     let repr = negotiate::choose(&accept, true)?;
     let limits = state.limits;
+    // keep_in_view, robust and uncertainty are long whatever the answer's size.
+    let heavy = req.keep_in_view.is_some() || req.robust.is_some() || req.uncertainty;
     let large = feature_timing(&req)
         .count()
         .saturating_mul(req.points.len())
         .saturating_mul(FEATURE_SAMPLE_BYTES)
         > LARGE_ANSWER_BYTES;
-    compute(large, move || {
+    ticket.reserve(cost::features(&req, repr, large), "samples")?;
+    compute(large || heavy, ticket, move || {
         let answer = feature_trajectories(&req, &limits, deadline)?;
         negotiate::render_features(repr, answer, large)
     })
@@ -1082,13 +1153,15 @@ pub async fn post_feature_trajectories(
 )]
 pub async fn post_validate(
     State(state): State<Arc<AppState>>,
+    Admitted(mut ticket): Admitted,
     RequestDeadline(deadline): RequestDeadline,
     accept: Accept,
     ApiBody(req): ApiBody<ValidateRequest>,
 ) -> Result<Response, ApiError> {
     let syntax = negotiate::choose_data(&accept)?;
     let limits = state.limits;
-    compute(validate_work(&req) > LARGE_VALIDATION, move || {
+    ticket.reserve(cost::validate(&req), "references")?;
+    compute(validate_work(&req) > LARGE_VALIDATION, ticket, move || {
         negotiate::whole(syntax, &validate(&req, &limits, deadline)?, "k_hat")
     })
     .await
@@ -1097,11 +1170,13 @@ pub async fn post_validate(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::api::admission::Admission;
     use std::time::{Duration, Instant};
 
     #[tokio::test]
     async fn large_work_that_panics_is_a_500() {
-        let panicked = compute(true, || -> Result<(), ApiError> {
+        let ticket = Admission::new(1, 1 << 20).admit().unwrap();
+        let panicked = compute(true, ticket, || -> Result<(), ApiError> {
             panic!("a bug in the core")
         })
         .await;
@@ -1109,6 +1184,32 @@ mod tests {
             panicked.unwrap_err().status,
             StatusCode::INTERNAL_SERVER_ERROR
         );
+    }
+
+    #[tokio::test]
+    async fn the_admission_is_held_until_the_work_ends_not_until_the_answer() {
+        let admission = Admission::new(1, 1 << 20);
+        let (release, wait) = std::sync::mpsc::channel::<()>();
+        let work = compute(true, admission.admit().unwrap(), move || {
+            let _ = wait.recv();
+            Ok(())
+        });
+        // The answer is given up, as the timeout layer gives it up.
+        let given_up = tokio::time::timeout(Duration::from_millis(50), work).await;
+        assert!(given_up.is_err());
+        assert_eq!(
+            admission.admit().unwrap_err().status,
+            503,
+            "the work goes on"
+        );
+        release.send(()).unwrap();
+        for _ in 0..200 {
+            if admission.admit().is_ok() {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        panic!("the permit was not given back when the work ended");
     }
 
     fn timed<'a>(
@@ -1190,6 +1291,8 @@ mod tests {
             max_output: 1_000_000,
             max_references: 1_000_000,
             request_timeout: Duration::from_secs(10),
+            concurrency_limit: 1,
+            work_budget_bytes: 1 << 20,
         };
         let g0 = Matrix3([
             [0.4603, 0.4145, -597.3284],

@@ -3,7 +3,9 @@
 //! calls and core errors into problem+json; the geometry itself lives in
 //! [`crate::geometry`].
 
+pub mod admission;
 pub mod cbor;
+pub mod cost;
 pub mod docs;
 pub mod errors;
 pub mod extract;

@@ -13,7 +13,7 @@ use serde::Serialize;
 use super::errors::ApiError;
 use super::handlers::{FeatureAnswer, PathAnswer};
 use super::render;
-use super::stream::{write_cbor, Spliced, Syntax, Written};
+use super::stream::{write_cbor, Rows, Spliced, Syntax, Written};
 
 /// The representation chosen for a response.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -253,6 +253,36 @@ pub fn whole<T: Serialize>(syntax: Syntax, body: &T, field: &str) -> Result<Resp
     }
 }
 
+const CSV: &str = "text/csv; charset=utf-8";
+
+/// A whole table.
+pub fn table(csv: String) -> Response {
+    with_type(csv.into_bytes(), CSV)
+}
+
+/// A table written piece by piece as the socket takes it.
+pub fn streamed_table<F>(rows: Rows<F>) -> Response
+where
+    F: FnMut(usize, &mut String) + Send + 'static,
+{
+    with_body_type(rows.into_body(), CSV)
+}
+
+/// A picture is drawn whole, so it has a size cap instead of being streamed.
+fn picture_fits(point_samples: usize) -> Result<(), ApiError> {
+    if point_samples > render::MAX_PICTURE_POINT_SAMPLES {
+        return Err(ApiError::field(
+            "samples",
+            format!(
+                "a picture draws at most {} point-samples (samples × points), this one would \
+                 draw {point_samples}: ask for fewer samples, or for JSON, CBOR or CSV",
+                render::MAX_PICTURE_POINT_SAMPLES
+            ),
+        ));
+    }
+    Ok(())
+}
+
 pub fn render_path(
     repr: Representation,
     answer: PathAnswer,
@@ -261,14 +291,14 @@ pub fn render_path(
     Ok(match repr {
         Representation::Json => answer.serialized(Syntax::Json, streamed)?,
         Representation::Cbor => answer.serialized(Syntax::Cbor, streamed)?,
-        Representation::Csv => with_type(
-            render::path_csv(&answer.response()?).into_bytes(),
-            "text/csv; charset=utf-8",
-        ),
-        Representation::Svg => with_type(
-            render::camera_svg(&answer.response()?).into_bytes(),
-            "image/svg+xml",
-        ),
+        Representation::Csv => answer.csv(streamed)?,
+        Representation::Svg => {
+            picture_fits(answer.point_samples())?;
+            with_type(
+                render::camera_svg(&answer.response()?).into_bytes(),
+                "image/svg+xml",
+            )
+        }
     })
 }
 
@@ -280,15 +310,16 @@ pub fn render_features(
     Ok(match repr {
         Representation::Json => answer.serialized(Syntax::Json, streamed)?,
         Representation::Cbor => answer.serialized(Syntax::Cbor, streamed)?,
-        Representation::Csv => with_type(
-            render::features_csv(&answer.response()?).into_bytes(),
-            "text/csv; charset=utf-8",
-        ),
-        Representation::Svg => with_type(
-            render::trajectories_svg(&answer.response()?, answer.image_size(), &answer.overlay()?)
-                .into_bytes(),
-            "image/svg+xml",
-        ),
+        Representation::Csv => answer.csv(streamed)?,
+        Representation::Svg => {
+            picture_fits(answer.point_samples())?;
+            let svg = render::trajectories_svg(
+                &answer.response()?,
+                answer.image_size(),
+                &answer.overlay()?,
+            );
+            with_type(svg.into_bytes(), "image/svg+xml")
+        }
     })
 }
 

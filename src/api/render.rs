@@ -7,20 +7,25 @@ use svg::node::element::{Circle, Group, Line, Path, Polyline, Rectangle, Text, T
 use svg::Document;
 
 use super::negotiate::unsigned_zero;
-use super::types::{CollineationPathResponse, FeatureTrajectoriesResponse};
+use super::types::{
+    CameraWire, CollineationPathResponse, FeatureTrajectoriesResponse, PathSampleWire, SampleView,
+};
 use crate::geometry::rotation::exp_so3;
 use crate::geometry::Vec3;
+
+/// The most point-samples (samples × points; samples of a camera path) a picture draws:
+/// more than a screen shows, and a picture is held whole while it is written.
+pub const MAX_PICTURE_POINT_SAMPLES: usize = 100_000;
 
 const COLOURS: [&str; 10] = [
     "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
     "#bcbd22", "#17becf",
 ];
 
-/// One row per sample: t, [time_s], q, the nine entries of G and of Ġ, and the camera
-/// pose when there is one.
-pub fn path_csv(body: &CollineationPathResponse) -> String {
-    let timed = body.samples.first().is_some_and(|s| s.time_s.is_some());
-    let mut out = String::with_capacity(64 + body.samples.len() * 400);
+/// The header of the path's table: t, [time_s], q, the nine entries of G and of Ġ, and
+/// the camera pose when there is one.
+pub fn path_csv_header(timed: bool, camera: bool) -> String {
+    let mut out = String::with_capacity(512);
     out.push('t');
     if timed {
         out.push_str(",time_s");
@@ -33,7 +38,7 @@ pub fn path_csv(body: &CollineationPathResponse) -> String {
             }
         }
     }
-    if body.camera.is_some() {
+    if camera {
         for v in ["rotation", "translation", "centre"] {
             for c in ["x", "y", "z"] {
                 let _ = write!(out, ",{v}_{c}");
@@ -41,56 +46,84 @@ pub fn path_csv(body: &CollineationPathResponse) -> String {
         }
     }
     out.push('\n');
+    out
+}
+
+/// One row of the path's table ([`path_csv_header`]).
+pub fn path_csv_row(out: &mut String, s: &PathSampleWire, camera: Option<&CameraWire>) {
+    let _ = write!(out, "{}", s.t);
+    if let Some(ts) = s.time_s {
+        let _ = write!(out, ",{ts}");
+    }
+    let _ = write!(out, ",{}", s.q);
+    for m in [&s.g, &s.g_dot] {
+        for row in &m.0 {
+            for v in row {
+                let _ = write!(out, ",{}", unsigned_zero(*v));
+            }
+        }
+    }
+    if let Some(c) = camera {
+        for v in [&c.rotation, &c.translation, &c.centre] {
+            for x in &v.0 {
+                let _ = write!(out, ",{}", unsigned_zero(*x));
+            }
+        }
+    }
+    out.push('\n');
+}
+
+/// One row per sample ([`path_csv_header`], [`path_csv_row`]).
+pub fn path_csv(body: &CollineationPathResponse) -> String {
+    let timed = body.samples.first().is_some_and(|s| s.time_s.is_some());
+    let mut out = path_csv_header(timed, body.camera.is_some());
+    out.reserve(body.samples.len() * 400);
     for (k, s) in body.samples.iter().enumerate() {
-        let _ = write!(out, "{}", s.t);
-        if let Some(ts) = s.time_s {
-            let _ = write!(out, ",{ts}");
-        }
-        let _ = write!(out, ",{}", s.q);
-        for m in [&s.g, &s.g_dot] {
-            for row in &m.0 {
-                for v in row {
-                    let _ = write!(out, ",{}", unsigned_zero(*v));
-                }
-            }
-        }
-        if let Some(c) = body.camera.as_ref().and_then(|c| c.get(k)) {
-            for v in [&c.rotation, &c.translation, &c.centre] {
-                for x in &v.0 {
-                    let _ = write!(out, ",{}", unsigned_zero(*x));
-                }
-            }
-        }
-        out.push('\n');
+        path_csv_row(&mut out, s, body.camera.as_ref().and_then(|c| c.get(k)));
     }
     out
 }
 
-/// One row per sample and point: t, [time_s], point, x, y, vx, vy, beta, inlier.
+/// The header of the features' table: t, [time_s], point, x, y, vx, vy, beta, inlier.
+pub fn features_csv_header(timed: bool) -> String {
+    if timed {
+        "t,time_s,point,x,y,vx,vy,beta,inlier\n".into()
+    } else {
+        "t,point,x,y,vx,vy,beta,inlier\n".into()
+    }
+}
+
+/// The rows of one sample of the features' table, a row per point.
+pub fn features_csv_rows(
+    out: &mut String,
+    sample: &SampleView<'_>,
+    beta: &[f64],
+    inliers: &[bool],
+) {
+    let rows = sample.points.iter().zip(sample.velocities).enumerate();
+    for (i, (p, v)) in rows {
+        let [x, y] = p.map(unsigned_zero);
+        let [vx, vy] = v.map(unsigned_zero);
+        let _ = write!(out, "{}", sample.t);
+        if let Some(ts) = sample.time_s {
+            let _ = write!(out, ",{ts}");
+        }
+        let _ = writeln!(
+            out,
+            ",{i},{x},{y},{vx},{vy},{},{}",
+            unsigned_zero(beta[i]),
+            inliers[i]
+        );
+    }
+}
+
+/// One row per sample and point ([`features_csv_header`], [`features_csv_rows`]).
 pub fn features_csv(body: &FeatureTrajectoriesResponse) -> String {
     let s = &body.samples;
-    let n = s.point_count;
-    let mut out = String::with_capacity(64 + s.points.len() * 96);
-    out.push_str(if s.duration_s.is_some() {
-        "t,time_s,point,x,y,vx,vy,beta,inlier\n"
-    } else {
-        "t,point,x,y,vx,vy,beta,inlier\n"
-    });
-    for (k, &t) in s.times.iter().enumerate() {
-        for i in 0..n {
-            let [x, y] = s.points[k * n + i].map(unsigned_zero);
-            let [vx, vy] = s.velocities[k * n + i].map(unsigned_zero);
-            let _ = write!(out, "{t}");
-            if let Some(d) = s.duration_s {
-                let _ = write!(out, ",{}", t * d);
-            }
-            let _ = writeln!(
-                out,
-                ",{i},{x},{y},{vx},{vy},{},{}",
-                unsigned_zero(body.beta[i]),
-                body.inliers[i]
-            );
-        }
+    let mut out = features_csv_header(s.duration_s.is_some());
+    out.reserve(s.points.len() * 96);
+    for k in 0..s.times.len() {
+        features_csv_rows(&mut out, &s.view(k), &body.beta, &body.inliers);
     }
     out
 }

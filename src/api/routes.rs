@@ -1,14 +1,12 @@
 //! The routes: the three planning endpoints behind the bearer token, and health,
 //! readiness, metrics, the OpenAPI document and Swagger UI, always open.
 
-use std::convert::Infallible;
 use std::sync::Arc;
 
 use axum::extract::{Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::routing::Route;
 use axum::{Json, Router};
 use subtle::ConstantTimeEq;
 use utoipa::OpenApi;
@@ -109,27 +107,15 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     doc
 }
 
-/// Every route, with `state`. `admission` wraps the planning routes alone, inside the
-/// token check (the server's concurrency limit and load shedding).
-pub fn router<L>(state: Arc<AppState>, admission: L) -> Router
-where
-    L: tower::Layer<Route> + Clone + Send + Sync + 'static,
-    L::Service: tower::Service<Request, Response = Response, Error = Infallible>
-        + Clone
-        + Send
-        + Sync
-        + 'static,
-    <L::Service as tower::Service<Request>>::Future: Send + 'static,
-{
+/// Every route, with `state`; the planning routes behind the token check (their
+/// admission is their handlers' first extractor, `api/extract.rs`).
+pub fn router(state: Arc<AppState>) -> Router {
     let (planning_router, _) = planning_routes().split_for_parts();
     let (ops, _) = ops_routes().split_for_parts();
-    let planning_router =
-        planning_router
-            .route_layer(admission)
-            .route_layer(middleware::from_fn_with_state(
-                state.clone(),
-                require_bearer,
-            ));
+    let planning_router = planning_router.route_layer(middleware::from_fn_with_state(
+        state.clone(),
+        require_bearer,
+    ));
     Router::new()
         .merge(planning_router)
         .merge(ops)

@@ -1,6 +1,6 @@
 //! The state every handler reaches through `State<Arc<AppState>>`: the limits, the
-//! readiness flag, the bytes request bodies may hold at once, the bearer token and the
-//! metrics recorder.
+//! readiness flag, the bytes request bodies may hold at once, the admission of the
+//! planning requests, the bearer token and the metrics recorder.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use metrics_exporter_prometheus::{Matcher, PrometheusBuilder, PrometheusRecorder};
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
+use super::admission::Admission;
 use crate::geometry::Deadline;
 
 /// Per-request limits the handlers enforce.
@@ -26,6 +27,10 @@ pub struct Limits {
     pub max_references: usize,
     /// How long a request may take until its answer begins (503 beyond).
     pub request_timeout: Duration,
+    /// Planning requests working at once (503 beyond).
+    pub concurrency_limit: usize,
+    /// Bytes the work of the planning requests may hold at once (503 beyond).
+    pub work_budget_bytes: usize,
 }
 
 /// The request counter and the latency histogram (their names are in [`REQUESTS`] and
@@ -45,6 +50,7 @@ pub struct AppState {
     pub limits: Limits,
     ready: AtomicBool,
     bodies: Arc<Semaphore>,
+    pub admission: Admission,
     token: Option<Box<[u8]>>,
     pub metrics: PrometheusRecorder,
 }
@@ -63,6 +69,7 @@ impl AppState {
             bodies: Arc::new(Semaphore::new(
                 limits.body_budget_bytes.min(Semaphore::MAX_PERMITS),
             )),
+            admission: Admission::new(limits.concurrency_limit, limits.work_budget_bytes),
             token: token.map(|t| t.as_bytes().into()),
             metrics,
         })

@@ -286,6 +286,52 @@ impl<F: FnMut(usize, usize, &mut Vec<u8>) -> Written> Iterator for Spliced<F> {
     }
 }
 
+/// A table (CSV) as a sequence of pieces: its header, then the rows of each item, written
+/// as the socket takes them, so that a client that does not read holds one piece.
+pub struct Rows<F> {
+    header: Option<String>,
+    len: usize,
+    next: usize,
+    /// `row(k, out)` appends the rows of item k.
+    row: F,
+}
+
+impl<F: FnMut(usize, &mut String)> Rows<F> {
+    pub fn new(header: String, len: usize, row: F) -> Self {
+        Self {
+            header: Some(header),
+            len,
+            next: 0,
+            row,
+        }
+    }
+
+    /// The answer as a body that writes the next piece only when hyper asks for it.
+    pub fn into_body(self) -> Body
+    where
+        F: Send + 'static,
+    {
+        Body::from_stream(futures_util::stream::iter(self.map(Ok::<_, Infallible>)))
+    }
+}
+
+impl<F: FnMut(usize, &mut String)> Iterator for Rows<F> {
+    type Item = Bytes;
+
+    fn next(&mut self) -> Option<Bytes> {
+        let mut out = self.header.take().unwrap_or_default();
+        if out.is_empty() && self.next >= self.len {
+            return None;
+        }
+        out.reserve(PIECE + PIECE / 8);
+        while out.len() < PIECE && self.next < self.len {
+            (self.row)(self.next, &mut out);
+            self.next += 1;
+        }
+        Some(Bytes::from(out))
+    }
+}
+
 fn find(haystack: &[u8], needle: &[u8]) -> Option<usize> {
     haystack.windows(needle.len()).position(|w| w == needle)
 }
@@ -360,6 +406,20 @@ mod tests {
             }
             assert!(spliced(syntax, 5000, true).count() > 2, "cut in pieces");
         }
+    }
+
+    #[test]
+    fn a_table_comes_in_pieces_that_make_the_whole() {
+        let row = |k: usize, out: &mut String| out.push_str(&format!("{k},{}\n", k * k));
+        let whole: String = std::iter::once("k,square\n".to_string())
+            .chain((0..20_000).map(|k| format!("{k},{}\n", k * k)))
+            .collect();
+        let pieces: Vec<Bytes> = Rows::new("k,square\n".into(), 20_000, row).collect();
+        assert!(pieces.len() > 2, "cut in pieces");
+        assert!(pieces.iter().all(|p| p.len() < PIECE + 64));
+        assert_eq!(pieces.concat(), whole.as_bytes());
+        let empty: Vec<Bytes> = Rows::new("k\n".into(), 0, row).collect();
+        assert_eq!(empty.concat(), b"k\n");
     }
 
     #[test]

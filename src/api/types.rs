@@ -376,15 +376,16 @@ pub struct CollineationPathRequest {
     pub motion: MotionRequest,
     /// Intrinsics K (needed for `general`, gives `camera`).
     pub k: Option<Matrix3>,
-    /// Number of evenly spaced samples on [0, 1], both ends included (default 11).
+    /// Number of evenly spaced samples on [0, 1], both ends included (default 11). Give
+    /// at most one of `samples`, `times` and `times_s` (422 naming the second).
     #[schema(minimum = 2)]
     #[serde(default, deserialize_with = "optional_count")]
     pub samples: Option<u64>,
-    /// Explicit sample times in [0, 1] (instead of `samples`).
+    /// Explicit sample times in [0, 1]. Not with `samples` or `times_s`.
     #[serde(default, deserialize_with = "optional_numbers")]
     pub times: Option<Vec<f64>>,
-    /// Explicit sample times in seconds, in [0, `duration_s`] (instead of `samples` or
-    /// `times`; needs `duration_s`).
+    /// Explicit sample times in seconds, in [0, `duration_s`] (needs `duration_s`). Not
+    /// with `samples` or `times`.
     #[serde(default, deserialize_with = "optional_numbers")]
     pub times_s: Option<Vec<f64>>,
     /// Duration of the motion in seconds: adds `time_s`, rates become per second.
@@ -619,12 +620,16 @@ pub struct FeatureTrajectoriesRequest {
     pub k: Option<Matrix3>,
     #[serde(default)]
     pub motion: MotionRequest,
+    /// Number of evenly spaced samples on [0, 1], both ends included (default 11). Give
+    /// at most one of `samples`, `times` and `times_s` (422 naming the second).
     #[schema(minimum = 2)]
     #[serde(default, deserialize_with = "optional_count")]
     pub samples: Option<u64>,
+    /// Explicit sample times in [0, 1]. Not with `samples` or `times_s`.
     #[serde(default, deserialize_with = "optional_numbers")]
     pub times: Option<Vec<f64>>,
-    /// Explicit sample times in seconds, in [0, `duration_s`] (needs `duration_s`).
+    /// Explicit sample times in seconds, in [0, `duration_s`] (needs `duration_s`). Not
+    /// with `samples` or `times`.
     #[serde(default, deserialize_with = "optional_numbers")]
     pub times_s: Option<Vec<f64>>,
     #[serde(default, deserialize_with = "optional_number")]
@@ -649,7 +654,8 @@ pub struct FeatureTrajectoriesRequest {
     /// these speeds (not with `duration_s`).
     pub limits: Option<SpeedLimitsWire>,
     /// Add the first-order covariance of every sᵢ*(t) and the 1σ of the camera pose, from
-    /// the noise the matches show (needs ≥ 10 estimated points).
+    /// the noise the matches show (needs ≥ 10 estimated points; at most 20,000
+    /// point-samples, samples × points).
     #[serde(default)]
     pub uncertainty: bool,
 }
@@ -813,9 +819,12 @@ pub struct ValidateRequest {
     pub references: Option<Vec<Matrix3>>,
     #[serde(default)]
     pub motion: MotionRequest,
+    /// Number of evenly spaced samples on [0, 1], both ends included (default 11). Not
+    /// with `times` (422 naming the second).
     #[schema(minimum = 2)]
     #[serde(default, deserialize_with = "optional_count")]
     pub samples: Option<u64>,
+    /// Explicit sample times in [0, 1]. Not with `samples`.
     #[serde(default, deserialize_with = "optional_numbers")]
     pub times: Option<Vec<f64>>,
     /// Pixel deviation up to which the plan counts as invariant (default 1e-3).

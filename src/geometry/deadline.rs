@@ -18,12 +18,25 @@ impl Deadline {
         Self(Some(when))
     }
 
+    /// Whether the deadline has passed: for loops that stop early and leave the error
+    /// to their caller's [`Deadline::check`].
+    pub fn passed(&self) -> bool {
+        self.0.is_some_and(|when| Instant::now() >= when)
+    }
+
     /// [`GeometryError::DeadlinePassed`] once the deadline has passed.
     pub fn check(&self) -> Result<()> {
-        match self.0 {
-            Some(when) if Instant::now() >= when => Err(GeometryError::DeadlinePassed),
-            _ => Ok(()),
+        if self.passed() {
+            Err(GeometryError::DeadlinePassed)
+        } else {
+            Ok(())
         }
+    }
+
+    /// The time left, when there is a deadline (zero once it has passed).
+    pub fn remaining(&self) -> Option<std::time::Duration> {
+        self.0
+            .map(|when| when.saturating_duration_since(Instant::now()))
     }
 }
 

@@ -8,6 +8,7 @@
 
 use nalgebra::{SMatrix, SVector, SymmetricEigen, Vector2};
 
+use super::deadline::Deadline;
 use super::error::{GeometryError, Result};
 use super::{all_finite, Mat3, PointArray, Vec3};
 
@@ -854,6 +855,8 @@ impl SampleRng {
 
 /// Limits of the robust search.
 pub const RANSAC_MAX_ITERATIONS: usize = 2000;
+/// The robust loops look at the clock every this many samples (each costs O(n)).
+const DEADLINE_EVERY: usize = 8;
 const RANSAC_CONFIDENCE: f64 = 0.999;
 
 /// Least quantile of squares (Rousseeuw's least median, at any `quantile`): over
@@ -862,7 +865,8 @@ const RANSAC_CONFIDENCE: f64 = 0.999;
 /// quantile and its model. It needs no threshold, so it gives the noise scale MSAC's
 /// threshold comes from. No adaptive stop: its own scale would always call the quantile
 /// inliers, so the count is the caller's ([`lqs_iterations`]). Deterministic; `None`
-/// when no sample gave a model.
+/// when no sample gave a model. Stops early at `deadline`, whose caller then gives up.
+#[allow(clippy::too_many_arguments)]
 pub fn lqs<M>(
     n: usize,
     sample_size: usize,
@@ -870,6 +874,7 @@ pub fn lqs<M>(
     quantile: f64,
     fit: impl Fn(&[usize]) -> Option<M>,
     residual: impl Fn(&M, usize) -> f64,
+    deadline: Deadline,
 ) -> Option<(f64, M)> {
     if n <= sample_size {
         return None;
@@ -877,7 +882,10 @@ pub fn lqs<M>(
     let mut rng = SampleRng::new(0x5EED_1A3D_5000_0001 ^ n as u64);
     let mut best: Option<(f64, M)> = None;
     let (mut sample, mut squares) = (Vec::with_capacity(sample_size), Vec::with_capacity(n));
-    for _ in 0..iterations.min(RANSAC_MAX_ITERATIONS) {
+    for k in 0..iterations.min(RANSAC_MAX_ITERATIONS) {
+        if k % DEADLINE_EVERY == 0 && deadline.passed() {
+            break;
+        }
         rng.sample(n, sample_size, &mut sample);
         let Some(model) = fit(&sample) else { continue };
         // Over the matches outside the sample, which the model fits exactly: with 16
@@ -909,7 +917,8 @@ pub fn lqs_iterations(sample_size: usize, confidence: f64) -> usize {
 
 /// MSAC: fit a model to random minimal samples, score Σ min(r², τ²), keep the best.
 /// Deterministic for a given input (fixed seed). Returns the inlier mask of the best
-/// model (r ≤ τ), or `None` when no sample gave a model.
+/// model (r ≤ τ), or `None` when no sample gave a model. Stops early at `deadline`,
+/// whose caller then gives up.
 pub fn msac<M>(
     n: usize,
     sample_size: usize,
@@ -917,6 +926,7 @@ pub fn msac<M>(
     threshold: f64,
     fit: impl Fn(&[usize]) -> Option<M>,
     residual: impl Fn(&M, usize) -> f64,
+    deadline: Deadline,
 ) -> Option<Vec<bool>> {
     if n < sample_size {
         return None;
@@ -928,6 +938,9 @@ pub fn msac<M>(
     let mut limit = max_iterations.min(RANSAC_MAX_ITERATIONS);
     let mut i = 0;
     while i < limit {
+        if i % DEADLINE_EVERY == 0 && deadline.passed() {
+            break;
+        }
         i += 1;
         rng.sample(n, sample_size, &mut sample);
         let Some(model) = fit(&sample) else { continue };

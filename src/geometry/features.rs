@@ -91,6 +91,12 @@ pub struct FeatureInput<'a> {
     /// A pixel tolerance under which one homography "fits every point": the caller's
     /// override of the test of the data ([`coplanarity`]), `None` to let the data decide.
     pub coplanar_tolerance_px: Option<f64>,
+    /// The inliers decided already, and what robust estimation used for them: the
+    /// replans of [`uncertainty`](super::uncertainty) hold the first plan's, so that the
+    /// noise model and MSAC run once per request, not once per replan.
+    pub held_inliers: Option<(&'a [bool], Option<RobustReport>)>,
+    /// When the robust loops and the stages give up ([`GeometryError::DeadlinePassed`]).
+    pub deadline: Deadline,
 }
 
 /// The inlier threshold of robust estimation.
@@ -333,6 +339,7 @@ fn lqs_sigma<M>(
     fit: impl Fn(&[Point], &[Point]) -> Option<M>,
     refit: impl Fn(&[Point], &[Point]) -> Option<M>,
     error: impl Fn(&M, usize) -> f64,
+    deadline: Deadline,
 ) -> Option<f64> {
     let n = desired.len();
     let (m0, first) = estimation::lqs(
@@ -345,6 +352,7 @@ fn lqs_sigma<M>(
             fit(&d, &i)
         },
         |m, j| error(m, j).sqrt(),
+        deadline,
     )?;
     let bound = m0 / quantile_chi2 * inlier_chi2;
     let mask: Vec<bool> = (0..n).map(|j| error(&first, j) <= bound).collect();
@@ -367,7 +375,9 @@ fn lqs_sigma<M>(
 /// which lowers σ_f (to 1/6.6 of σ_h on planes in the tests). So σ̂ is σ_h, but at most
 /// [`OVERFIT_RATIO`] σ_f: off a plane, where σ_h is the parallax's, the thresholds are
 /// then a few times the noise's instead of the parallax's.
-fn robust_noise(desired: &[Point], initial: &[Point]) -> Option<f64> {
+fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Option<f64> {
+    #[cfg(test)]
+    tests::NOISE_FITS.with(|c| c.set(c.get() + 1));
     let n = desired.len();
     let h_error =
         |g: &Mat3, j: usize| estimation::homography_sampson_squared(g, &desired[j], &initial[j]);
@@ -380,6 +390,7 @@ fn robust_noise(desired: &[Point], initial: &[Point]) -> Option<f64> {
         |d, i| estimation::homography_dlt(d, i).ok(),
         |d, i| estimate_homography(d, i).ok(),
         h_error,
+        deadline,
     )?;
     let sigma_f = (n > 8)
         .then(|| {
@@ -392,6 +403,7 @@ fn robust_noise(desired: &[Point], initial: &[Point]) -> Option<f64> {
                 |d, i| fundamental_8point(d, i).ok(),
                 |d, i| estimation::estimate_fundamental(d, i).ok(),
                 |f, j| sampson_distance(f, &desired[j], &initial[j]).powi(2),
+                deadline,
             )
         })
         .flatten();
@@ -407,6 +419,7 @@ fn robust_inliers(
     desired: &[Point],
     initial: &[Point],
     threshold: InlierThreshold,
+    deadline: Deadline,
 ) -> Result<(Vec<bool>, RobustReport)> {
     let n = desired.len();
     // The caller's threshold, or the 99.9 % radii of both models' Sampson errors at σ̂.
@@ -423,7 +436,9 @@ fn robust_inliers(
                     ),
                 ));
             }
-            let sigma = robust_noise(desired, initial).ok_or_else(|| {
+            let sigma = robust_noise(desired, initial, deadline);
+            deadline.check()?;
+            let sigma = sigma.ok_or_else(|| {
                 GeometryError::degenerate("points", "robust estimation found no homography")
             })?;
             (
@@ -456,10 +471,11 @@ fn robust_inliers(
             transfer_error(g, &desired[j], &initial[j])
         }
     };
-    let h_mask =
-        estimation::msac(n, 4, h_iterations, tau_h, fit_h, h_residual).ok_or_else(|| {
-            GeometryError::degenerate("points", "robust estimation found no homography")
-        })?;
+    let h_mask = estimation::msac(n, 4, h_iterations, tau_h, fit_h, h_residual, deadline);
+    deadline.check()?;
+    let h_mask = h_mask.ok_or_else(|| {
+        GeometryError::degenerate("points", "robust estimation found no homography")
+    })?;
     let h_mask = refit_mask(
         h_mask,
         desired,
@@ -472,7 +488,8 @@ fn robust_inliers(
     if h_count * 2 >= n || n < 8 {
         return Ok((h_mask, report));
     }
-    let f_mask = f_inliers(desired, initial, tau_f);
+    let f_mask = f_inliers(desired, initial, tau_f, deadline);
+    deadline.check()?;
     let mask = f_mask
         .filter(|m| m.iter().filter(|x| **x).count() > h_count)
         .map_or(h_mask, |m| {
@@ -483,7 +500,12 @@ fn robust_inliers(
 }
 
 /// F-MSAC's mask at threshold `tau` on the Sampson distance, refitted ([`refit_mask`]).
-fn f_inliers(desired: &[Point], initial: &[Point], tau: f64) -> Option<Vec<bool>> {
+fn f_inliers(
+    desired: &[Point],
+    initial: &[Point],
+    tau: f64,
+    deadline: Deadline,
+) -> Option<Vec<bool>> {
     let n = desired.len();
     let fit_f = |s: &[usize]| {
         let (d, p) = subset(desired, initial, s);
@@ -497,6 +519,7 @@ fn f_inliers(desired: &[Point], initial: &[Point], tau: f64) -> Option<Vec<bool>
         tau,
         fit_f,
         f_residual,
+        deadline,
     )?;
     Some(refit_mask(
         mask,
@@ -540,7 +563,9 @@ fn refit_mask<M>(
 pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
     check_input(input)?;
     let (inliers, robust) = inlier_mask(input)?;
+    input.deadline.check()?;
     let reference = reference_plane(input, &inliers)?;
+    input.deadline.check()?;
     let desired_h: PointArray<Vec3> = input
         .desired
         .iter()
@@ -626,18 +651,20 @@ fn check_input(input: &FeatureInput<'_>) -> Result<()> {
 /// Stage 2: which points are inliers (all of them without `robust`), and what robust
 /// estimation used.
 fn inlier_mask(input: &FeatureInput<'_>) -> Result<(Vec<bool>, Option<RobustReport>)> {
-    let (inliers, report) = match input.robust {
-        Some(InlierThreshold::Pixels(t)) if !(t.is_finite() && t > 0.0) => {
+    let (inliers, report) = match (input.held_inliers, input.robust) {
+        (Some((mask, report)), _) if mask.len() == input.initial.len() => (mask.to_vec(), report),
+        (_, Some(InlierThreshold::Pixels(t))) if !(t.is_finite() && t > 0.0) => {
             return Err(GeometryError::invalid(
                 "robust.threshold_px",
                 "must be a number > 0",
             ))
         }
-        Some(threshold) => {
-            let (mask, report) = robust_inliers(input.desired, input.initial, threshold)?;
+        (_, Some(threshold)) => {
+            let (mask, report) =
+                robust_inliers(input.desired, input.initial, threshold, input.deadline)?;
             (mask, Some(report))
         }
-        None => (vec![true; input.initial.len()], None),
+        (_, None) => (vec![true; input.initial.len()], None),
     };
     let count = inliers.iter().filter(|&&m| m).count();
     if count < 4 {
@@ -1236,5 +1263,82 @@ pub fn check_duration(d: Option<f64>) -> Result<Option<f64>> {
             Err(GeometryError::invalid("duration_s", "must be a number > 0"))
         }
         other => Ok(other),
+    }
+}
+
+#[cfg(test)]
+pub(super) mod tests {
+    use std::cell::Cell;
+
+    use super::*;
+    use crate::geometry::uncertainty;
+
+    thread_local! {
+        /// How many times this thread fitted the noise model of robust estimation.
+        pub static NOISE_FITS: Cell<usize> = const { Cell::new(0) };
+    }
+
+    /// 40 matches of a non-planar scene, 4 of them wrong.
+    fn matches() -> (Vec<Point>, Vec<Point>) {
+        let mut state = 7u64;
+        let mut unit = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let r = crate::geometry::rotation::exp_so3(&Vec3::new(0.05, -0.1, 0.08));
+        let t = Vec3::new(0.1, 0.05, 0.02);
+        let k = Mat3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0);
+        let (mut desired, mut initial) = (Vec::new(), Vec::new());
+        for j in 0..40 {
+            let x = Vec3::new(unit() - 0.5, unit() - 0.5, 2.0 + unit());
+            let (a, b) = (k * x, k * (r * x + t));
+            desired.push(Point::new(a.x / a.z, a.y / a.z));
+            let wrong = if j % 10 == 3 { 40.0 } else { 0.0 };
+            initial.push(Point::new(
+                b.x / b.z + wrong + 0.3 * (unit() - 0.5),
+                b.y / b.z,
+            ));
+        }
+        (desired, initial)
+    }
+
+    #[test]
+    fn robust_uncertainty_fits_the_noise_model_once_not_per_replan() {
+        let (desired, initial) = matches();
+        let k = Intrinsics::new(
+            Mat3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0),
+            "k",
+        )
+        .unwrap();
+        let input = FeatureInput {
+            initial: &initial,
+            desired: &desired,
+            g0: None,
+            epipole: None,
+            k: Some(&k),
+            motion: MotionRequest::Auto,
+            normal_hint: None,
+            tolerance: 1e-6,
+            plane_points: None,
+            robust: Some(InlierThreshold::FromNoise),
+            coplanar_tolerance_px: None,
+            held_inliers: None,
+            deadline: Deadline::NONE,
+        };
+        NOISE_FITS.with(|c| c.set(0));
+        let plan = plan(&input).unwrap();
+        assert_eq!(NOISE_FITS.with(Cell::get), 1);
+        let evidence = plan.plane_evidence.expect("the data decided the plane");
+        let times = Times::evenly(3).unwrap();
+        let u = uncertainty::propagate(&input, &plan, &times, evidence.noise_px, Deadline::NONE)
+            .unwrap();
+        assert_eq!(u.covariances.len(), 3 * 40);
+        assert_eq!(
+            NOISE_FITS.with(Cell::get),
+            1,
+            "the 320 replans hold the first plan's inliers"
+        );
     }
 }

@@ -326,8 +326,15 @@ fn slack(s: [f64; 2], size: [f64; 2], margin: f64) -> f64 {
 /// check steps by Δt = dᵢ / (4 vᵢ) for the smallest over the points, dᵢ the distance of
 /// point i to the margin's border (or of its depth to [`MIN_DEPTH_RATIO`]) and vᵢ its speed,
 /// and takes the step only if no speed more than doubled over it; the motion within the
-/// step is then at most dᵢ, so no crossing is missed between evaluations.
-pub fn certify(imaging: &Imaging, path: &CameraPath, size: [f64; 2], margin: f64) -> Certificate {
+/// step is then at most dᵢ, so no crossing is missed between evaluations. At `deadline`
+/// it stops uncertified (`inside` false), and its caller gives up.
+pub fn certify(
+    imaging: &Imaging,
+    path: &CameraPath,
+    size: [f64; 2],
+    margin: f64,
+    deadline: Deadline,
+) -> Certificate {
     let n = imaging.point_count();
     let eval = |t: f64, out: &mut Vec<ImagePoint>| {
         out.clear();
@@ -371,7 +378,7 @@ pub fn certify(imaging: &Imaging, path: &CameraPath, size: [f64; 2], margin: f64
     eval(t, &mut here);
     note(t, &here, &mut c);
     while t < 1.0 {
-        if c.evaluations >= MAX_EVALUATIONS {
+        if c.evaluations >= MAX_EVALUATIONS || deadline.passed() {
             c.inside = false;
             break;
         }
@@ -455,7 +462,8 @@ pub fn keep_in_view(
             ),
         ));
     }
-    let cert = certify(imaging, &optimal, size, margin);
+    let cert = certify(imaging, &optimal, size, margin, deadline);
+    deadline.check()?;
     if cert.inside {
         return Ok(InView {
             path: optimal,
@@ -485,7 +493,9 @@ pub fn keep_in_view(
     for _ in 0..MAX_ITERATIONS {
         deadline.check()?;
         iterations += 1;
-        let Some(step) = qp_step(imaging, &current, &times, size, margin, radius) else {
+        let step = qp_step(imaging, &current, &times, size, margin, radius, deadline);
+        deadline.check()?;
+        let Some(step) = step else {
             radius *= 0.5;
             continue;
         };
@@ -493,7 +503,8 @@ pub fn keep_in_view(
         for (c, d) in next.coeffs.iter_mut().zip(&step) {
             *c += d;
         }
-        let next_cert = certify(imaging, &next, size, margin);
+        let next_cert = certify(imaging, &next, size, margin, deadline);
+        deadline.check()?;
         let step_norm = step.iter().map(|d| d * d).sum::<f64>().sqrt();
         let before = merit(&current, &current_cert);
         let after = merit(&next, &next_cert);
@@ -557,6 +568,7 @@ fn qp_step(
     size: [f64; 2],
     margin: f64,
     radius: f64,
+    deadline: Deadline,
 ) -> Option<[f64; PARAMS]> {
     const H: f64 = 1e-6;
     const SLACK_PENALTY: f64 = 1e4;
@@ -577,6 +589,9 @@ fn qp_step(
         ]
     };
     for &t in times {
+        if deadline.passed() {
+            return None;
+        }
         let pose = path.pose(t);
         let base: Vec<[f64; 5]> = (0..n).map(|i| borders(&imaging.image(&pose, i))).collect();
         let mut grads = vec![[[0.0; PARAMS]; 5]; n];
@@ -653,6 +668,10 @@ fn qp_step(
     let settings = DefaultSettings {
         verbose: false,
         max_iter: 100,
+        // Clarabel's own clock: a large QP stops at the request's deadline too.
+        time_limit: deadline
+            .remaining()
+            .map_or(f64::INFINITY, |d| d.as_secs_f64()),
         ..DefaultSettings::default()
     };
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).ok()?;

@@ -10,7 +10,7 @@ use super::collineation::{
 use super::deadline::Deadline;
 use super::error::{GeometryError, Result};
 use super::estimation::Point;
-use super::features::{self, FeatureInput, FeaturePlan};
+use super::features::{self, FeatureInput, FeaturePlan, SampleBuffers};
 use super::warning::Warning;
 use super::{relative_distance, Mat3, Motion, Times, Vec3};
 
@@ -20,7 +20,7 @@ pub enum Probe<'a> {
     /// A collineation: trajectories of a 5 × 5 grid over [0, 2u0] × [0, 2v0] as points of Π.
     Collineation(Mat3),
     /// Matched points: their own planned trajectories.
-    Points(FeatureInput<'a>),
+    Points(Box<FeatureInput<'a>>),
 }
 
 /// What was compared: the caller's points, or the grid of points of Π.
@@ -74,12 +74,41 @@ pub fn default_references(k_hat: &Intrinsics) -> Result<Vec<Intrinsics>> {
     ])
 }
 
+/// What is sampled of a plan: G(t) and the probe points' s*(t), one time at a time, so
+/// that a comparison holds two samples, never two sampled plans.
+enum Sampled<'g> {
+    /// The grid's points as points of Π.
+    Path(Box<CollineationPath>, &'g [Vec3]),
+    Features(Box<FeaturePlan>),
+}
+
+impl Sampled<'_> {
+    /// G(t) and every probe point at t, into `points`.
+    fn at(&self, t: f64, points: &mut Vec<[f64; 2]>, buffers: &mut SampleBuffers) -> Result<Mat3> {
+        points.clear();
+        match self {
+            Sampled::Path(path, grid_points) => {
+                let g = path.sample(t).g;
+                points.extend(grid_points.iter().map(|x| {
+                    let h = g * x;
+                    [h.x / h.z, h.y / h.z]
+                }));
+                Ok(g)
+            }
+            Sampled::Features(plan) => {
+                buffers.clear();
+                plan.sample_at(t, 1.0, buffers)?;
+                points.extend_from_slice(&buffers.points);
+                Ok(plan.path.sample(t).g)
+            }
+        }
+    }
+}
+
 /// A planned result reduced to what is compared.
-struct Planned {
+struct Planned<'g> {
     motion: Motion,
-    samples: Vec<Mat3>,
-    /// Per sample, per point.
-    points: Vec<[f64; 2]>,
+    sampled: Sampled<'g>,
     rotation_part: Mat3,
     fit_residual: f64,
     candidates: usize,
@@ -102,15 +131,14 @@ fn grid(k: &Intrinsics) -> Vec<Vec3> {
     out
 }
 
-fn plan_with(
+fn plan_with<'g>(
     probe: &Probe<'_>,
     k: &Intrinsics,
     motion: MotionRequest,
     tol: f64,
-    times: &Times,
-    grid_points: &[Vec3],
+    grid_points: &'g [Vec3],
     normal: Option<Vec3>,
-) -> Result<Planned> {
+) -> Result<Planned<'g>> {
     match probe {
         Probe::Collineation(g0) => {
             let g = InitialCollineation::new(*g0)?;
@@ -120,39 +148,26 @@ fn plan_with(
                 ..Default::default()
             };
             let path = CollineationPath::plan(&g, motion, Some(k), &hints, tol)?;
-            let mut samples = Vec::with_capacity(times.len());
-            let mut points = Vec::with_capacity(times.len() * grid_points.len());
-            for t in times.iter() {
-                let s = path.sample(t);
-                samples.push(s.g);
-                for x in grid_points {
-                    let h = s.g * x;
-                    points.push([h.x / h.z, h.y / h.z]);
-                }
-            }
             let front = path.decomposition().map(|d| {
                 let n = d.chosen().normal;
                 grid_points.iter().all(|x| n.dot(&(k.inverse() * x)) > 0.0)
             });
             Ok(Planned {
                 motion: path.motion(),
-                samples,
-                points,
                 rotation_part: path.rotation_part(),
                 fit_residual: path.fit_residual(),
                 candidates: path.decomposition().map_or(1, |d| d.candidates.len()),
                 front,
                 warnings: path.warnings().to_vec(),
+                sampled: Sampled::Path(Box::new(path), grid_points),
             })
         }
         Probe::Points(input) => {
-            let mut input = input.clone();
+            let mut input = (**input).clone();
             input.k = Some(k);
             input.motion = motion;
             input.tolerance = tol;
             let plan: FeaturePlan = features::plan(&input)?;
-            let tr = plan.trajectories(times, None, None)?;
-            let samples = times.iter().map(|t| plan.path.sample(t).g).collect();
             let front = plan.path.decomposition().map(|d| {
                 let n = d.chosen().normal;
                 input
@@ -162,16 +177,45 @@ fn plan_with(
             });
             Ok(Planned {
                 motion: plan.path.motion(),
-                samples,
-                points: tr.points,
                 rotation_part: plan.path.rotation_part(),
                 fit_residual: plan.path.fit_residual(),
                 candidates: plan.path.decomposition().map_or(1, |d| d.candidates.len()),
                 front,
                 warnings: plan.path.warnings().to_vec(),
+                sampled: Sampled::Features(Box::new(plan)),
             })
         }
     }
+}
+
+/// The largest relative deviation of G(t), the largest pixel deviation of a probe point
+/// and its time, between `base` and `other` over `times` (sampled together, one time at a
+/// time).
+fn deviations(
+    base: &Sampled<'_>,
+    other: &Sampled<'_>,
+    times: &Times,
+    deadline: Deadline,
+) -> Result<(f64, f64, f64)> {
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    let (mut buffers_a, mut buffers_b) = (SampleBuffers::default(), SampleBuffers::default());
+    let (mut max_g, mut max_px, mut at_t) = (0.0f64, 0.0, 0.0);
+    for (k, t) in times.iter().enumerate() {
+        if k % 256 == 0 {
+            deadline.check()?;
+        }
+        let g_a = base.at(t, &mut a, &mut buffers_a)?;
+        let g_b = other.at(t, &mut b, &mut buffers_b)?;
+        max_g = max_g.max(relative_distance(&g_b, &g_a));
+        for (p, q) in a.iter().zip(&b) {
+            let d = (p[0] - q[0]).hypot(p[1] - q[1]);
+            if d > max_px {
+                max_px = d;
+                at_t = t;
+            }
+        }
+    }
+    Ok((max_g, max_px, at_t))
 }
 
 /// How the plans are made and compared.
@@ -220,51 +264,16 @@ pub fn validate(
         Probe::Collineation(_) => grid(k_hat),
         Probe::Points(_) => Vec::new(),
     };
-    let base = plan_with(
-        probe,
-        k_hat,
-        motion,
-        tolerance,
-        times,
-        &grid_points,
-        normal_hint,
-    )?;
-    let per_sample = base.points.len() / times.len().max(1);
+    let base = plan_with(probe, k_hat, motion, tolerance, &grid_points, normal_hint)?;
     let mut cases = Vec::with_capacity(references.len());
     let mut rotation_part_change: f64 = 0.0;
     let mut failures = 0;
     for r in references {
         deadline.check()?;
-        match plan_with(
-            probe,
-            r,
-            motion,
-            tolerance,
-            times,
-            &grid_points,
-            normal_hint,
-        ) {
-            Ok(p) => {
-                let max_g = base
-                    .samples
-                    .iter()
-                    .zip(&p.samples)
-                    .map(|(a, b)| relative_distance(b, a))
-                    .fold(0.0, f64::max);
-                let (mut max_px, mut at_t) = (0.0, 0.0);
-                for (k, t) in times.iter().enumerate() {
-                    for i in 0..per_sample {
-                        let (a, b) = (
-                            base.points[k * per_sample + i],
-                            p.points[k * per_sample + i],
-                        );
-                        let d = (a[0] - b[0]).hypot(a[1] - b[1]);
-                        if d > max_px {
-                            max_px = d;
-                            at_t = t;
-                        }
-                    }
-                }
+        match plan_with(probe, r, motion, tolerance, &grid_points, normal_hint)
+            .and_then(|p| deviations(&base.sampled, &p.sampled, times, deadline).map(|d| (p, d)))
+        {
+            Ok((p, (max_g, max_px, at_t))) => {
                 rotation_part_change = rotation_part_change
                     .max(relative_distance(&p.rotation_part, &base.rotation_part));
                 cases.push(Case {
@@ -275,6 +284,7 @@ pub fn validate(
                     error: None,
                 });
             }
+            Err(GeometryError::DeadlinePassed) => return Err(GeometryError::DeadlinePassed),
             Err(e) => {
                 failures += 1;
                 cases.push(Case {

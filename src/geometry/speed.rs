@@ -2,6 +2,7 @@
 //! a path scales with 1/T for a duration T, so T is exact once the largest of each speed
 //! over t in [0, 1] is known: T = max over the limits of peak / limit.
 
+use super::deadline::Deadline;
 use super::error::{GeometryError, Result};
 
 /// The limits a caller may set (any subset), per second.
@@ -73,8 +74,15 @@ impl SpeedLimits {
 
 /// The largest value of `f` over [0, 1] and where: a dense pass, then golden-section
 /// refinement of the three largest local maxima to 1e-12 in t.
-fn peak(mut f: impl FnMut(f64) -> f64) -> (f64, f64) {
-    let values: Vec<f64> = (0..=DENSE).map(|k| f(k as f64 / DENSE as f64)).collect();
+/// Gives up at `deadline`.
+fn peak(mut f: impl FnMut(f64) -> f64, deadline: Deadline) -> Result<(f64, f64)> {
+    let mut values = Vec::with_capacity(DENSE + 1);
+    for k in 0..=DENSE {
+        if k % 64 == 0 {
+            deadline.check()?;
+        }
+        values.push(f(k as f64 / DENSE as f64));
+    }
     let mut candidates: Vec<usize> = (0..=DENSE)
         .filter(|&k| {
             let left = if k == 0 {
@@ -93,6 +101,7 @@ fn peak(mut f: impl FnMut(f64) -> f64) -> (f64, f64) {
     candidates.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
     let mut best = (f64::NEG_INFINITY, 0.0);
     for &k in candidates.iter().take(3) {
+        deadline.check()?;
         let h = 1.0 / DENSE as f64;
         let (mut a, mut b) = ((k as f64 - 1.0) * h, (k as f64 + 1.0) * h);
         (a, b) = (a.max(0.0), b.min(1.0));
@@ -116,14 +125,15 @@ fn peak(mut f: impl FnMut(f64) -> f64) -> (f64, f64) {
             }
         }
     }
-    best
+    Ok(best)
 }
 
 /// The shortest duration that keeps each limited speed within its limit for every t.
 /// `speeds(t)` gives the path's speeds per unit t; a limit on a speed the path does not
-/// have (no points, no pose) is refused naming it.
+/// have (no points, no pose) is refused naming it. Gives up at `deadline`.
 pub fn shortest_duration(
     limits: &SpeedLimits,
+    deadline: Deadline,
     mut speeds: impl FnMut(f64) -> Speeds,
 ) -> Result<Timed> {
     limits.check()?;
@@ -157,15 +167,18 @@ pub fn shortest_duration(
         if !available {
             return Err(GeometryError::invalid(field, why));
         }
-        let (top, at_t) = peak(&mut |t| {
-            let s = speeds(t);
-            match binding {
-                Binding::Pixel => s.pixel,
-                Binding::Rotation => s.rotation,
-                Binding::Translation => s.translation,
-            }
-            .unwrap_or(0.0)
-        });
+        let (top, at_t) = peak(
+            &mut |t| {
+                let s = speeds(t);
+                match binding {
+                    Binding::Pixel => s.pixel,
+                    Binding::Rotation => s.rotation,
+                    Binding::Translation => s.translation,
+                }
+                .unwrap_or(0.0)
+            },
+            deadline,
+        )?;
         if !top.is_finite() {
             return Err(GeometryError::degenerate(
                 field,
@@ -183,11 +196,26 @@ pub fn shortest_duration(
     }
     match best {
         Some(t) if t.duration_s > 0.0 => Ok(t),
+        _ if moves(&probe) => Err(GeometryError::degenerate(
+            "limits",
+            "the limited speeds are zero for every t (the camera moves, but not in a way \
+             they limit): the limits never bind, so no duration is the shortest (give \
+             duration_s, or a limit on a speed this path has)",
+        )),
         _ => Err(GeometryError::degenerate(
             "limits",
             "the path does not move: no duration is the shortest (give duration_s)",
         )),
     }
+}
+
+/// Whether any speed of `probe` (taken mid-path, where every optimal path is fastest) is
+/// not zero.
+fn moves(probe: &Speeds) -> bool {
+    [probe.pixel, probe.rotation, probe.translation]
+        .iter()
+        .flatten()
+        .any(|&v| v > 0.0)
 }
 
 #[cfg(test)]
@@ -198,10 +226,14 @@ mod tests {
     fn the_peak_of_a_known_function_is_found_to_the_bit_of_its_value() {
         // q̇ = 6t(1 − t) peaks at t = 0.5 with 1.5; a narrow bump between two dense samples
         // is found too.
-        let (v, t) = peak(|t| 6.0 * t * (1.0 - t));
+        let (v, t) = peak(|t| 6.0 * t * (1.0 - t), Deadline::NONE).unwrap();
         assert!((v - 1.5).abs() < 1e-15 && (t - 0.5).abs() < 1e-6, "{v} {t}");
         let c = 0.3 + 0.25 / DENSE as f64;
-        let (v, t) = peak(|t| 1.0 + (-((t - c) * DENSE as f64 * 2.0).powi(2)).exp());
+        let (v, t) = peak(
+            |t| 1.0 + (-((t - c) * DENSE as f64 * 2.0).powi(2)).exp(),
+            Deadline::NONE,
+        )
+        .unwrap();
         assert!((v - 2.0).abs() < 1e-9 && (t - c).abs() < 1e-6, "{v} {t}");
     }
 
@@ -217,14 +249,14 @@ mod tests {
             rotation: Some(0.5),
             translation: None,
         };
-        let timed = shortest_duration(&limits, speeds).unwrap();
+        let timed = shortest_duration(&limits, Deadline::NONE, speeds).unwrap();
         assert_eq!(timed.binding, Binding::Pixel);
         assert!((timed.duration_s - 3.0).abs() < 1e-12);
         let no_pose = SpeedLimits {
             translation: Some(1.0),
             ..limits
         };
-        let err = shortest_duration(&no_pose, speeds).unwrap_err();
+        let err = shortest_duration(&no_pose, Deadline::NONE, speeds).unwrap_err();
         assert!(err.to_string().contains("max_translation_speed"), "{err}");
     }
 }

@@ -36,8 +36,9 @@ pub struct Uncertainty {
 
 /// The input that replans `plan` with its decisions held: the resolved motion class, the
 /// plane (coplanar, or the same three points), and the same hints.
-fn held<'a>(input: &FeatureInput<'a>, plan: &FeaturePlan) -> FeatureInput<'a> {
+fn held<'a>(input: &FeatureInput<'a>, plan: &'a FeaturePlan) -> FeatureInput<'a> {
     let mut held = input.clone();
+    held.held_inliers = Some((&plan.inliers, plan.robust));
     held.motion = match plan.path.motion() {
         Motion::None => input.motion,
         Motion::General => MotionRequest::General,
@@ -67,7 +68,10 @@ pub fn propagate(
     let with_pose = plan.camera_pose(0.0).is_some();
     let mut covariances = vec![[0.0; 3]; samples * n];
     let mut pose_var = vec![[0.0; 2]; if with_pose { samples } else { 0 }];
-    let held = held(input, plan);
+    let held = FeatureInput {
+        deadline,
+        ..held(input, plan)
+    };
     let (mut initial, mut desired) = (input.initial.to_vec(), input.desired.to_vec());
     let mut buffers = SampleBuffers::with_capacity(n);
     // One side of a difference: every sample's points and poses of the replanned input.
