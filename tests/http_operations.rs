@@ -538,6 +538,12 @@ async fn request_ids_metrics_docs_and_spec() {
     );
     assert!(metrics.contains("servopath_http_request_duration_seconds_bucket{route=\"/collineation-path\",status=\"200\",le=\"0.005\"}"), "{metrics}");
     assert!(metrics.contains("# TYPE servopath_http_request_duration_seconds histogram"));
+    // Read between requests: no work in flight, none of the work budget held.
+    assert!(metrics.contains("servopath_work_in_flight 0"), "{metrics}");
+    assert!(
+        metrics.contains("servopath_work_budget_held_bytes 0"),
+        "{metrics}"
+    );
 
     let docs = c.get(server.url("/docs/")).send().await.unwrap();
     assert_eq!(docs.status(), 200);

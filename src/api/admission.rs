@@ -21,6 +21,7 @@ const UNIT: usize = 1024;
 pub struct Admission {
     work: Arc<Semaphore>,
     memory: Arc<Semaphore>,
+    concurrency: usize,
     budget_bytes: usize,
 }
 
@@ -37,9 +38,11 @@ pub struct Ticket {
 impl Admission {
     pub fn new(concurrency: usize, budget_bytes: usize) -> Self {
         let units = budget_bytes.div_ceil(UNIT).min(Semaphore::MAX_PERMITS);
+        let concurrency = concurrency.min(Semaphore::MAX_PERMITS);
         Self {
-            work: Arc::new(Semaphore::new(concurrency.min(Semaphore::MAX_PERMITS))),
+            work: Arc::new(Semaphore::new(concurrency)),
             memory: Arc::new(Semaphore::new(units)),
+            concurrency,
             budget_bytes,
         }
     }
@@ -59,9 +62,16 @@ impl Admission {
         })
     }
 
-    /// Requests working now (for tests and the metrics).
-    pub fn in_flight(&self, limit: usize) -> usize {
-        limit.saturating_sub(self.work.available_permits())
+    /// Requests working now, timed-out ones still working included (for the metrics).
+    pub fn in_flight(&self) -> usize {
+        self.concurrency
+            .saturating_sub(self.work.available_permits())
+    }
+
+    /// Bytes of the work budget held now (for the metrics).
+    pub fn budget_held_bytes(&self) -> usize {
+        let units = self.budget_bytes.div_ceil(UNIT).min(Semaphore::MAX_PERMITS);
+        units.saturating_sub(self.memory.available_permits()) * UNIT
     }
 }
 
@@ -112,10 +122,11 @@ mod tests {
         let mut a = admission.admit().unwrap();
         let b = admission.admit().unwrap();
         assert_eq!(admission.admit().unwrap_err().status, 503);
-        assert_eq!(admission.in_flight(2), 2);
+        assert_eq!(admission.in_flight(), 2);
         drop(b);
         let mut c = admission.admit().unwrap();
         a.reserve(6 << 20, "samples").unwrap();
+        assert_eq!(admission.budget_held_bytes(), 6 << 20);
         let e = c.reserve(6 << 20, "samples").unwrap_err();
         assert_eq!((e.status.as_u16(), e.retry_after_s), (503, Some(1)));
         let e = c.reserve(11 << 20, "samples").unwrap_err();

@@ -17,7 +17,7 @@ use utoipa_swagger_ui::SwaggerUi;
 use super::docs::ApiDoc;
 use super::errors::{bare_status, ApiError};
 use super::handlers;
-use super::state::AppState;
+use super::state::{AppState, WORK_BUDGET_HELD, WORK_IN_FLIGHT};
 use super::types::Health;
 
 /// Liveness: the process answers.
@@ -53,6 +53,10 @@ async fn readyz(State(state): State<Arc<AppState>>) -> Response {
 /// Prometheus text exposition.
 #[utoipa::path(get, path = "/metrics", tag = "operations", responses((status = 200, description = "Prometheus text format", body = String, content_type = "text/plain")))]
 async fn metrics_text(State(state): State<Arc<AppState>>) -> Response {
+    metrics::with_local_recorder(&state.metrics, || {
+        metrics::gauge!(WORK_IN_FLIGHT).set(state.admission.in_flight() as f64);
+        metrics::gauge!(WORK_BUDGET_HELD).set(state.admission.budget_held_bytes() as f64);
+    });
     let handle = state.metrics.handle();
     handle.run_upkeep();
     let mut r = handle.render().into_response();

@@ -38,6 +38,11 @@ pub struct Limits {
 pub const REQUESTS: &str = "servopath_http_requests_total";
 /// See [`REQUESTS`].
 pub const LATENCY: &str = "servopath_http_request_duration_seconds";
+/// Planning requests working now (timed-out ones still working included), and the bytes
+/// of the work budget they hold: gauges set when /metrics is read.
+pub const WORK_IN_FLIGHT: &str = "servopath_work_in_flight";
+/// See [`WORK_IN_FLIGHT`].
+pub const WORK_BUDGET_HELD: &str = "servopath_work_budget_held_bytes";
 /// The latency histogram's upper bounds, in seconds.
 const LATENCY_BUCKETS_S: [f64; 16] = [
     0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5,

@@ -1280,6 +1280,11 @@ pub(super) mod tests {
 
     /// 40 matches of a non-planar scene, 4 of them wrong.
     fn matches() -> (Vec<Point>, Vec<Point>) {
+        matches_of(40)
+    }
+
+    /// `n` matches of a non-planar scene, one in ten wrong.
+    fn matches_of(n: usize) -> (Vec<Point>, Vec<Point>) {
         let mut state = 7u64;
         let mut unit = || {
             state = state
@@ -1291,7 +1296,7 @@ pub(super) mod tests {
         let t = Vec3::new(0.1, 0.05, 0.02);
         let k = Mat3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0);
         let (mut desired, mut initial) = (Vec::new(), Vec::new());
-        for j in 0..40 {
+        for j in 0..n {
             let x = Vec3::new(unit() - 0.5, unit() - 0.5, 2.0 + unit());
             let (a, b) = (k * x, k * (r * x + t));
             desired.push(Point::new(a.x / a.z, a.y / a.z));
@@ -1340,5 +1345,58 @@ pub(super) mod tests {
             1,
             "the 320 replans hold the first plan's inliers"
         );
+    }
+
+    #[test]
+    fn robust_estimation_and_uncertainty_stop_at_their_deadline() {
+        use std::time::{Duration, Instant};
+        let k = Intrinsics::new(
+            Mat3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0),
+            "k",
+        )
+        .unwrap();
+        let (desired, initial) = matches_of(20_000);
+        let started = Instant::now();
+        let input = FeatureInput {
+            initial: &initial,
+            desired: &desired,
+            g0: None,
+            epipole: None,
+            k: Some(&k),
+            motion: MotionRequest::Auto,
+            normal_hint: None,
+            tolerance: 1e-6,
+            plane_points: None,
+            robust: Some(InlierThreshold::FromNoise),
+            coplanar_tolerance_px: None,
+            held_inliers: None,
+            deadline: Deadline::at(started + Duration::from_millis(50)),
+        };
+        assert_eq!(plan(&input).unwrap_err(), GeometryError::DeadlinePassed);
+        let late = started.elapsed();
+        assert!(late < Duration::from_millis(150), "robust: {late:?}");
+        // 2,000 points: 16,000 replans for uncertainty, each a few milliseconds.
+        let (desired, initial) = (&desired[..2000], &initial[..2000]);
+        let planned = plan(&FeatureInput {
+            initial,
+            desired,
+            robust: None,
+            deadline: Deadline::NONE,
+            ..input.clone()
+        })
+        .unwrap();
+        let times = Times::evenly(5).unwrap();
+        let started = Instant::now();
+        let deadline = Deadline::at(started + Duration::from_millis(50));
+        let held = FeatureInput {
+            initial,
+            desired,
+            robust: None,
+            ..input.clone()
+        };
+        let e = uncertainty::propagate(&held, &planned, &times, 0.5, deadline).unwrap_err();
+        assert_eq!(e, GeometryError::DeadlinePassed);
+        let late = started.elapsed();
+        assert!(late < Duration::from_millis(150), "uncertainty: {late:?}");
     }
 }

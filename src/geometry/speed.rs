@@ -238,6 +238,34 @@ mod tests {
     }
 
     #[test]
+    fn the_search_stops_at_its_deadline() {
+        use std::time::{Duration, Instant};
+        let started = Instant::now();
+        let deadline = Deadline::at(started + Duration::from_millis(30));
+        let limits = SpeedLimits {
+            pixel: Some(100.0),
+            rotation: None,
+            translation: None,
+        };
+        // A slow path: 0.2 ms a speed, 2,048 speeds in the dense pass alone.
+        let e = shortest_duration(&limits, deadline, |t| {
+            std::thread::sleep(Duration::from_micros(200));
+            Speeds {
+                pixel: Some(1.0 + t),
+                rotation: None,
+                translation: None,
+            }
+        })
+        .unwrap_err();
+        assert_eq!(e, GeometryError::DeadlinePassed);
+        assert!(
+            started.elapsed() < Duration::from_millis(100),
+            "{:?}",
+            started.elapsed()
+        );
+    }
+
+    #[test]
     fn the_binding_limit_is_the_one_that_needs_the_longest_duration() {
         let speeds = |t: f64| Speeds {
             pixel: Some(1000.0 * 6.0 * t * (1.0 - t)),
