@@ -386,3 +386,67 @@ fn outliers_off_the_plane_with_a_threshold_from_the_noise() {
         }
     }
 }
+
+/// A pure rotation asked for a virtual plane (`plane_points`) has no parallax: at every
+/// n from 4 on, exact data, the homography of all points is planned with the warning,
+/// exactly, where a virtual plane needed F and was a 422.
+#[test]
+fn a_pure_rotation_with_plane_points_is_planned_at_every_n() {
+    let mut rng = Rng::new(2011);
+    for n in 4..=12 {
+        for _ in 0..5 {
+            let scene = Scene::visible(&mut rng, Class::Rotation);
+            let xs = off_plane(&scene, &mut rng, n.min(3), n - n.min(3));
+            let (initial, desired) = noisy(&scene, &xs, 0.0, &mut rng);
+            let p = plan(&scene, &initial, &desired, Some([0, 1, 2]))
+                .unwrap_or_else(|e| panic!("n = {n}: {e}"));
+            assert_eq!(p.plane, Plane::Coplanar, "n = {n}");
+            assert!(p
+                .warnings
+                .contains(&Warning::EpipoleUndetermined(Undetermined::NoParallax)));
+            let times = servopath::geometry::Times::evenly(11).unwrap();
+            let tr = p.trajectories(&times, None, None).unwrap();
+            for (k, t) in times.iter().enumerate() {
+                for (i, x) in xs.iter().enumerate() {
+                    let [u, v] = scene.project(x, t);
+                    let s = tr.sample_points(k)[i];
+                    assert!((s[0] - u).hypot(s[1] - v) < 1e-6, "n = {n}, t = {t}");
+                }
+            }
+        }
+    }
+}
+
+/// With `g0` given, a plane and one point off it leave F undetermined too: the given
+/// homography is planned with the warning, not refused.
+#[test]
+fn a_given_g0_with_one_point_off_the_plane_is_planned_with_a_warning() {
+    let mut rng = Rng::new(2013);
+    let mut planned = 0;
+    for _ in 0..200 {
+        if planned == 10 {
+            break;
+        }
+        let scene = Scene::visible(&mut rng, Class::General);
+        let mut xs = scene.points(&mut rng, 16, 0);
+        xs[15] *= 1.25;
+        if !in_view(&scene, &xs) {
+            continue;
+        }
+        planned += 1;
+        let (initial, desired) = noisy(&scene, &xs, 0.5, &mut rng);
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let mut given = input(&k, scene.normal, &initial, &desired, None);
+        given.g0 = Some(scene.collineation_at(0.0));
+        let p = features::plan(&given).unwrap();
+        assert_eq!(p.plane, Plane::Given);
+        assert!(
+            p.warnings
+                .iter()
+                .any(|w| matches!(w, Warning::EpipoleUndetermined(_))),
+            "{:?}",
+            p.warnings
+        );
+    }
+    assert!(planned >= 5, "only {planned} scenes in view");
+}

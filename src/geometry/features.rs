@@ -741,8 +741,14 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
     let (g0, g0_source, plane) = match input.g0 {
         Some(g) => {
             if !fits_all(&g) && data_epipole.is_none() && d_in.len() >= 8 {
-                let (_, e) = estimate_epipole(&d_in, &i_in, evidence)?;
-                data_epipole = Some((e, Source::Estimated));
+                // As without G0: points that do not determine F are said, not refused.
+                match fundamental_undetermined(&g, &d_in, &i_in, evidence.as_ref()) {
+                    Some((why, _)) => warnings.push(Warning::EpipoleUndetermined(why)),
+                    None => {
+                        let (_, e) = estimate_epipole(&d_in, &i_in, evidence)?;
+                        data_epipole = Some((e, Source::Estimated));
+                    }
+                }
             }
             (g, Source::Given, Plane::Given)
         }
@@ -752,8 +758,12 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
             // Points that do not determine F (no parallax where a virtual plane is asked
             // for, fewer than two points off the plane, an 8-point system with several
             // null directions): the homography of all of them is the plane.
+            // A virtual plane asked of points one homography fits (a planar target, a
+            // pure rotation): no parallax, at any n.
             let undetermined = if coplanar {
-                (input.plane_points.is_some() && evidence.is_some())
+                input
+                    .plane_points
+                    .is_some()
                     .then_some((Undetermined::NoParallax, h))
             } else if data_epipole.is_none() {
                 fundamental_undetermined(&h, &d_in, &i_in, evidence.as_ref())
