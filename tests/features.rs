@@ -490,3 +490,53 @@ fn printed_eq26_loses_the_sign_of_beta_on_the_epipoles_row() {
         "least squares had the wrong sign {ls_wrong} times"
     );
 }
+
+/// A detector's matches as they come: keypoints repeated at one position (SIFT gives one
+/// per dominant orientation). Under `robust`, an exact repeat of a match (both positions)
+/// is merged into it for the estimation and reported as it is; a repeated position with
+/// another partner is kept and judged as any match (here a mismatch: an outlier). The
+/// plan is the one without the repeats; without `robust` a repeat stays a 422.
+#[test]
+fn duplicates_under_robust_are_merged_or_judged() {
+    let mut rng = Rng::new(31);
+    for _ in 0..SCENES {
+        let (scene, mut xs, mut initial, mut desired, k) = case(&mut rng, Class::General, 24, 0);
+        let truth = xs.len();
+        for j in 0..6 {
+            initial.push(initial[j]);
+            desired.push(desired[j]);
+            xs.push(xs[j]);
+        }
+        for j in 6..9 {
+            let angle = rng.range(0.0, std::f64::consts::TAU);
+            initial.push(initial[j] + Vector2::new(angle.cos(), angle.sin()) * 30.0);
+            desired.push(desired[j]);
+            xs.push(xs[j]);
+        }
+        let mut inp = input(&initial, &desired, Some(&k));
+        inp.normal_hint = Some(scene.normal);
+        let refused = features::plan(&inp).unwrap_err();
+        assert!(
+            refused.message().contains("remove the duplicate"),
+            "{refused}"
+        );
+        for threshold in [InlierThreshold::FromNoise, InlierThreshold::Pixels(2.0)] {
+            inp.robust = Some(threshold);
+            let plan = features::plan(&inp).unwrap();
+            assert_eq!(plan.inliers.len(), truth + 9);
+            assert_eq!(plan.robust.unwrap().merged, 6);
+            for j in 0..truth + 9 {
+                assert_eq!(plan.inliers[j], j < truth + 6, "match {j}");
+            }
+            let mask = plan.inliers.clone();
+            check_against_truth(&scene, &xs, &plan, Some(&mask), 1e-6);
+            let times = Times::evenly(5).unwrap();
+            let tr = plan.trajectories(&times, None, None).unwrap();
+            for k in 0..5 {
+                for j in 0..6 {
+                    assert_eq!(tr.sample_points(k)[truth + j], tr.sample_points(k)[j]);
+                }
+            }
+        }
+    }
+}

@@ -257,6 +257,7 @@ async fn robust_without_a_threshold_reports_the_one_it_derived() {
         "{}",
         v["robust"]
     );
+    assert_eq!(v["robust"]["duplicates_merged"], 0);
     let mid = &v["samples"][1];
     for (i, x) in xs.iter().enumerate().filter(|(i, _)| inliers[*i]) {
         let truth = scene.project(x, mid["t"].as_f64().unwrap());
@@ -264,6 +265,18 @@ async fn robust_without_a_threshold_reports_the_one_it_derived() {
         let e = (p[0].as_f64().unwrap() - truth[0]).hypot(p[1].as_f64().unwrap() - truth[1]);
         assert!(e < 1e-6, "point {i}: {e:e} px");
     }
+    // A match sent twice, as a detector's matches come: merged, and answered twice.
+    let mut twice = body.clone();
+    twice["points"]
+        .as_array_mut()
+        .unwrap()
+        .push(points[5].clone());
+    let (status, v) = post(&client, server.url("/feature-trajectories"), &twice).await;
+    assert_eq!(status, 200, "{v}");
+    assert_eq!(v["robust"]["duplicates_merged"], 1);
+    assert_eq!(v["inliers"].as_array().unwrap().len(), 15);
+    assert_eq!(v["inliers"][14], true);
+    assert_eq!(v["samples"][1]["points"][14], v["samples"][1]["points"][5]);
     let few =
         json!({"points": points_json(&scene, &xs[..6]), "k": mat_json(&scene.k), "robust": {}});
     let (status, v) = post(&client, server.url("/feature-trajectories"), &few).await;

@@ -852,6 +852,7 @@ pub fn feature_trajectories(
         robust: plan.robust.map(|r| RobustWire {
             threshold_px: r.threshold_px,
             noise_px: r.noise_px,
+            duplicates_merged: r.merged,
         }),
         scale: plan.path.scale(),
         epipole: plan.epipole.as_ref().map(wire_vec),

@@ -604,6 +604,11 @@ pub struct RobustWire {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub noise_px: Option<f64>,
+    /// Matches that repeat an earlier one exactly, both positions (a detector's keypoint
+    /// at one position with several orientations): merged into it for the estimation,
+    /// each still with its own entry in `inliers`, `beta` and the samples, that of its
+    /// original. Duplicates with different partners are kept, and judged as any match.
+    pub duplicates_merged: usize,
 }
 
 /// POST /feature-trajectories.

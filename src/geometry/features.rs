@@ -117,6 +117,9 @@ pub struct RobustReport {
     pub threshold_px: f64,
     /// σ̂ by least quantile of squares, when the threshold came from it.
     pub noise_px: Option<f64>,
+    /// Matches that repeat an earlier one exactly (both positions), merged into it for
+    /// the estimation; each is reported as its original is.
+    pub merged: usize,
 }
 
 /// The planned features, ready to be sampled.
@@ -138,6 +141,8 @@ pub struct FeaturePlan {
     /// The pipeline's warnings (the path's are [`CollineationPath::warnings`]).
     pub warnings: Vec<Warning>,
     desired_h: PointArray<Vec3>,
+    /// The matches the estimation used: the inliers less the merged duplicates.
+    estimated: Vec<bool>,
     /// The path that keeps the target in view, when it had to differ from the optimal one
     /// ([`FeaturePlan::keep_in_view`]): the samples are then those of this path.
     constrained: Option<Box<(Imaging, CameraPath)>>,
@@ -179,7 +184,9 @@ impl Trajectories {
     }
 }
 
-fn check_points(initial: &[Point], desired: &[Point]) -> Result<()> {
+/// The points are usable: as many of each, at least 4, finite, and (unless robust
+/// estimation sorts them out, `duplicates_allowed`) no position twice in an image.
+fn check_points(initial: &[Point], desired: &[Point], duplicates_allowed: bool) -> Result<()> {
     if initial.len() != desired.len() {
         return Err(GeometryError::invalid(
             "points",
@@ -203,6 +210,9 @@ fn check_points(initial: &[Point], desired: &[Point]) -> Result<()> {
             ));
         }
     }
+    if duplicates_allowed {
+        return Ok(());
+    }
     let mut order: PointArray<usize> = (0..desired.len()).collect();
     for (set, name) in [(desired, "desired"), (initial, "initial")] {
         order.sort_by(|&a, &b| {
@@ -212,7 +222,7 @@ fn check_points(initial: &[Point], desired: &[Point]) -> Result<()> {
                 .then(set[a].y.total_cmp(&set[b].y))
         });
         for w in order.windows(2) {
-            if (set[w[0]] - set[w[1]]).norm() <= 1e-9 * (1.0 + set[w[0]].norm()) {
+            if same_position(&set[w[0]], &set[w[1]]) {
                 let (a, b) = (w[0].min(w[1]), w[0].max(w[1]));
                 return Err(GeometryError::degenerate(
                     "points",
@@ -222,6 +232,36 @@ fn check_points(initial: &[Point], desired: &[Point]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Two positions that are one, to rounding.
+fn same_position(a: &Point, b: &Point) -> bool {
+    (a - b).norm() <= 1e-9 * (1.0 + a.norm())
+}
+
+/// For each match, the earlier match it repeats exactly (both positions), if any: a
+/// detector such as SIFT gives one keypoint per dominant orientation at one position,
+/// and both find the same partner.
+fn duplicates(initial: &[Point], desired: &[Point]) -> Vec<Option<usize>> {
+    let n = desired.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    let key = |j: usize| [desired[j].x, desired[j].y, initial[j].x, initial[j].y];
+    order.sort_by(|&a, &b| {
+        let (ka, kb) = (key(a), key(b));
+        ka.iter()
+            .zip(&kb)
+            .map(|(x, y)| x.total_cmp(y))
+            .find(|o| o.is_ne())
+            .unwrap_or(a.cmp(&b))
+    });
+    let mut copy_of = vec![None; n];
+    for w in order.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if same_position(&desired[a], &desired[b]) && same_position(&initial[a], &initial[b]) {
+            copy_of[b] = Some(copy_of[a].unwrap_or(a));
+        }
+    }
+    copy_of
 }
 
 /// Indices of the three points spanning the largest triangle (exact up to 64 points,
@@ -452,6 +492,7 @@ fn robust_inliers(
     let mut report = RobustReport {
         threshold_px: tau_h,
         noise_px,
+        merged: 0,
     };
     let fit_h = |s: &[usize]| {
         let (d, p) = subset(desired, initial, s);
@@ -562,16 +603,16 @@ fn refit_mask<M>(
 /// Sampling ([`FeaturePlan::trajectories`]) and the visibility check follow.
 pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
     check_input(input)?;
-    let (inliers, robust) = inlier_mask(input)?;
+    let (estimated, inliers, robust) = inlier_mask(input)?;
     input.deadline.check()?;
-    let reference = reference_plane(input, &inliers)?;
+    let reference = reference_plane(input, &estimated)?;
     input.deadline.check()?;
     let desired_h: PointArray<Vec3> = input
         .desired
         .iter()
         .map(|p| Vec3::new(p.x, p.y, 1.0))
         .collect();
-    let path = plan_path(input, &reference, &inliers, &desired_h)?;
+    let path = plan_path(input, &reference, &estimated, &desired_h)?;
     let (epipole, epipole_source) = trajectory_epipole(&path, reference.epipole);
     let path = path.with_epipole(epipole);
     let coplanar = matches!(reference.plane, Plane::Coplanar);
@@ -594,13 +635,14 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         robust,
         warnings: reference.warnings,
         desired_h,
+        estimated,
         constrained: None,
     })
 }
 
 /// Stage 1: the points and options are usable.
 fn check_input(input: &FeatureInput<'_>) -> Result<()> {
-    check_points(input.initial, input.desired)?;
+    check_points(input.initial, input.desired, input.robust.is_some())?;
     let n = input.initial.len();
     if input
         .coplanar_tolerance_px
@@ -648,11 +690,17 @@ fn check_input(input: &FeatureInput<'_>) -> Result<()> {
     Ok(())
 }
 
-/// Stage 2: which points are inliers (all of them without `robust`), and what robust
-/// estimation used.
-fn inlier_mask(input: &FeatureInput<'_>) -> Result<(Vec<bool>, Option<RobustReport>)> {
-    let (inliers, report) = match (input.held_inliers, input.robust) {
-        (Some((mask, report)), _) if mask.len() == input.initial.len() => (mask.to_vec(), report),
+/// A mask and what robust estimation used.
+type Masks = (Vec<bool>, Vec<bool>, Option<RobustReport>);
+
+/// Stage 2: the matches the estimation uses (the inliers, all of them without `robust`,
+/// less the exact duplicates of earlier ones, which robust estimation merges), the
+/// inliers reported (a duplicate is what its original is), and what robust estimation
+/// used.
+fn inlier_mask(input: &FeatureInput<'_>) -> Result<Masks> {
+    let n = input.initial.len();
+    let (estimated, inliers, report) = match (input.held_inliers, input.robust) {
+        (Some((mask, report)), _) if mask.len() == n => (mask.to_vec(), mask.to_vec(), report),
         (_, Some(InlierThreshold::Pixels(t))) if !(t.is_finite() && t > 0.0) => {
             return Err(GeometryError::invalid(
                 "robust.threshold_px",
@@ -660,20 +708,28 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<(Vec<bool>, Option<RobustRepo
             ))
         }
         (_, Some(threshold)) => {
-            let (mask, report) =
-                robust_inliers(input.desired, input.initial, threshold, input.deadline)?;
-            (mask, Some(report))
+            let copy_of = duplicates(input.initial, input.desired);
+            let unique: Vec<usize> = (0..n).filter(|&j| copy_of[j].is_none()).collect();
+            let (d, i) = subset(input.desired, input.initial, &unique);
+            let (mask, mut report) = robust_inliers(&d, &i, threshold, input.deadline)?;
+            report.merged = n - unique.len();
+            let mut estimated = vec![false; n];
+            for (&j, &m) in unique.iter().zip(&mask) {
+                estimated[j] = m;
+            }
+            let inliers = (0..n).map(|j| estimated[copy_of[j].unwrap_or(j)]).collect();
+            (estimated, inliers, Some(report))
         }
-        (_, None) => (vec![true; input.initial.len()], None),
+        (_, None) => (vec![true; n], vec![true; n], None),
     };
-    let count = inliers.iter().filter(|&&m| m).count();
+    let count = estimated.iter().filter(|&&m| m).count();
     if count < 4 {
         return Err(GeometryError::degenerate(
             "points",
             format!("only {count} inliers: at least 4 are needed"),
         ));
     }
-    Ok((inliers, report))
+    Ok((estimated, inliers, report))
 }
 
 /// What stage 3 found: G0, the plane it belongs to, and an epipole from the data.
@@ -1094,6 +1150,12 @@ impl FeaturePlan {
     }
 
     /// Whether a constrained path replaced the optimal one ([`FeaturePlan::keep_in_view`]).
+    /// The matches the estimation used: [`FeaturePlan::inliers`] less the duplicates
+    /// robust estimation merged (what a replan holds).
+    pub fn estimated(&self) -> &[bool] {
+        &self.estimated
+    }
+
     pub fn is_constrained(&self) -> bool {
         self.constrained.is_some()
     }

@@ -38,7 +38,7 @@ pub struct Uncertainty {
 /// plane (coplanar, or the same three points), and the same hints.
 fn held<'a>(input: &FeatureInput<'a>, plan: &'a FeaturePlan) -> FeatureInput<'a> {
     let mut held = input.clone();
-    held.held_inliers = Some((&plan.inliers, plan.robust));
+    held.held_inliers = Some((plan.estimated(), plan.robust));
     held.motion = match plan.path.motion() {
         Motion::None => input.motion,
         Motion::General => MotionRequest::General,
