@@ -94,6 +94,7 @@ fn bench_pipeline(c: &mut Criterion) {
             plane_points: None,
             robust: None,
             coplanar_tolerance_px: None,
+            noise_px: None,
             held_inliers: None,
             deadline: Deadline::NONE,
         };
@@ -268,6 +269,7 @@ fn bench_in_view(c: &mut Criterion) {
             plane_points: None,
             robust: None,
             coplanar_tolerance_px: None,
+            noise_px: None,
             held_inliers: None,
             deadline: Deadline::NONE,
         })

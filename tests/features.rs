@@ -26,6 +26,7 @@ fn input<'a>(
         plane_points: None,
         robust: None,
         coplanar_tolerance_px: None,
+        noise_px: None,
         held_inliers: None,
         deadline: Deadline::NONE,
     }

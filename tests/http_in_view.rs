@@ -229,7 +229,18 @@ async fn uncertainty_is_answered_from_the_noise_of_the_matches_or_refused_naming
     few["uncertainty"] = json!(true);
     let a = post(&few).await;
     assert_eq!(a.status, 422);
-    assert!(a.problem().to_string().contains("uncertainty"));
+    assert!(a.problem().to_string().contains("noise_px"));
+    // The tracker's noise given: six points are enough.
+    few["noise_px"] = json!(0.5);
+    let a = post(&few).await;
+    assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.body));
+    let v = a.json();
+    assert_eq!(v["plane_evidence"]["test"], "chi_square");
+    assert_eq!(v["uncertainty"]["noise_px"], 0.5);
+    few["noise_px"] = json!(-1.0);
+    let a = post(&few).await;
+    assert_eq!(a.status, 422);
+    assert_eq!(a.problem()["errors"][0]["field"], "noise_px");
 }
 
 /// A limit on a speed the path does not have (a rotation limit on a pure translation)

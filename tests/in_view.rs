@@ -25,6 +25,7 @@ fn plan_of(scene: &Scene, xs: &[V3], k: &Intrinsics) -> Result<FeaturePlan, Geom
         plane_points: None,
         robust: None,
         coplanar_tolerance_px: None,
+        noise_px: None,
         held_inliers: None,
         deadline: Deadline::NONE,
     })

@@ -4,6 +4,7 @@
 mod support;
 
 use nalgebra::Vector2;
+use servopath::geometry::coplanarity::PlaneTest;
 use servopath::geometry::features::{self, FeatureInput, Plane};
 use servopath::geometry::{Deadline, Intrinsics, MotionRequest, Undetermined, Warning};
 use support::scene::{Class, Rng, Scene, V3};
@@ -48,6 +49,7 @@ fn input<'a>(
         plane_points,
         robust: None,
         coplanar_tolerance_px: None,
+        noise_px: None,
         held_inliers: None,
         deadline: Deadline::NONE,
     }
@@ -449,4 +451,107 @@ fn a_given_g0_with_one_point_off_the_plane_is_planned_with_a_warning() {
         );
     }
     assert!(planned >= 5, "only {planned} scenes in view");
+}
+
+/// A planar target of 5–9 points, the plate of dots a cell tracks, at σ = 0.5 and 1 px:
+/// coplanar in at least 99 of 100 draws with the default noise level, and with the
+/// tracker's own `noise_px`; `plane_evidence` says which test decided, at every n.
+#[test]
+fn few_point_planar_targets_are_found_coplanar() {
+    for n in 5..=9 {
+        for sigma in [0.5, 1.0] {
+            for given in [None, Some(sigma)] {
+                let mut rng = Rng::new(2017 + n as u64);
+                let mut coplanar = 0;
+                for _ in 0..100 {
+                    let scene = Scene::visible(&mut rng, Class::General);
+                    let xs = scene.points(&mut rng, n, 0);
+                    let (initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
+                    let k = Intrinsics::new(scene.k, "k").unwrap();
+                    let mut inp = input(&k, scene.normal, &initial, &desired, None);
+                    inp.noise_px = given;
+                    let p = features::plan(&inp).unwrap_or_else(|e| panic!("n = {n}: {e}"));
+                    let e = p.plane_evidence.expect("the test decided");
+                    let want = if given.is_some() {
+                        PlaneTest::ChiSquareGiven
+                    } else {
+                        PlaneTest::ChiSquareDefault
+                    };
+                    assert_eq!(e.test, want);
+                    coplanar += usize::from(p.plane == Plane::Coplanar && e.coplanar);
+                }
+                assert!(
+                    coplanar >= 99,
+                    "n = {n}, σ = {sigma}, noise_px {given:?}: {coplanar} of 100 coplanar"
+                );
+            }
+        }
+    }
+}
+
+/// 8 and 9 points, 4 of them off the plane by 10–30 % of their depth, at the tracker's
+/// σ: not coplanar, planned with a virtual plane, in at least 95 of 100 draws.
+#[test]
+fn few_point_targets_off_their_plane_are_found_non_coplanar() {
+    for n in [8, 9] {
+        let sigma = 0.5;
+        let mut rng = Rng::new(2031 + n as u64);
+        let mut found = 0;
+        for _ in 0..100 {
+            let scene = Scene::visible(&mut rng, Class::General);
+            let xs = off_plane(&scene, &mut rng, n - 4, 4);
+            let (initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
+            let k = Intrinsics::new(scene.k, "k").unwrap();
+            let mut inp = input(&k, scene.normal, &initial, &desired, None);
+            inp.noise_px = Some(sigma);
+            if let Ok(p) = features::plan(&inp) {
+                found += usize::from(
+                    p.plane_evidence.is_some_and(|e| !e.coplanar)
+                        && matches!(p.plane, Plane::Virtual(_)),
+                );
+            }
+        }
+        assert!(found >= 95, "n = {n}: {found} of 100 non-coplanar");
+    }
+}
+
+/// The uncertainty of a 6-point planar target at the tracker's σ (`noise_px`): the 95 %
+/// ellipses hold the truth 93–97 times in 100.
+#[test]
+fn the_predicted_covariance_of_six_points_covers_the_truth() {
+    use servopath::geometry::uncertainty::propagate;
+    use servopath::geometry::{Deadline, Times};
+    let mut rng = Rng::new(2041);
+    let scene = Scene::visible(&mut rng, Class::General);
+    let xs = scene.points(&mut rng, 6, 0);
+    let times = Times::from_list(vec![0.25, 0.5, 0.75]).unwrap();
+    let sigma = 0.5;
+    let (mut inside, mut total) = (0usize, 0usize);
+    for _ in 0..400 {
+        let (initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let mut input = input(&k, scene.normal, &initial, &desired, None);
+        input.noise_px = Some(sigma);
+        let p = features::plan(&input).unwrap();
+        assert_eq!(p.plane, Plane::Coplanar);
+        let u = propagate(&input, &p, &times, sigma, Deadline::NONE).unwrap();
+        let tr = p.trajectories(&times, None, None).unwrap();
+        for (s, t) in times.iter().enumerate() {
+            for (j, x) in xs.iter().enumerate() {
+                let truth = scene.project(x, t);
+                let got = tr.sample_points(s)[j];
+                let (dx, dy) = (got[0] - truth[0], got[1] - truth[1]);
+                let [a, b, c] = u.covariances[s * xs.len() + j];
+                let m2 = (c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / (a * c - b * b);
+                inside += usize::from(m2 <= 5.991);
+                total += 1;
+            }
+        }
+    }
+    let coverage = inside as f64 / total as f64;
+    eprintln!(
+        "6 points: {inside} of {total} point-samples inside ({:.1} %)",
+        100.0 * coverage
+    );
+    assert!((0.93..=0.97).contains(&coverage), "coverage {coverage}");
 }

@@ -17,6 +17,7 @@ use super::render;
 use super::state::{AppState, Limits};
 use super::stream::{self, Rows, Spliced, Syntax};
 use super::types::*;
+use crate::geometry::coplanarity::PlaneTest;
 use crate::geometry::decomposition::{Decomposition, SelectionReason};
 use crate::geometry::features::{self, FeatureInput, FeaturePlan, InlierThreshold, SampleBuffers};
 use crate::geometry::sensitivity::{self, Probe};
@@ -384,11 +385,14 @@ fn uncertainty_of(
     times: &Times,
     deadline: Deadline,
 ) -> Result<UncertaintyWire, ApiError> {
-    let Some(evidence) = plan.plane_evidence else {
+    let Some(evidence) = plan
+        .plane_evidence
+        .filter(|e| e.test != PlaneTest::ChiSquareDefault)
+    else {
         return Err(ApiError::field(
             "uncertainty",
-            "needs the noise the matches show: at least 10 points, no `g0` and no \
-             `coplanar_tolerance_px`",
+            "needs the image noise: give `noise_px`, or at least 10 points for the noise \
+             the matches show (no `g0`, no `coplanar_tolerance_px`)",
         ));
     };
     if plan.is_constrained() {
@@ -769,6 +773,7 @@ pub fn feature_trajectories(
                 .map_or(InlierThreshold::FromNoise, InlierThreshold::Pixels)
         }),
         coplanar_tolerance_px: req.coplanar_tolerance_px,
+        noise_px: req.noise_px,
         held_inliers: None,
         deadline,
     };
@@ -842,6 +847,11 @@ pub fn feature_trajectories(
             _ => None,
         },
         plane_evidence: plan.plane_evidence.map(|e| PlaneEvidenceWire {
+            test: match e.test {
+                PlaneTest::Fisher => PlaneTestWire::Fisher,
+                PlaneTest::ChiSquareGiven => PlaneTestWire::ChiSquare,
+                PlaneTest::ChiSquareDefault => PlaneTestWire::ChiSquareDefault,
+            },
             noise_px: e.noise_px,
             homography_rms_px: e.homography_rms_px,
             fundamental_rms_px: e.fundamental_rms_px,
@@ -958,6 +968,7 @@ pub fn validate(
                 plane_points: None,
                 robust: None,
                 coplanar_tolerance_px: None,
+                noise_px: None,
                 held_inliers: None,
                 deadline,
             }))

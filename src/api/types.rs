@@ -649,9 +649,15 @@ pub struct FeatureTrajectoriesRequest {
     /// Estimate with MSAC and flag outliers.
     pub robust: Option<Robust>,
     /// Pixel tolerance under which one homography fits every point: overrides the test of
-    /// the data (`plane_evidence`; with fewer than 10 points the tolerance is 1 by default).
+    /// plane or not (`plane_evidence`).
     #[serde(default, deserialize_with = "optional_number")]
     pub coplanar_tolerance_px: Option<f64>,
+    /// The image noise of the matches, σ px in each coordinate (the tracker's or
+    /// detector's): plane or not is then a χ² test at σ at every n ≥ 5, and `robust: {}`
+    /// takes its thresholds from it at any n. Without it, the noise is estimated from ≥ 10
+    /// matches, and 1 px is assumed for 5–9.
+    #[serde(default, deserialize_with = "optional_number")]
+    pub noise_px: Option<f64>,
     /// Keep every inlier point `margin_px` inside the image and in front of the camera for
     /// every t: the optimal path when it does, else a constrained one (needs `image_size`, `k`).
     pub keep_in_view: Option<KeepInView>,
@@ -659,8 +665,8 @@ pub struct FeatureTrajectoriesRequest {
     /// these speeds (not with `duration_s`).
     pub limits: Option<SpeedLimitsWire>,
     /// Add the first-order covariance of every sᵢ*(t) and the 1σ of the camera pose, from
-    /// the noise the matches show (needs ≥ 10 estimated points; at most 20,000
-    /// point-samples, samples × points).
+    /// the image noise (`noise_px`, or the noise ≥ 10 estimated points show; at most
+    /// 20,000 point-samples, samples × points).
     #[serde(default)]
     pub uncertainty: bool,
 }
@@ -700,17 +706,34 @@ pub struct VisibilityWire {
 /// The test of plane-or-not on the matches (docs/MATH.md, "Plane or not").
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct PlaneEvidenceWire {
-    /// The image noise the matches show, σ̂ (px).
+    /// Which test decided (docs/MATH.md, "Plane or not").
+    pub test: PlaneTestWire,
+    /// The image noise: σ̂ the matches show (`fisher`), or σ the test assumed (`noise_px`,
+    /// or 1 px by default) (px).
     pub noise_px: f64,
     /// RMS Sampson error of the homography of all points (px).
     pub homography_rms_px: f64,
-    /// RMS Sampson error of the fundamental matrix (px).
-    pub fundamental_rms_px: f64,
-    /// The test statistic T and its critical value at the 0.1 % level.
+    /// RMS Sampson error of the fundamental matrix (px), when the test fitted one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub fundamental_rms_px: Option<f64>,
+    /// The test statistic (Fisher's T, or RSS_H / σ²) and its critical value at the 0.1 %
+    /// level.
     pub statistic: f64,
     pub critical: f64,
-    /// T ≤ critical: one homography explains the matches within their noise.
+    /// statistic ≤ critical: one homography explains the matches within their noise.
     pub coplanar: bool,
+}
+
+/// The test of plane or not: Fisher's F of the homography against the fundamental matrix
+/// with the noise estimated from the matches (≥ 10), or χ² of the homography's errors at
+/// the caller's `noise_px` (`chi_square`) or at 1 px (`chi_square_default`, 5–9 matches).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PlaneTestWire {
+    Fisher,
+    ChiSquare,
+    ChiSquareDefault,
 }
 
 /// The first-order uncertainty of the plan (docs/MATH.md, "Uncertainty").
@@ -765,7 +788,8 @@ pub struct FeatureTrajectoriesResponse {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub plane_points: Option<Triple>,
-    /// How the data decided plane-or-not (≥ 10 estimated points, no `coplanar_tolerance_px`).
+    /// How plane-or-not was decided (estimated points, no `coplanar_tolerance_px`): from
+    /// the noise ≥ 10 matches show, or at `noise_px` (1 px by default for 5–9).
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub plane_evidence: Option<PlaneEvidenceWire>,

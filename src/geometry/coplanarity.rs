@@ -13,8 +13,13 @@
 //! which one more is absorbed by the freedom F keeps on planar points): the target is
 //! called coplanar unless T exceeds the 1 − α quantile. σ̂, the noise the data show, is
 //! √(RSS_H / (2n − 8)) for a coplanar target and √(RSS_F / (n − 7)) otherwise.
+//!
+//! With fewer matches the noise cannot be told from the data, and the test takes a noise
+//! level σ instead (the caller's, or [`DEFAULT_NOISE_PX`]): under "coplanar" RSS_H / σ²
+//! follows χ²(2n − 8), and the target is coplanar unless it exceeds the 1 − α quantile
+//! ([`plane_evidence_with_noise`], from 5 matches on).
 
-use statrs::distribution::{ContinuousCDF, FisherSnedecor};
+use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor};
 
 use super::estimation::{fit_fundamental, homography_sampson_squared, sampson_distance, Point};
 use super::Mat3;
@@ -25,6 +30,27 @@ pub const SIGNIFICANCE: f64 = 0.001;
 pub const MIN_POINTS: usize = 10;
 /// An RMS Sampson error of the homography below this is an exact fit, whatever F does.
 const EXACT_PX: f64 = 1e-6;
+/// The noise the χ² test assumes when the caller gives none (px, each image coordinate):
+/// a tracker's corners are better, a detector's keypoints of large scale worse.
+pub const DEFAULT_NOISE_PX: f64 = 1.0;
+/// The χ² test's level: with a few matches, the homography's squared Sampson errors are a
+/// little heavier-tailed than their first-order χ² (the 99th percentile of RSS_H / σ² at
+/// 6 matches: 14.3 against χ²(4)'s 13.3), and a planar target must not be called
+/// otherwise for its noise.
+pub const SIGNIFICANCE_WITH_NOISE: f64 = 1e-4;
+/// Matches the χ² test needs (2n − 8 ≥ 2 degrees of freedom).
+pub const MIN_POINTS_WITH_NOISE: usize = 5;
+
+/// Which test decided, and where its noise level came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlaneTest {
+    /// Fisher's F of H against F, the noise estimated from the matches (≥ 10 of them).
+    Fisher,
+    /// χ² of H's errors at the caller's noise level.
+    ChiSquareGiven,
+    /// χ² of H's errors at [`DEFAULT_NOISE_PX`].
+    ChiSquareDefault,
+}
 
 /// What the data say about the plane.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -34,7 +60,8 @@ pub struct PlaneEvidence {
     /// RMS Sampson error of the homography and of the fundamental matrix (px); when the
     /// homography fits to 1e-6 px F is not fitted and its RMS is the homography's.
     pub homography_rms_px: f64,
-    pub fundamental_rms_px: f64,
+    /// `None` when the test fitted no F (the χ² test).
+    pub fundamental_rms_px: Option<f64>,
     /// T and its critical value at [`SIGNIFICANCE`].
     pub statistic: f64,
     pub critical: f64,
@@ -42,6 +69,7 @@ pub struct PlaneEvidence {
     /// The F fitted for the test and its 8-point conditioning ([`fit_fundamental`]), for
     /// the epipole to reuse; `None` on an exact fit of the homography.
     pub fundamental: Option<(Mat3, f64)>,
+    pub test: PlaneTest,
 }
 
 /// The test on the matches `desired[i] ↔ initial[i]` with the homography `h` fitted to all
@@ -98,10 +126,89 @@ pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<
             (rss_f / (nf - 7.0)).sqrt()
         },
         homography_rms_px,
-        fundamental_rms_px: (rss_f / nf).sqrt(),
+        fundamental_rms_px: Some((rss_f / nf).sqrt()),
         statistic,
         critical,
         coplanar: statistic <= critical,
         fundamental,
+        test: PlaneTest::Fisher,
     })
+}
+
+/// The test at a known noise level `sigma_px` (`given` by the caller, else the default):
+/// RSS_H / σ² against χ²(2n − 8) at [`SIGNIFICANCE_WITH_NOISE`]; `None` with fewer than
+/// [`MIN_POINTS_WITH_NOISE`] matches or a σ that is no positive number.
+pub fn plane_evidence_with_noise(
+    h: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    sigma_px: f64,
+    given: bool,
+) -> Option<PlaneEvidence> {
+    let n = desired.len();
+    if n < MIN_POINTS_WITH_NOISE || !(sigma_px.is_finite() && sigma_px > 0.0) {
+        return None;
+    }
+    let rss_h: f64 = desired
+        .iter()
+        .zip(initial)
+        .map(|(d, i)| homography_sampson_squared(h, d, i))
+        .sum();
+    let homography_rms_px = (rss_h / n as f64).sqrt();
+    if !homography_rms_px.is_finite() {
+        return None;
+    }
+    let statistic = (rss_h / (sigma_px * sigma_px)).min(f64::MAX);
+    let critical = ChiSquared::new(2.0 * n as f64 - 8.0)
+        .ok()?
+        .inverse_cdf(1.0 - SIGNIFICANCE_WITH_NOISE);
+    Some(PlaneEvidence {
+        noise_px: sigma_px,
+        homography_rms_px,
+        fundamental_rms_px: None,
+        statistic,
+        critical,
+        coplanar: statistic <= critical,
+        fundamental: None,
+        test: if given {
+            PlaneTest::ChiSquareGiven
+        } else {
+            PlaneTest::ChiSquareDefault
+        },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_chi_square_test_takes_the_noise_it_is_given() {
+        // Five matches of the identity, the last 3.5 px off: a squared Sampson error of
+        // 6.1 px² (the 3.5 px shared by both images), within χ²(2)'s 99.99 % quantile of
+        // 18.4 at σ = 1 px (6.1), not at σ = 0.5 px (24.5).
+        let desired: Vec<Point> = [
+            (0.0, 0.0),
+            (100.0, 0.0),
+            (0.0, 100.0),
+            (100.0, 100.0),
+            (50.0, 40.0),
+        ]
+        .iter()
+        .map(|&(x, y)| Point::new(x, y))
+        .collect();
+        let mut initial = desired.clone();
+        initial[4].x += 3.5;
+        let h = Mat3::identity();
+        let at = |sigma| plane_evidence_with_noise(&h, &desired, &initial, sigma, true).unwrap();
+        let (loose, tight) = (at(1.0), at(0.5));
+        assert!(
+            (loose.critical - 18.420_680_743_952_367).abs() < 1e-6,
+            "{}",
+            loose.critical
+        );
+        assert!(loose.coplanar && !tight.coplanar, "{loose:?} {tight:?}");
+        assert_eq!(loose.test, PlaneTest::ChiSquareGiven);
+        assert!(plane_evidence_with_noise(&h, &desired[..4], &initial[..4], 1.0, false).is_none());
+    }
 }

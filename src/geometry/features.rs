@@ -91,6 +91,10 @@ pub struct FeatureInput<'a> {
     /// A pixel tolerance under which one homography "fits every point": the caller's
     /// override of the test of the data ([`coplanarity`]), `None` to let the data decide.
     pub coplanar_tolerance_px: Option<f64>,
+    /// The image noise of the matches, σ px in each coordinate (the tracker's), when the
+    /// caller knows it: plane-or-not is then the χ² test at σ at every n ≥ 5, and robust
+    /// estimation's thresholds come from it ([`coplanarity`]).
+    pub noise_px: Option<f64>,
     /// The inliers decided already, and what robust estimation used for them: the
     /// replans of [`uncertainty`](super::uncertainty) hold the first plan's, so that the
     /// noise model and MSAC run once per request, not once per replan.
@@ -459,12 +463,22 @@ fn robust_inliers(
     desired: &[Point],
     initial: &[Point],
     threshold: InlierThreshold,
+    noise_px: Option<f64>,
     deadline: Deadline,
 ) -> Result<(Vec<bool>, RobustReport)> {
     let n = desired.len();
     // The caller's threshold, or the 99.9 % radii of both models' Sampson errors at σ̂.
     let (tau_h, tau_f, noise) = match threshold {
         InlierThreshold::Pixels(t) => (t, t, None),
+        // The caller's noise needs no estimate, at any n.
+        InlierThreshold::FromNoise if noise_px.is_some_and(|s| s.is_finite() && s > 0.0) => {
+            let sigma = noise_px.unwrap_or(MIN_NOISE_PX);
+            (
+                CHI2_2.2.sqrt() * sigma,
+                CHI2_1.2.sqrt() * sigma,
+                Some(sigma),
+            )
+        }
         InlierThreshold::FromNoise => {
             if n < MIN_POINTS_FOR_NOISE {
                 return Err(GeometryError::invalid(
@@ -472,7 +486,7 @@ fn robust_inliers(
                     format!(
                         "without a threshold the noise is estimated from the matches, which \
                          needs at least {MIN_POINTS_FOR_NOISE} of them ({n} given): give \
-                         `threshold_px`"
+                         `threshold_px`, or the noise as `noise_px`"
                     ),
                 ));
             }
@@ -653,6 +667,9 @@ fn check_input(input: &FeatureInput<'_>) -> Result<()> {
             "must be a number > 0",
         ));
     }
+    if input.noise_px.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
+        return Err(GeometryError::invalid("noise_px", "must be a number > 0"));
+    }
     if let Some(p) = input.plane_points {
         if let Some(&bad) = p.iter().find(|&&i| i >= n) {
             return Err(GeometryError::invalid(
@@ -711,7 +728,8 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<Masks> {
             let copy_of = duplicates(input.initial, input.desired);
             let unique: Vec<usize> = (0..n).filter(|&j| copy_of[j].is_none()).collect();
             let (d, i) = subset(input.desired, input.initial, &unique);
-            let (mask, mut report) = robust_inliers(&d, &i, threshold, input.deadline)?;
+            let (mask, mut report) =
+                robust_inliers(&d, &i, threshold, input.noise_px, input.deadline)?;
             report.merged = n - unique.len();
             let mut estimated = vec![false; n];
             for (&j, &m) in unique.iter().zip(&mask) {
@@ -758,13 +776,31 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
         };
         match input.coplanar_tolerance_px {
             Some(tol_px) => by_tolerance(tol_px),
-            None => match coplanarity::plane_evidence(g, &d_in, &i_in) {
-                Some(e) => {
-                    evidence = Some(e);
-                    e.coplanar
+            None => {
+                // The caller's noise at every n; else the data's (≥ 10 matches), else the
+                // default noise (5–9); 4 matches always fit a homography.
+                let tested = match input.noise_px {
+                    Some(sigma) => {
+                        coplanarity::plane_evidence_with_noise(g, &d_in, &i_in, sigma, true)
+                    }
+                    None => coplanarity::plane_evidence(g, &d_in, &i_in).or_else(|| {
+                        coplanarity::plane_evidence_with_noise(
+                            g,
+                            &d_in,
+                            &i_in,
+                            coplanarity::DEFAULT_NOISE_PX,
+                            false,
+                        )
+                    }),
+                };
+                match tested {
+                    Some(e) => {
+                        evidence = Some(e);
+                        e.coplanar
+                    }
+                    None => by_tolerance(DEFAULT_COPLANAR_TOLERANCE_PX),
                 }
-                None => by_tolerance(DEFAULT_COPLANAR_TOLERANCE_PX),
-            },
+            }
         }
     };
     let mut warnings = Vec::new();
@@ -883,7 +919,8 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
 }
 
 /// Why the points, judged not coplanar, still do not determine F, if they do not, with
-/// the homography to plan with: every point but the worst-fitting one passing the test
+/// the homography to plan with: fewer than 8 of them, every point but the worst-fitting
+/// one passing the test
 /// of the plane (only one point off it: a plane and a point leave a family of F), or an
 /// 8-point system without a single null direction.
 fn fundamental_undetermined(
@@ -892,6 +929,12 @@ fn fundamental_undetermined(
     initial: &[Point],
     evidence: Option<&PlaneEvidence>,
 ) -> Option<(Undetermined, Mat3)> {
+    // Judged off the plane, but too few for F: the plane, said (a planar target is not
+    // refused for its noise).
+    if desired.len() < 8 {
+        let matches = desired.len();
+        return Some((Undetermined::FewMatches { matches }, *h));
+    }
     if evidence.is_some() && desired.len() > coplanarity::MIN_POINTS {
         let worst = (0..desired.len()).max_by(|&a, &b| {
             let e = |j: usize| estimation::homography_sampson_squared(h, &desired[j], &initial[j]);
@@ -1401,6 +1444,7 @@ pub(super) mod tests {
             plane_points: None,
             robust: Some(InlierThreshold::FromNoise),
             coplanar_tolerance_px: None,
+            noise_px: None,
             held_inliers: None,
             deadline: Deadline::NONE,
         };
@@ -1441,6 +1485,7 @@ pub(super) mod tests {
             plane_points: None,
             robust: Some(InlierThreshold::FromNoise),
             coplanar_tolerance_px: None,
+            noise_px: None,
             held_inliers: None,
             deadline: Deadline::at(started + Duration::from_millis(50)),
         };

@@ -27,6 +27,8 @@ pub enum Undetermined {
     FewOffPlane { off_plane: usize },
     /// The 8-point system has more than one null direction.
     IllConditioned,
+    /// Fewer than 8 matches, judged off one plane: too few for F.
+    FewMatches { matches: usize },
 }
 
 impl fmt::Display for Warning {
@@ -47,7 +49,7 @@ impl fmt::Display for Warning {
                     Undetermined::NoParallax => {
                         "the points show no parallax beyond their noise (plane_evidence)"
                     }
-                    Undetermined::FewOffPlane { .. } => "",
+                    Undetermined::FewOffPlane { .. } | Undetermined::FewMatches { .. } => "",
                     Undetermined::IllConditioned => {
                         "the points do not determine a fundamental matrix (nearly coplanar, \
                          or the camera only rotated)"
@@ -58,6 +60,14 @@ impl fmt::Display for Warning {
                         f,
                         "only {off_plane} point(s) lie off the plane beyond the noise \
                          (plane_evidence); a fundamental matrix needs two"
+                    )?;
+                }
+                if let Undetermined::FewMatches { matches } = why {
+                    write!(
+                        f,
+                        "the {matches} matches lie off one plane beyond the noise assumed \
+                         (plane_evidence: give the tracker's `noise_px`), but a fundamental \
+                         matrix needs 8"
                     )?;
                 }
                 f.write_str(
