@@ -62,7 +62,8 @@ async fn features(
     Admitted(mut ticket): Admitted,
     ApiBody(req): ApiBody<FeatureTrajectoriesRequest>,
 ) -> Result<Response, ApiError> {
-    ticket.reserve(cost::features(&req, Representation::Json, false), "samples")?;
+    let (bytes, field) = cost::features(&req, Representation::Json, false);
+    ticket.reserve(bytes, field)?;
     written(FEATURES.get_or_init(|| {
         Ok(sized(
             feature_trajectories(&req, &state.limits, Deadline::NONE)?.response()?,

@@ -171,6 +171,9 @@ impl Config {
         if self.body_budget_bytes < self.max_body_bytes.min(u32::MAX as usize) {
             return Err("--body-budget-bytes must be at least --max-body-bytes".into());
         }
+        if self.work_budget_bytes < 1 << 20 {
+            return Err("--work-budget-bytes must be at least 1 MiB (1048576)".into());
+        }
         if self.concurrency_limit == 0 {
             return Err("--concurrency-limit must be at least 1".into());
         }
@@ -234,6 +237,10 @@ mod tests {
                 ..Config::default()
             },
             Config {
+                work_budget_bytes: 1000,
+                ..Config::default()
+            },
+            Config {
                 request_timeout_s: f64::NAN,
                 ..Config::default()
             },
@@ -265,6 +272,7 @@ mod tests {
         let flags = [
             "--threads",
             "--concurrency-limit",
+            "--work-budget-bytes",
             "--request-timeout-s",
             "--max-samples",
             "--header-timeout-s",

@@ -271,3 +271,34 @@ async fn a_limit_that_never_binds_is_named_as_such() {
     assert!(detail.contains("never bind"), "{detail}");
     assert!(!detail.contains("does not move"), "{detail}");
 }
+
+/// A request whose work alone needs more than the server's work budget is a 422 naming
+/// what asks for most of it, before any of it is done.
+#[tokio::test]
+async fn a_request_over_the_work_budget_names_what_to_ask_less_of() {
+    let mut rng = Rng::new(3);
+    let (scene, xs) = leaving_view(&mut rng, MARGIN, 100, true);
+    let mut req = body(&scene, &xs);
+    req["keep_in_view"] = json!({"margin_px": MARGIN});
+    let small = Config {
+        work_budget_bytes: 1 << 20,
+        ..Config::default()
+    };
+    let a = oneshot(&small, json_post("/feature-trajectories", &req.to_string())).await;
+    assert_eq!(a.status, 422, "{}", String::from_utf8_lossy(&a.body));
+    let v = a.problem();
+    assert_eq!(v["errors"][0]["field"], "keep_in_view", "{v}");
+    assert!(
+        v["detail"]
+            .as_str()
+            .unwrap()
+            .contains("--work-budget-bytes"),
+        "{v}"
+    );
+    let a = oneshot(
+        &Config::default(),
+        json_post("/feature-trajectories", &req.to_string()),
+    )
+    .await;
+    assert_eq!(a.status, 200);
+}

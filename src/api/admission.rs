@@ -86,7 +86,7 @@ impl Ticket {
                 format!(
                     "this request's work would hold about {} MiB, more than this server's \
                      work budget of {} MiB (--work-budget-bytes): ask for fewer samples or \
-                     points",
+                     points, or without this field",
                     bytes.div_ceil(1 << 20),
                     self.budget_bytes >> 20
                 ),

@@ -49,8 +49,12 @@ pub fn path(req: &CollineationPathRequest, repr: Representation, streamed: bool)
     BASE.saturating_add(held)
 }
 
-/// /feature-trajectories.
-pub fn features(req: &FeatureTrajectoriesRequest, repr: Representation, streamed: bool) -> usize {
+/// /feature-trajectories, and the field that asks for most of it (what to ask less of).
+pub fn features(
+    req: &FeatureTrajectoriesRequest,
+    repr: Representation,
+    streamed: bool,
+) -> (usize, &'static str) {
     let n = req.points.len();
     let point_samples = feature_timing(req).count().saturating_mul(n);
     let held = match repr {
@@ -70,10 +74,19 @@ pub fn features(req: &FeatureTrajectoriesRequest, repr: Representation, streamed
     } else {
         0
     };
-    BASE.saturating_add(n.saturating_mul(PER_POINT))
+    let field = if in_view > held.max(uncertainty) {
+        "keep_in_view"
+    } else if uncertainty > held {
+        "uncertainty"
+    } else {
+        "samples"
+    };
+    let bytes = BASE
+        .saturating_add(n.saturating_mul(PER_POINT))
         .saturating_add(held)
         .saturating_add(in_view)
-        .saturating_add(uncertainty)
+        .saturating_add(uncertainty);
+    (bytes, field)
 }
 
 /// /validate: two plans sampled together, one time at a time.

@@ -1142,7 +1142,8 @@ pub async fn post_feature_trajectories(
         .saturating_mul(req.points.len())
         .saturating_mul(FEATURE_SAMPLE_BYTES)
         > LARGE_ANSWER_BYTES;
-    ticket.reserve(cost::features(&req, repr, large), "samples")?;
+    let (bytes, field) = cost::features(&req, repr, large);
+    ticket.reserve(bytes, field)?;
     compute(large || heavy, ticket, move || {
         let answer = feature_trajectories(&req, &limits, deadline)?;
         negotiate::render_features(repr, answer, large)

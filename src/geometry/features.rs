@@ -398,6 +398,10 @@ fn lqs_sigma<M>(
         |m, j| error(m, j).sqrt(),
         deadline,
     )?;
+    // The refits below cost O(n) each: none once the deadline has passed.
+    if deadline.passed() {
+        return None;
+    }
     let bound = m0 / quantile_chi2 * inlier_chi2;
     let mask: Vec<bool> = (0..n).map(|j| error(&first, j) <= bound).collect();
     let model = refit(&kept(desired, &mask), &kept(initial, &mask)).unwrap_or(first);
@@ -436,7 +440,7 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
         h_error,
         deadline,
     )?;
-    let sigma_f = (n > 8)
+    let sigma_f = (n > 8 && !deadline.passed())
         .then(|| {
             lqs_sigma(
                 desired,
@@ -1491,6 +1495,7 @@ pub(super) mod tests {
         };
         assert_eq!(plan(&input).unwrap_err(), GeometryError::DeadlinePassed);
         let late = started.elapsed();
+        eprintln!("robust, 20,000 matches: gave up {late:?} after starting, 50 ms allowed");
         assert!(late < Duration::from_millis(150), "robust: {late:?}");
         // 2,000 points: 16,000 replans for uncertainty, each a few milliseconds.
         let (desired, initial) = (&desired[..2000], &initial[..2000]);
@@ -1514,6 +1519,7 @@ pub(super) mod tests {
         let e = uncertainty::propagate(&held, &planned, &times, 0.5, deadline).unwrap_err();
         assert_eq!(e, GeometryError::DeadlinePassed);
         let late = started.elapsed();
+        eprintln!("uncertainty, 2,000 points: gave up {late:?} after starting, 50 ms allowed");
         assert!(late < Duration::from_millis(150), "uncertainty: {late:?}");
     }
 }
