@@ -421,9 +421,15 @@ async fn clients_that_never_read_a_large_table_hold_a_piece_of_it() {
         "POST /feature-trajectories HTTP/1.1\r\nhost: servopath\r\naccept: text/csv\r\ncontent-type: application/json\r\ncontent-length: {}\r\n\r\n{body}",
         body.len()
     );
-    // One client reads the table: it is the size the issue measured, and well formed.
+    // One client reads the table (and has the connection closed after it): it is the
+    // size the issue measured, and chunked.
     let mut reader = TcpStream::connect(addr).await.unwrap();
-    reader.write_all(request.as_bytes()).await.unwrap();
+    let closing = request.replacen(
+        "host: servopath\r\n",
+        "host: servopath\r\nconnection: close\r\n",
+        1,
+    );
+    reader.write_all(closing.as_bytes()).await.unwrap();
     let mut all = Vec::new();
     tokio::io::AsyncReadExt::read_to_end(
         &mut tokio::io::AsyncReadExt::take(&mut reader, 200 << 20),
