@@ -185,21 +185,26 @@ fn one_point_off_the_plane_does_not_determine_f() {
     );
 }
 
-#[test]
-fn the_predicted_covariance_covers_the_truth_95_times_in_100() {
+/// The share of point-samples whose truth lies inside the predicted 95 % ellipse, over
+/// `draws` noisy draws (σ = 0.5 px) of a planar target of `points` points, σ propagated
+/// as the plan's `plane_evidence` has it (estimated, or the caller's `noise_px`); and
+/// whether every draw was planned coplanar.
+fn coverage(seed: u64, points: usize, draws: usize, noise_px: Option<f64>) -> (f64, bool) {
     use servopath::geometry::uncertainty::propagate;
     use servopath::geometry::{Deadline, Times};
-    let mut rng = Rng::new(2004);
+    let mut rng = Rng::new(seed);
     let scene = Scene::visible(&mut rng, Class::General);
-    let xs = scene.points(&mut rng, 40, 0);
+    let xs = scene.points(&mut rng, points, 0);
     let times = Times::from_list(vec![0.25, 0.5, 0.75]).unwrap();
     let sigma = 0.5;
-    let (mut inside, mut total) = (0usize, 0usize);
-    for _ in 0..200 {
+    let (mut inside, mut total, mut coplanar) = (0usize, 0usize, true);
+    for _ in 0..draws {
         let (initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
         let k = Intrinsics::new(scene.k, "k").unwrap();
-        let input = input(&k, scene.normal, &initial, &desired, None);
+        let mut input = input(&k, scene.normal, &initial, &desired, None);
+        input.noise_px = noise_px;
         let p = features::plan(&input).unwrap();
+        coplanar &= p.plane == Plane::Coplanar;
         let noise = p.plane_evidence.unwrap().noise_px;
         let u = propagate(&input, &p, &times, noise, Deadline::NONE).unwrap();
         let tr = p.trajectories(&times, None, None).unwrap();
@@ -217,8 +222,17 @@ fn the_predicted_covariance_covers_the_truth_95_times_in_100() {
             }
         }
     }
-    let coverage = inside as f64 / total as f64;
-    eprintln!("95 % ellipses of the predicted covariance: {inside} of {total} point-samples inside ({:.1} %)", 100.0 * coverage);
+    let share = inside as f64 / total as f64;
+    eprintln!(
+        "{points} points: {inside} of {total} point-samples inside the 95 % ellipses ({:.1} %)",
+        100.0 * share
+    );
+    (share, coplanar)
+}
+
+#[test]
+fn the_predicted_covariance_covers_the_truth_95_times_in_100() {
+    let (coverage, _) = coverage(2004, 40, 200, None);
     assert!((0.93..=0.97).contains(&coverage), "coverage {coverage}");
 }
 
@@ -519,39 +533,7 @@ fn few_point_targets_off_their_plane_are_found_non_coplanar() {
 /// ellipses hold the truth 93–97 times in 100.
 #[test]
 fn the_predicted_covariance_of_six_points_covers_the_truth() {
-    use servopath::geometry::uncertainty::propagate;
-    use servopath::geometry::{Deadline, Times};
-    let mut rng = Rng::new(2041);
-    let scene = Scene::visible(&mut rng, Class::General);
-    let xs = scene.points(&mut rng, 6, 0);
-    let times = Times::from_list(vec![0.25, 0.5, 0.75]).unwrap();
-    let sigma = 0.5;
-    let (mut inside, mut total) = (0usize, 0usize);
-    for _ in 0..400 {
-        let (initial, desired) = noisy(&scene, &xs, sigma, &mut rng);
-        let k = Intrinsics::new(scene.k, "k").unwrap();
-        let mut input = input(&k, scene.normal, &initial, &desired, None);
-        input.noise_px = Some(sigma);
-        let p = features::plan(&input).unwrap();
-        assert_eq!(p.plane, Plane::Coplanar);
-        let u = propagate(&input, &p, &times, sigma, Deadline::NONE).unwrap();
-        let tr = p.trajectories(&times, None, None).unwrap();
-        for (s, t) in times.iter().enumerate() {
-            for (j, x) in xs.iter().enumerate() {
-                let truth = scene.project(x, t);
-                let got = tr.sample_points(s)[j];
-                let (dx, dy) = (got[0] - truth[0], got[1] - truth[1]);
-                let [a, b, c] = u.covariances[s * xs.len() + j];
-                let m2 = (c * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / (a * c - b * b);
-                inside += usize::from(m2 <= 5.991);
-                total += 1;
-            }
-        }
-    }
-    let coverage = inside as f64 / total as f64;
-    eprintln!(
-        "6 points: {inside} of {total} point-samples inside ({:.1} %)",
-        100.0 * coverage
-    );
+    let (coverage, coplanar) = coverage(2041, 6, 400, Some(0.5));
+    assert!(coplanar);
     assert!((0.93..=0.97).contains(&coverage), "coverage {coverage}");
 }

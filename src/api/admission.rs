@@ -21,7 +21,9 @@ const UNIT: usize = 1024;
 pub struct Admission {
     work: Arc<Semaphore>,
     memory: Arc<Semaphore>,
+    /// The permits each pool was made with.
     concurrency: usize,
+    units: usize,
     budget_bytes: usize,
 }
 
@@ -43,6 +45,7 @@ impl Admission {
             work: Arc::new(Semaphore::new(concurrency)),
             memory: Arc::new(Semaphore::new(units)),
             concurrency,
+            units,
             budget_bytes,
         }
     }
@@ -70,8 +73,7 @@ impl Admission {
 
     /// Bytes of the work budget held now (for the metrics).
     pub fn budget_held_bytes(&self) -> usize {
-        let units = self.budget_bytes.div_ceil(UNIT).min(Semaphore::MAX_PERMITS);
-        units.saturating_sub(self.memory.available_permits()) * UNIT
+        self.units.saturating_sub(self.memory.available_permits()) * UNIT
     }
 }
 

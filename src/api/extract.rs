@@ -188,12 +188,12 @@ fn parse_json_tracked<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> 
     Ok(value)
 }
 
-/// Parse a CBOR body into `T`, with the errors a JSON body of the same fault gets: 400
-/// for what is not CBOR, 422 naming the field for CBOR of the wrong shape.
 /// The self-described CBOR tag (RFC 8949 §3.4.6, 55799 = 0xd9f7), which many encoders
 /// write first: it says only "this is CBOR", and is taken off before decoding.
 const SELF_DESCRIBED: [u8; 3] = [0xd9, 0xd9, 0xf7];
 
+/// Parse a CBOR body into `T`, with the errors a JSON body of the same fault gets: 400
+/// for what is not CBOR, 422 naming the field for CBOR of the wrong shape.
 pub fn parse_cbor<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     let bytes = bytes.strip_prefix(&SELF_DESCRIBED[..]).unwrap_or(bytes);
     let mut de = minicbor_serde::Deserializer::new(bytes);

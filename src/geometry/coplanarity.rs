@@ -55,7 +55,8 @@ pub enum PlaneTest {
 /// What the data say about the plane.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlaneEvidence {
-    /// σ̂, the noise the matches show (px).
+    /// The noise (px): σ̂ the matches show ([`PlaneTest::Fisher`]), or σ the χ² test
+    /// assumed.
     pub noise_px: f64,
     /// RMS Sampson error of the homography and of the fundamental matrix (px); when the
     /// homography fits to 1e-6 px F is not fitted and its RMS is the homography's.
@@ -72,6 +73,18 @@ pub struct PlaneEvidence {
     pub test: PlaneTest,
 }
 
+/// RSS_H, the sum of the homography's squared Sampson errors, and their RMS; `None` when
+/// not finite.
+fn homography_errors(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<(f64, f64)> {
+    let rss: f64 = desired
+        .iter()
+        .zip(initial)
+        .map(|(d, i)| homography_sampson_squared(h, d, i))
+        .sum();
+    let rms = (rss / desired.len() as f64).sqrt();
+    rms.is_finite().then_some((rss, rms))
+}
+
 /// The test on the matches `desired[i] ↔ initial[i]` with the homography `h` fitted to all
 /// of them; `None` with fewer than [`MIN_POINTS`] matches or no fundamental matrix at all.
 pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<PlaneEvidence> {
@@ -80,15 +93,7 @@ pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<
         return None;
     }
     let nf = n as f64;
-    let rss_h: f64 = desired
-        .iter()
-        .zip(initial)
-        .map(|(d, i)| homography_sampson_squared(h, d, i))
-        .sum();
-    let homography_rms_px = (rss_h / nf).sqrt();
-    if !homography_rms_px.is_finite() {
-        return None;
-    }
+    let (rss_h, homography_rms_px) = homography_errors(h, desired, initial)?;
     // An exact fit needs no F (and a coplanar F is not determined): F fits at least as
     // well as H, so H's error stands for both.
     let fundamental = if homography_rms_px <= EXACT_PX {
@@ -149,15 +154,7 @@ pub fn plane_evidence_with_noise(
     if n < MIN_POINTS_WITH_NOISE || !(sigma_px.is_finite() && sigma_px > 0.0) {
         return None;
     }
-    let rss_h: f64 = desired
-        .iter()
-        .zip(initial)
-        .map(|(d, i)| homography_sampson_squared(h, d, i))
-        .sum();
-    let homography_rms_px = (rss_h / n as f64).sqrt();
-    if !homography_rms_px.is_finite() {
-        return None;
-    }
+    let (rss_h, homography_rms_px) = homography_errors(h, desired, initial)?;
     let statistic = (rss_h / (sigma_px * sigma_px)).min(f64::MAX);
     let critical = ChiSquared::new(2.0 * n as f64 - 8.0)
         .ok()?

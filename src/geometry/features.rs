@@ -472,18 +472,15 @@ fn robust_inliers(
 ) -> Result<(Vec<bool>, RobustReport)> {
     let n = desired.len();
     // The caller's threshold, or the 99.9 % radii of both models' Sampson errors at σ̂.
-    let (tau_h, tau_f, noise) = match threshold {
-        InlierThreshold::Pixels(t) => (t, t, None),
-        // The caller's noise needs no estimate, at any n.
-        InlierThreshold::FromNoise if noise_px.is_some_and(|s| s.is_finite() && s > 0.0) => {
-            let sigma = noise_px.unwrap_or(MIN_NOISE_PX);
-            (
-                CHI2_2.2.sqrt() * sigma,
-                CHI2_1.2.sqrt() * sigma,
-                Some(sigma),
-            )
-        }
-        InlierThreshold::FromNoise => {
+    let (tau_h, tau_f, noise) = match (threshold, noise_px) {
+        (InlierThreshold::Pixels(t), _) => (t, t, None),
+        // The caller's noise (checked > 0 with the input) needs no estimate, at any n.
+        (InlierThreshold::FromNoise, Some(sigma)) => (
+            CHI2_2.2.sqrt() * sigma,
+            CHI2_1.2.sqrt() * sigma,
+            Some(sigma),
+        ),
+        (InlierThreshold::FromNoise, None) => {
             if n < MIN_POINTS_FOR_NOISE {
                 return Err(GeometryError::invalid(
                     "robust.threshold_px",
@@ -711,7 +708,7 @@ fn check_input(input: &FeatureInput<'_>) -> Result<()> {
     Ok(())
 }
 
-/// A mask and what robust estimation used.
+/// The estimation's mask, the inliers reported, and what robust estimation used.
 type Masks = (Vec<bool>, Vec<bool>, Option<RobustReport>);
 
 /// Stage 2: the matches the estimation uses (the inliers, all of them without `robust`,
@@ -852,10 +849,9 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
             let h = estimate_homography(&d_in, &i_in)?;
             let coplanar = fits_all(&h);
             // Points that do not determine F (no parallax where a virtual plane is asked
-            // for, fewer than two points off the plane, an 8-point system with several
-            // null directions): the homography of all of them is the plane.
-            // A virtual plane asked of points one homography fits (a planar target, a
-            // pure rotation): no parallax, at any n.
+            // for, at any n: a planar target, a pure rotation; too few matches, or too few
+            // off the plane; an 8-point system with several null directions): the
+            // homography of all of them is the plane.
             let undetermined = if coplanar {
                 input
                     .plane_points
@@ -924,9 +920,8 @@ fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Referen
 
 /// Why the points, judged not coplanar, still do not determine F, if they do not, with
 /// the homography to plan with: fewer than 8 of them, every point but the worst-fitting
-/// one passing the test
-/// of the plane (only one point off it: a plane and a point leave a family of F), or an
-/// 8-point system without a single null direction.
+/// one passing the test of the plane (only one point off it: a plane and a point leave a
+/// family of F), or an 8-point system without a single null direction.
 fn fundamental_undetermined(
     h: &Mat3,
     desired: &[Point],
@@ -1196,13 +1191,13 @@ impl FeaturePlan {
         }
     }
 
-    /// Whether a constrained path replaced the optimal one ([`FeaturePlan::keep_in_view`]).
     /// The matches the estimation used: [`FeaturePlan::inliers`] less the duplicates
     /// robust estimation merged (what a replan holds).
     pub fn estimated(&self) -> &[bool] {
         &self.estimated
     }
 
+    /// Whether a constrained path replaced the optimal one ([`FeaturePlan::keep_in_view`]).
     pub fn is_constrained(&self) -> bool {
         self.constrained.is_some()
     }
@@ -1428,20 +1423,24 @@ pub(super) mod tests {
         (desired, initial)
     }
 
-    #[test]
-    fn robust_uncertainty_fits_the_noise_model_once_not_per_replan() {
-        let (desired, initial) = matches();
-        let k = Intrinsics::new(
-            Mat3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0),
-            "k",
-        )
-        .unwrap();
-        let input = FeatureInput {
-            initial: &initial,
-            desired: &desired,
+    fn intrinsics() -> Intrinsics {
+        let k = Mat3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0);
+        Intrinsics::new(k, "k").unwrap()
+    }
+
+    /// The matches with K, `robust: {}`, and everything else by default.
+    fn robust_input<'a>(
+        initial: &'a [Point],
+        desired: &'a [Point],
+        k: &'a Intrinsics,
+        deadline: Deadline,
+    ) -> FeatureInput<'a> {
+        FeatureInput {
+            initial,
+            desired,
             g0: None,
             epipole: None,
-            k: Some(&k),
+            k: Some(k),
             motion: MotionRequest::Auto,
             normal_hint: None,
             tolerance: 1e-6,
@@ -1450,8 +1449,15 @@ pub(super) mod tests {
             coplanar_tolerance_px: None,
             noise_px: None,
             held_inliers: None,
-            deadline: Deadline::NONE,
-        };
+            deadline,
+        }
+    }
+
+    #[test]
+    fn robust_uncertainty_fits_the_noise_model_once_not_per_replan() {
+        let (desired, initial) = matches();
+        let k = intrinsics();
+        let input = robust_input(&initial, &desired, &k, Deadline::NONE);
         NOISE_FITS.with(|c| c.set(0));
         let plan = plan(&input).unwrap();
         assert_eq!(NOISE_FITS.with(Cell::get), 1);
@@ -1470,29 +1476,11 @@ pub(super) mod tests {
     #[test]
     fn robust_estimation_and_uncertainty_stop_at_their_deadline() {
         use std::time::{Duration, Instant};
-        let k = Intrinsics::new(
-            Mat3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0),
-            "k",
-        )
-        .unwrap();
+        let k = intrinsics();
         let (desired, initial) = matches_of(20_000);
         let started = Instant::now();
-        let input = FeatureInput {
-            initial: &initial,
-            desired: &desired,
-            g0: None,
-            epipole: None,
-            k: Some(&k),
-            motion: MotionRequest::Auto,
-            normal_hint: None,
-            tolerance: 1e-6,
-            plane_points: None,
-            robust: Some(InlierThreshold::FromNoise),
-            coplanar_tolerance_px: None,
-            noise_px: None,
-            held_inliers: None,
-            deadline: Deadline::at(started + Duration::from_millis(50)),
-        };
+        let deadline = Deadline::at(started + Duration::from_millis(50));
+        let input = robust_input(&initial, &desired, &k, deadline);
         assert_eq!(plan(&input).unwrap_err(), GeometryError::DeadlinePassed);
         let late = started.elapsed();
         eprintln!("robust, 20,000 matches: gave up {late:?} after starting, 50 ms allowed");
