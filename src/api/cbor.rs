@@ -1,7 +1,7 @@
 //! The sample items of the planning answers in CBOR, written without serde: nearly all
 //! their bytes are doubles, and serde's calls per value cost more than the bytes. The
 //! bytes are those `stream::write_cbor` (minicbor_serde) writes for the same value, −0.0
-//! as 0.0 and every double 64 bits (tested below and by `tests/http_cbor.rs`).
+//! as 0.0 and every double 64 bits (tested below and by `tests/http/cbor.rs`).
 
 use minicbor::Encoder;
 

@@ -1,7 +1,7 @@
 //! What a planning request's work holds in memory, estimated from what it asks before any
 //! of it is done: the share of `--work-budget-bytes` it is admitted with
 //! ([`Ticket::reserve`](super::admission::Ticket::reserve)). The figures are a little
-//! over what was measured (peak RSS of one request, `tests/http_resources.rs`); CPU is
+//! over what was measured (peak RSS of one request, `tests/resources/main.rs`); CPU is
 //! bounded by the deadline and the concurrency limit instead.
 
 use super::handlers::{feature_timing, path_timing};

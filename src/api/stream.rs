@@ -4,7 +4,7 @@
 //! An answer's arrays of samples are its size; everything else is small. So the answer is
 //! serialized once by serde with those arrays empty (the *template*), and the samples are
 //! written into the holes one by one when hyper asks for the next piece. The bytes are
-//! those serde writes for the whole answer (`tests`, and `tests/http_streaming.rs`).
+//! those serde writes for the whole answer (`tests`, and `tests/http/streaming.rs`).
 
 use std::convert::Infallible;
 

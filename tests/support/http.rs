@@ -40,6 +40,9 @@ pub async fn post_raw(client: &reqwest::Client, url: String, body: &str) -> reqw
     .await
 }
 
+/// What the tests accept when the answer is JSON.
+pub const JSON: &str = "application/json";
+
 /// POST a JSON body with one more header (`Content-Encoding`, `Accept`).
 pub async fn post_with(
     client: &reqwest::Client,
@@ -85,7 +88,46 @@ pub async fn raw_exchange(addr: SocketAddr, raw: &[u8]) -> String {
     String::from_utf8_lossy(&out).into_owned()
 }
 
-/// An answer of the app in process.
+/// Where a test sends its request.
+pub enum Via<'a> {
+    /// The app of this configuration, in process (`tower::oneshot`).
+    App(&'a Config),
+    /// A server over loopback: the client and the server's base URL.
+    Socket(&'a reqwest::Client, &'a str),
+}
+
+/// POST `body` as JSON to `path`, with `Accept: accept`: the suite's one request helper.
+pub async fn post(via: Via<'_>, path: &str, accept: &str, body: &Value) -> Answer {
+    match via {
+        Via::App(config) => {
+            let request = Request::post(path)
+                .header("content-type", "application/json")
+                .header("accept", accept)
+                .body(Body::from(body.to_string()))
+                .unwrap();
+            oneshot(config, request).await
+        }
+        Via::Socket(client, base) => {
+            let r = client
+                .post(format!("{base}{path}"))
+                .header("accept", accept)
+                .json(body)
+                .send()
+                .await
+                .expect("request");
+            let status = r.status().as_u16();
+            let headers = r.headers().clone();
+            let body = r.bytes().await.expect("body").to_vec();
+            Answer {
+                status,
+                headers,
+                body,
+            }
+        }
+    }
+}
+
+/// An answer of the app, in process or over a socket.
 pub struct Answer {
     pub status: u16,
     pub headers: axum::http::HeaderMap,
@@ -95,6 +137,33 @@ pub struct Answer {
 impl Answer {
     pub fn json(&self) -> Value {
         serde_json::from_slice(&self.body).expect("a JSON body")
+    }
+
+    pub fn content_type(&self) -> String {
+        self.headers
+            .get("content-type")
+            .map(|v| v.to_str().unwrap().to_string())
+            .unwrap_or_default()
+    }
+
+    pub fn text(&self) -> String {
+        String::from_utf8(self.body.clone()).expect("a UTF-8 body")
+    }
+
+    /// The status and JSON body, checked to be problem+json on errors and JSON otherwise.
+    pub fn status_and_json(&self) -> (u16, Value) {
+        let expected = if self.status >= 400 {
+            "application/problem+json"
+        } else {
+            "application/json"
+        };
+        assert_eq!(self.content_type(), expected);
+        (self.status, self.json())
+    }
+
+    /// The status, content type and text body.
+    pub fn parts(&self) -> (u16, String, String) {
+        (self.status, self.content_type(), self.text())
     }
 
     /// The problem+json body, checked as [`problem`] checks it.

@@ -1,15 +1,11 @@
 //! `keep_in_view` and `limits` over HTTP: the constraint report, the camera poses and depth
 //! ratios of the constrained path, the picture, and the 422s that say what to fix.
 
-mod support;
-
-use axum::body::Body;
-use axum::http::Request;
+use crate::support::http::{json_post, oneshot, post, Via, JSON};
+use crate::support::json::{mat_json, points_json};
+use crate::support::scene::{leaving_view, Rng, Scene, V3};
 use serde_json::{json, Value};
 use servopath::config::Config;
-use support::http::{json_post, oneshot, Answer};
-use support::json::{mat_json, points_json};
-use support::scene::{leaving_view, Rng, Scene, V3};
 
 const MARGIN: f64 = 10.0;
 
@@ -24,22 +20,6 @@ fn body(scene: &Scene, xs: &[V3]) -> Value {
     })
 }
 
-async fn post(body: &Value) -> Answer {
-    post_accepting(body, "application/json").await
-}
-
-async fn post_accepting(body: &Value, accept: &str) -> Answer {
-    oneshot(
-        &Config::default(),
-        Request::post("/feature-trajectories")
-            .header("content-type", "application/json")
-            .header("accept", accept)
-            .body(Body::from(body.to_string()))
-            .unwrap(),
-    )
-    .await
-}
-
 fn number(v: &Value) -> f64 {
     v.as_f64().unwrap()
 }
@@ -49,7 +29,13 @@ async fn a_constrained_answer_reports_its_cost_and_stays_in_view() {
     let mut rng = Rng::new(3);
     let (scene, xs) = leaving_view(&mut rng, MARGIN, 8, true);
     let mut req = body(&scene, &xs);
-    let plain = post(&req).await;
+    let plain = post(
+        Via::App(&Config::default()),
+        "/feature-trajectories",
+        JSON,
+        &req,
+    )
+    .await;
     assert_eq!(plain.status, 200);
     let plain = plain.json();
     assert_eq!(
@@ -58,7 +44,13 @@ async fn a_constrained_answer_reports_its_cost_and_stays_in_view() {
     );
     assert!(plain.get("constraint").is_none());
     req["keep_in_view"] = json!({"margin_px": MARGIN});
-    let a = post(&req).await;
+    let a = post(
+        Via::App(&Config::default()),
+        "/feature-trajectories",
+        JSON,
+        &req,
+    )
+    .await;
     assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.body));
     let v = a.json();
     let c = &v["constraint"];
@@ -83,12 +75,24 @@ async fn a_constrained_answer_reports_its_cost_and_stays_in_view() {
         assert!((number(&samples[40]["depth_ratios"][j]) - 1.0).abs() < 1e-9);
     }
     // The same request in CBOR decodes to the same answer.
-    let cbor = post_accepting(&req, "application/cbor").await;
+    let cbor = post(
+        Via::App(&Config::default()),
+        "/feature-trajectories",
+        "application/cbor",
+        &req,
+    )
+    .await;
     assert_eq!(cbor.status, 200);
     let decoded: Value = minicbor_serde::from_slice(&cbor.body).unwrap();
     assert_eq!(decoded, v);
     // The picture draws the optimal path under the constrained one, and the margin.
-    let svg = post_accepting(&req, "image/svg+xml").await;
+    let svg = post(
+        Via::App(&Config::default()),
+        "/feature-trajectories",
+        "image/svg+xml",
+        &req,
+    )
+    .await;
     assert_eq!(svg.status, 200);
     let text = String::from_utf8(svg.body).unwrap();
     let doc = roxmltree::Document::parse(&text).unwrap();
@@ -149,7 +153,13 @@ async fn what_keep_in_view_and_limits_need_is_said_in_a_422() {
         },
     ];
     for (b, field, says) in cases {
-        let a = post(&b).await;
+        let a = post(
+            Via::App(&Config::default()),
+            "/feature-trajectories",
+            JSON,
+            &b,
+        )
+        .await;
         assert_eq!(
             a.status,
             422,
@@ -197,7 +207,7 @@ async fn what_keep_in_view_and_limits_need_is_said_in_a_422() {
 
 #[tokio::test]
 async fn uncertainty_is_answered_from_the_noise_of_the_matches_or_refused_naming_why() {
-    use support::scene::Class;
+    use crate::support::scene::Class;
     let mut rng = Rng::new(8);
     let scene = Scene::visible(&mut rng, Class::General);
     let xs = scene.points(&mut rng, 12, 0);
@@ -211,7 +221,13 @@ async fn uncertainty_is_answered_from_the_noise_of_the_matches_or_refused_naming
     }
     req["samples"] = json!(5);
     req["uncertainty"] = json!(true);
-    let a = post(&req).await;
+    let a = post(
+        Via::App(&Config::default()),
+        "/feature-trajectories",
+        JSON,
+        &req,
+    )
+    .await;
     assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.body));
     let v = a.json();
     let u = &v["uncertainty"];
@@ -227,18 +243,36 @@ async fn uncertainty_is_answered_from_the_noise_of_the_matches_or_refused_naming
     let few = body(&scene, &xs[..6]);
     let mut few = few;
     few["uncertainty"] = json!(true);
-    let a = post(&few).await;
+    let a = post(
+        Via::App(&Config::default()),
+        "/feature-trajectories",
+        JSON,
+        &few,
+    )
+    .await;
     assert_eq!(a.status, 422);
     assert!(a.problem().to_string().contains("noise_px"));
     // The tracker's noise given: six points are enough.
     few["noise_px"] = json!(0.5);
-    let a = post(&few).await;
+    let a = post(
+        Via::App(&Config::default()),
+        "/feature-trajectories",
+        JSON,
+        &few,
+    )
+    .await;
     assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.body));
     let v = a.json();
     assert_eq!(v["plane_evidence"]["test"], "chi_square");
     assert_eq!(v["uncertainty"]["noise_px"], 0.5);
     few["noise_px"] = json!(-1.0);
-    let a = post(&few).await;
+    let a = post(
+        Via::App(&Config::default()),
+        "/feature-trajectories",
+        JSON,
+        &few,
+    )
+    .await;
     assert_eq!(a.status, 422);
     assert_eq!(a.problem()["errors"][0]["field"], "noise_px");
 }

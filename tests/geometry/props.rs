@@ -1,12 +1,10 @@
 //! Property tests of the path for random valid and invalid inputs.
 
-mod support;
-
+use crate::support::scene::{rel, Class, Rng, Scene, M3};
 use proptest::prelude::*;
 use servopath::geometry::{
     CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
 };
-use support::scene::{rel, Class, Rng, Scene, M3};
 
 fn class_of(i: u8) -> Class {
     match i % 3 {

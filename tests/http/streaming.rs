@@ -1,8 +1,9 @@
 //! Large answers are written piece by piece (`src/api/stream.rs`); they must be, byte for
 //! byte, the JSON or CBOR serde writes for the whole answer, and arrive in pieces.
 
-mod support;
-
+use crate::support::http::{json_post, oneshot};
+use crate::support::json::{mat_json, points_json};
+use crate::support::scene::{Class, Rng, Scene};
 use axum::body::Body;
 use http_body_util::BodyExt;
 use serde_json::{json, Value};
@@ -12,9 +13,6 @@ use servopath::api::stream::Syntax;
 use servopath::api::types::{CollineationPathRequest, FeatureTrajectoriesRequest};
 use servopath::config::Config;
 use servopath::geometry::Deadline;
-use support::http::{json_post, oneshot};
-use support::json::{mat_json, points_json};
-use support::scene::{Class, Rng, Scene};
 
 /// The frames of a body, in order.
 async fn frames(body: Body) -> Vec<bytes::Bytes> {

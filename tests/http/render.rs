@@ -1,34 +1,11 @@
 //! SVG pictures and CSV tables by content negotiation.
 
-mod support;
+use crate::support::json::{mat_json, points_json};
 
-use support::json::{mat_json, points_json};
-
+use crate::support::http::{post, Via};
+use crate::support::scene::{Class, Rng, Scene};
+use crate::support::server::spawn_default;
 use serde_json::{json, Value};
-use support::scene::{Class, Rng, Scene};
-use support::server::spawn_default;
-
-async fn post(
-    c: &reqwest::Client,
-    url: String,
-    accept: &str,
-    body: &Value,
-) -> (u16, String, String) {
-    let r = c
-        .post(url)
-        .header("accept", accept)
-        .json(body)
-        .send()
-        .await
-        .unwrap();
-    let status = r.status().as_u16();
-    let ct = r
-        .headers()
-        .get("content-type")
-        .map(|v| v.to_str().unwrap().to_string())
-        .unwrap_or_default();
-    (status, ct, r.text().await.unwrap())
-}
 
 fn count(doc: &roxmltree::Document, tag: &str, class: &str) -> usize {
     doc.descendants()
@@ -52,10 +29,12 @@ async fn trajectories_as_svg_and_csv() {
     let server = spawn_default().await;
     let c = reqwest::Client::new();
     let mut rng = Rng::new(51);
-    let url = server.url("/feature-trajectories");
+    let path = "/feature-trajectories";
     for image in [true, false] {
         let (body, n) = feature_body(&mut rng, image);
-        let (status, ct, svg) = post(&c, url.clone(), "image/svg+xml", &body).await;
+        let (status, ct, svg) = post(Via::Socket(&c, &server.base), path, "image/svg+xml", &body)
+            .await
+            .parts();
         assert_eq!((status, ct.as_str()), (200, "image/svg+xml"), "{svg}");
         let doc = roxmltree::Document::parse(&svg).expect("the SVG is well-formed XML");
         assert_eq!(doc.root_element().tag_name().name(), "svg");
@@ -79,7 +58,14 @@ async fn trajectories_as_svg_and_csv() {
         );
         assert_eq!(count(&doc, "g", "legend"), 1);
         if image {
-            let (_, _, j) = post(&c, url.clone(), "application/json", &body).await;
+            let (_, _, j) = post(
+                Via::Socket(&c, &server.base),
+                path,
+                "application/json",
+                &body,
+            )
+            .await
+            .parts();
             let v: Value = serde_json::from_str(&j).unwrap();
             let leaves = !v["visibility"]["exits"].as_array().unwrap().is_empty();
             assert_eq!(
@@ -89,9 +75,18 @@ async fn trajectories_as_svg_and_csv() {
             );
         }
 
-        let (status, ct, csv) = post(&c, url.clone(), "text/csv", &body).await;
+        let (status, ct, csv) = post(Via::Socket(&c, &server.base), path, "text/csv", &body)
+            .await
+            .parts();
         assert_eq!((status, ct.as_str()), (200, "text/csv; charset=utf-8"));
-        let (_, _, j) = post(&c, url.clone(), "application/json", &body).await;
+        let (_, _, j) = post(
+            Via::Socket(&c, &server.base),
+            path,
+            "application/json",
+            &body,
+        )
+        .await
+        .parts();
         let v: Value = serde_json::from_str(&j).unwrap();
         let mut lines = csv.lines();
         assert_eq!(
@@ -126,8 +121,11 @@ async fn camera_trajectory_as_svg_and_path_as_csv() {
     let scene = Scene::visible(&mut rng, Class::General);
     let body = json!({"g0": mat_json(&scene.collineation_at(0.0)), "k": mat_json(&scene.k), "samples": 9,
                       "normal_hint": [scene.normal.x, scene.normal.y, scene.normal.z]});
-    let url = server.url("/collineation-path");
-    let (status, ct, svg) = post(&c, url.clone(), "image/svg+xml", &body).await;
+    let path = "/collineation-path";
+    let url = server.url(path);
+    let (status, ct, svg) = post(Via::Socket(&c, &server.base), path, "image/svg+xml", &body)
+        .await
+        .parts();
     assert_eq!((status, ct.as_str()), (200, "image/svg+xml"), "{svg}");
     let doc = roxmltree::Document::parse(&svg).unwrap();
     assert_eq!(
@@ -142,9 +140,18 @@ async fn camera_trajectory_as_svg_and_path_as_csv() {
     );
     assert!(svg.contains("units of d*"));
 
-    let (status, _, csv) = post(&c, url.clone(), "text/csv", &body).await;
+    let (status, _, csv) = post(Via::Socket(&c, &server.base), path, "text/csv", &body)
+        .await
+        .parts();
     assert_eq!(status, 200);
-    let (_, _, j) = post(&c, url.clone(), "application/json", &body).await;
+    let (_, _, j) = post(
+        Via::Socket(&c, &server.base),
+        path,
+        "application/json",
+        &body,
+    )
+    .await
+    .parts();
     let v: Value = serde_json::from_str(&j).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -166,7 +173,9 @@ async fn camera_trajectory_as_svg_and_path_as_csv() {
     // An SVG of the camera needs k; without it the Accept cannot be served.
     let no_k =
         json!({"g0": mat_json(&Scene::visible(&mut rng, Class::Rotation).collineation_at(0.0))});
-    let (status, ct, detail) = post(&c, url.clone(), "image/svg+xml", &no_k).await;
+    let (status, ct, detail) = post(Via::Socket(&c, &server.base), path, "image/svg+xml", &no_k)
+        .await
+        .parts();
     assert_eq!(
         (status, ct.as_str()),
         (406, "application/problem+json"),
@@ -188,7 +197,7 @@ async fn large_requests_answer_as_small_ones_in_every_representation() {
     let server = spawn_default().await;
     let c = reqwest::Client::new();
     let mut rng = Rng::new(77);
-    let url = server.url("/feature-trajectories");
+    let path = "/feature-trajectories";
     let scene = Scene::visible(&mut rng, Class::General);
     let xs = scene.points(&mut rng, 40, 0);
     let n = xs.len();
@@ -205,10 +214,24 @@ async fn large_requests_answer_as_small_ones_in_every_representation() {
         "duration_s": 2.0,
     });
 
-    let (status, ct, j) = post(&c, url.clone(), "application/json", &large).await;
+    let (status, ct, j) = post(
+        Via::Socket(&c, &server.base),
+        path,
+        "application/json",
+        &large,
+    )
+    .await
+    .parts();
     assert_eq!((status, ct.as_str()), (200, "application/json"), "{j}");
     let large_v: Value = serde_json::from_str(&j).unwrap();
-    let (status, _, j) = post(&c, url.clone(), "application/json", &small).await;
+    let (status, _, j) = post(
+        Via::Socket(&c, &server.base),
+        path,
+        "application/json",
+        &small,
+    )
+    .await
+    .parts();
     assert_eq!(status, 200, "{j}");
     let small_v: Value = serde_json::from_str(&j).unwrap();
     assert_eq!(large_v["samples"].as_array().unwrap().len(), 600);
@@ -231,14 +254,18 @@ async fn large_requests_answer_as_small_ones_in_every_representation() {
         assert_eq!(large_v[key], small_v[key], "{key}");
     }
 
-    let (status, ct, csv) = post(&c, url.clone(), "text/csv", &large).await;
+    let (status, ct, csv) = post(Via::Socket(&c, &server.base), path, "text/csv", &large)
+        .await
+        .parts();
     assert_eq!((status, ct.as_str()), (200, "text/csv; charset=utf-8"));
     assert_eq!(
         csv.lines().count(),
         1 + 600 * n,
         "a header, then samples × points rows"
     );
-    let (status, ct, svg) = post(&c, url.clone(), "image/svg+xml", &large).await;
+    let (status, ct, svg) = post(Via::Socket(&c, &server.base), path, "image/svg+xml", &large)
+        .await
+        .parts();
     assert_eq!((status, ct.as_str()), (200, "image/svg+xml"));
     let doc = roxmltree::Document::parse(&svg).expect("the SVG is well-formed XML");
     assert_eq!(count(&doc, "polyline", "trajectory"), n);

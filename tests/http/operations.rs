@@ -1,16 +1,14 @@
 //! The error table, limits, auth, request ids, metrics, docs, the spec and
 //! graceful shutdown, over loopback.
 
-mod support;
-
 use std::time::Duration;
 
-use serde_json::{json, Value};
-use servopath::config::Config;
-use support::http::{
+use crate::support::http::{
     field, finish, half_sent_request, json_post, oneshot, post_raw, post_with, problem,
 };
-use support::server::{spawn, spawn_binary, spawn_default, TestServer};
+use crate::support::server::{spawn, spawn_binary, spawn_default, TestServer};
+use serde_json::{json, Value};
+use servopath::config::Config;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
@@ -573,7 +571,8 @@ async fn request_ids_metrics_docs_and_spec() {
         .json()
         .await
         .unwrap();
-    let committed: Value = serde_json::from_str(include_str!("../openapi/openapi.json")).unwrap();
+    let committed: Value =
+        serde_json::from_str(include_str!("../../openapi/openapi.json")).unwrap();
     assert_eq!(served, committed, "openapi/openapi.json is stale: regenerate with `cargo run -- openapi > openapi/openapi.json`");
     assert_eq!(served["openapi"], "3.1.0");
     let generated: Value = serde_json::from_str(&servopath::api::docs::openapi_json()).unwrap();

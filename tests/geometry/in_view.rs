@@ -2,12 +2,10 @@
 //! leaves the image, planned with `keep_in_view`, the returned camera path projected from
 //! the scene's 3-D points.
 
-mod support;
-
+use crate::support::scene::{leaving_view, matches, plane_through, Class, Rng, Scene, V3};
 use nalgebra::{Rotation3, Vector2};
 use servopath::geometry::features::{self, FeatureInput, FeaturePlan, Plane};
 use servopath::geometry::{Deadline, GeometryError, Intrinsics, MotionRequest, Times};
-use support::scene::{leaving_view, matches, plane_through, Class, Rng, Scene, V3};
 
 const MARGIN: f64 = 10.0;
 

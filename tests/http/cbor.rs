@@ -1,15 +1,13 @@
 //! CBOR (RFC 8949) answers and bodies: the JSON contract, field for field and number for
 //! number, and the same errors for the same faults.
 
-mod support;
-
+use crate::support::http::{json_post, oneshot, Answer};
+use crate::support::json::{mat_json, points_json};
+use crate::support::scene::{Class, Rng, Scene};
 use axum::body::Body;
 use axum::http::Request;
 use serde_json::{json, Value};
 use servopath::config::Config;
-use support::http::{json_post, oneshot, Answer};
-use support::json::{mat_json, points_json};
-use support::scene::{Class, Rng, Scene};
 
 fn cbor_of(value: &Value) -> Vec<u8> {
     minicbor_serde::to_vec(value).unwrap()

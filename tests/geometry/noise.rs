@@ -1,13 +1,11 @@
 //! Noisy matches: plane-or-not decided by the data at the noise levels of real trackers,
 //! and a virtual plane asked for on points that cannot give one.
 
-mod support;
-
+use crate::support::scene::{Class, Rng, Scene, V3};
 use nalgebra::Vector2;
 use servopath::geometry::coplanarity::PlaneTest;
 use servopath::geometry::features::{self, FeatureInput, Plane};
 use servopath::geometry::{Deadline, Intrinsics, MotionRequest, Undetermined, Warning};
-use support::scene::{Class, Rng, Scene, V3};
 
 /// The projections of `xs` in both images, with Gaussian noise of `sigma` px.
 fn noisy(

@@ -1,29 +1,11 @@
 //! The three endpoints over loopback, on ground-truth scenes.
 
-mod support;
+use crate::support::json::{json_mat, json_vec, mat_json, points_json};
 
-use support::json::{json_mat, json_vec, mat_json, points_json};
-
+use crate::support::http::{post, Via, JSON};
+use crate::support::scene::{rel, Class, Rng, Scene, M3};
+use crate::support::server::spawn_default;
 use serde_json::{json, Value};
-use support::scene::{rel, Class, Rng, Scene, M3};
-use support::server::spawn_default;
-
-async fn post(client: &reqwest::Client, url: String, body: &Value) -> (u16, Value) {
-    let r = client.post(url).json(body).send().await.expect("request");
-    let status = r.status().as_u16();
-    let ct = r
-        .headers()
-        .get("content-type")
-        .map(|v| v.to_str().unwrap().to_string())
-        .unwrap_or_default();
-    let v: Value = r.json().await.expect("JSON body");
-    if status >= 400 {
-        assert_eq!(ct, "application/problem+json");
-    } else {
-        assert_eq!(ct, "application/json");
-    }
-    (status, v)
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn collineation_path_on_ground_truth() {
@@ -39,7 +21,14 @@ async fn collineation_path_on_ground_truth() {
                 body["k"] = mat_json(&scene.k);
                 body["normal_hint"] = json!([scene.normal.x, scene.normal.y, scene.normal.z]);
             }
-            let (status, v) = post(&client, server.url("/collineation-path"), &body).await;
+            let (status, v) = post(
+                Via::Socket(&client, &server.base),
+                "/collineation-path",
+                JSON,
+                &body,
+            )
+            .await
+            .status_and_json();
             assert_eq!(status, 200, "{v}");
             let expected = match class {
                 Class::Rotation => "rotation",
@@ -100,7 +89,14 @@ async fn feature_trajectories_on_ground_truth() {
             if coplanar {
                 body["normal_hint"] = json!([scene.normal.x, scene.normal.y, scene.normal.z]);
             }
-            let (status, v) = post(&client, server.url("/feature-trajectories"), &body).await;
+            let (status, v) = post(
+                Via::Socket(&client, &server.base),
+                "/feature-trajectories",
+                JSON,
+                &body,
+            )
+            .await
+            .status_and_json();
             assert_eq!(status, 200, "{v}");
             assert_eq!(v["motion"], "general");
             assert_eq!(v["g0_source"], "estimated");
@@ -151,7 +147,9 @@ async fn validate_measures_the_dependence_on_k_hat() {
     let mut rng = Rng::new(43);
     let scene = Scene::visible(&mut rng, Class::General);
     let body = json!({"g0": mat_json(&scene.collineation_at(0.0)), "k_hat": mat_json(&scene.k)});
-    let (status, v) = post(&client, server.url("/validate"), &body).await;
+    let (status, v) = post(Via::Socket(&client, &server.base), "/validate", JSON, &body)
+        .await
+        .status_and_json();
     assert_eq!(status, 200, "{v}");
     assert_eq!(v["probe"], "grid");
     assert_eq!(v["invariant"], false);
@@ -167,7 +165,9 @@ async fn validate_measures_the_dependence_on_k_hat() {
     let xs = rot.points(&mut rng, 6, 0);
     let points = points_json(&rot, &xs);
     let body = json!({"points": points, "k_hat": mat_json(&rot.k), "references": [mat_json(&(rot.k * 1.0))]});
-    let (status, v) = post(&client, server.url("/validate"), &body).await;
+    let (status, v) = post(Via::Socket(&client, &server.base), "/validate", JSON, &body)
+        .await
+        .status_and_json();
     assert_eq!(status, 200, "{v}");
     assert_eq!(v["probe"], "points");
     assert_eq!(v["motion"], "rotation");
@@ -238,7 +238,14 @@ async fn robust_without_a_threshold_reports_the_one_it_derived() {
     }
     let body = json!({"points": points, "k": mat_json(&scene.k), "samples": 3,
         "normal_hint": [scene.normal.x, scene.normal.y, scene.normal.z], "robust": {}});
-    let (status, v) = post(&client, server.url("/feature-trajectories"), &body).await;
+    let (status, v) = post(
+        Via::Socket(&client, &server.base),
+        "/feature-trajectories",
+        JSON,
+        &body,
+    )
+    .await
+    .status_and_json();
     assert_eq!(status, 200, "{v}");
     let inliers: Vec<bool> = v["inliers"]
         .as_array()
@@ -271,7 +278,14 @@ async fn robust_without_a_threshold_reports_the_one_it_derived() {
         .as_array_mut()
         .unwrap()
         .push(points[5].clone());
-    let (status, v) = post(&client, server.url("/feature-trajectories"), &twice).await;
+    let (status, v) = post(
+        Via::Socket(&client, &server.base),
+        "/feature-trajectories",
+        JSON,
+        &twice,
+    )
+    .await
+    .status_and_json();
     assert_eq!(status, 200, "{v}");
     assert_eq!(v["robust"]["duplicates_merged"], 1);
     assert_eq!(v["inliers"].as_array().unwrap().len(), 15);
@@ -279,7 +293,14 @@ async fn robust_without_a_threshold_reports_the_one_it_derived() {
     assert_eq!(v["samples"][1]["points"][14], v["samples"][1]["points"][5]);
     let few =
         json!({"points": points_json(&scene, &xs[..6]), "k": mat_json(&scene.k), "robust": {}});
-    let (status, v) = post(&client, server.url("/feature-trajectories"), &few).await;
+    let (status, v) = post(
+        Via::Socket(&client, &server.base),
+        "/feature-trajectories",
+        JSON,
+        &few,
+    )
+    .await
+    .status_and_json();
     assert_eq!(status, 422, "{v}");
     assert!(v.to_string().contains("robust.threshold_px"), "{v}");
     server.stop().await;

@@ -5,12 +5,10 @@
 //! JSON: 400 is for a body that is not), as JSON whose every number is finite, and every
 //! refusal must name the field to fix.
 
-mod support;
-
+use crate::support::json::{mat_json, points_json};
+use crate::support::scene::{Class, Rng, Scene};
+use crate::support::server::spawn_default;
 use serde_json::{json, Value};
-use support::json::{mat_json, points_json};
-use support::scene::{Class, Rng, Scene};
-use support::server::spawn_default;
 
 /// Requests per endpoint.
 const CASES: usize = 150;

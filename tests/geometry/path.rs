@@ -1,14 +1,12 @@
 //! The optimal collineation path against a physical ground truth, and the printed
 //! paper's errors (docs/MATH.md).
 
-mod support;
-
+use crate::support::scene::{rel, Class, Rng, Scene, M3, V3};
 use servopath::geometry::paper::{self, Printing};
 use servopath::geometry::{
     classify, CollineationPath, GeometryError, InitialCollineation, Intrinsics, Motion,
     MotionRequest, SelectionHints,
 };
-use support::scene::{rel, Class, Rng, Scene, M3, V3};
 
 const SCENES: usize = 100;
 /// λ of G0 = λ G(0): any scale and sign, 1e250 and 1e-250 included, whose λ³ det G(0)

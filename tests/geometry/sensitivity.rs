@@ -1,10 +1,8 @@
 //! The core of /validate: the dependence on K̂ is measured, not assumed.
 
-mod support;
-
+use crate::support::scene::{Class, Rng, Scene};
 use servopath::geometry::sensitivity::{default_references, validate, Comparison, Probe};
 use servopath::geometry::{Deadline, Intrinsics, Motion, MotionRequest, Times};
-use support::scene::{Class, Rng, Scene};
 
 #[test]
 fn rotation_and_translation_are_exactly_invariant_general_is_not() {

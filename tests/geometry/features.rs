@@ -1,11 +1,9 @@
 //! Feature trajectories against projected ground truth.
 
-mod support;
-
+use crate::support::scene::{matches, plane_through, Class, Rng, Scene, V3};
 use nalgebra::Vector2;
 use servopath::geometry::features::{self, FeatureInput, InlierThreshold, Plane, Source};
 use servopath::geometry::{Deadline, Intrinsics, Motion, MotionRequest, Times, INLINE_POINTS};
-use support::scene::{matches, plane_through, Class, Rng, Scene, V3};
 
 const SCENES: usize = 30;
 

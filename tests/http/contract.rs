@@ -3,25 +3,19 @@
 //! details that quote little of the caller's input, and the fields each endpoint takes.
 //! In process (`tower::oneshot`) unless a socket is the point.
 
-mod support;
-
+use crate::support::http::{json_post, oneshot, post, raw_exchange, Via, JSON};
+use crate::support::json::{mat_json, points_json};
+use crate::support::scene::{Class, Rng, Scene};
+use crate::support::server::spawn_default;
 use axum::body::Body;
 use axum::http::Request;
 use serde_json::{json, Value};
 use servopath::config::Config;
-use support::http::{json_post, oneshot, raw_exchange, Answer};
-use support::json::{mat_json, points_json};
-use support::scene::{Class, Rng, Scene};
-use support::server::spawn_default;
 
 const ROTATION: &str = "[[0.9,-0.43589,0],[0.43589,0.9,0],[0,0,1]]";
 
 fn value(text: &str) -> Value {
     serde_json::from_str(text).unwrap()
-}
-
-async fn post(path: &str, body: &Value) -> Answer {
-    oneshot(&Config::default(), json_post(path, &body.to_string())).await
 }
 
 /// The status, and the field the problem names (empty for a success).
@@ -63,7 +57,13 @@ async fn the_most_specific_accept_range_decides_and_q_0_refuses() {
 #[tokio::test]
 async fn integral_floats_are_integers_and_other_floats_are_not() {
     let g0 = value(ROTATION);
-    let ok = post("/collineation-path", &json!({"g0": g0, "samples": 3.0})).await;
+    let ok = post(
+        Via::App(&Config::default()),
+        "/collineation-path",
+        JSON,
+        &json!({"g0": g0, "samples": 3.0}),
+    )
+    .await;
     assert_eq!(ok.status, 200);
     assert_eq!(ok.json()["samples"].as_array().unwrap().len(), 3);
     for bad in [json!(3.5), json!(-2), json!(-2.0), json!(1e300)] {
@@ -81,12 +81,24 @@ async fn integral_floats_are_integers_and_other_floats_are_not() {
         "k": mat_json(&scene.k),
         "plane_points": [0.0, 1.0, 2.0],
     });
-    let a = post("/feature-trajectories", &body).await;
+    let a = post(
+        Via::App(&Config::default()),
+        "/feature-trajectories",
+        JSON,
+        &body,
+    )
+    .await;
     assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.body));
     assert_eq!(a.json()["plane_points"], json!([0, 1, 2]));
     let mut bad = body.clone();
     bad["plane_points"] = json!([0.0, 1.5, 2.0]);
-    let a = post("/feature-trajectories", &bad).await;
+    let a = post(
+        Via::App(&Config::default()),
+        "/feature-trajectories",
+        JSON,
+        &bad,
+    )
+    .await;
     assert_eq!(
         (a.status, &a.problem()["errors"][0]["field"]),
         (422, &json!("plane_points[1]"))
@@ -163,7 +175,7 @@ async fn validate_takes_g0_with_points_and_a_normal_hint() {
         "k_hat": mat_json(&scene.k),
         "normal_hint": normal,
     });
-    let a = post("/validate", &body).await;
+    let a = post(Via::App(&Config::default()), "/validate", JSON, &body).await;
     assert_eq!(a.status, 200, "{}", String::from_utf8_lossy(&a.body));
     let v = a.json();
     assert_eq!(v["probe"], "points");
@@ -175,7 +187,9 @@ async fn validate_takes_g0_with_points_and_a_normal_hint() {
         .unwrap();
     assert_eq!(settled["ok"], true, "{settled}");
     let grid = post(
+        Via::App(&Config::default()),
         "/validate",
+        JSON,
         &json!({"g0": g0, "k_hat": mat_json(&scene.k), "normal_hint": normal}),
     )
     .await;
@@ -194,7 +208,13 @@ async fn collineation_path_takes_an_epipole_to_choose_the_decomposition() {
             "k": mat_json(&scene.k),
             "epipole": [e.x, e.y, e.z],
         });
-        let a = post("/collineation-path", &body).await;
+        let a = post(
+            Via::App(&Config::default()),
+            "/collineation-path",
+            JSON,
+            &body,
+        )
+        .await;
         assert_eq!(a.status, 200);
         let v = a.json();
         let d = &v["decomposition"];
@@ -219,14 +239,18 @@ async fn collineation_path_takes_an_epipole_to_choose_the_decomposition() {
 async fn a_ten_second_plan_at_one_kilohertz_in_seconds() {
     let g0 = value(ROTATION);
     let a = post(
+        Via::App(&Config::default()),
         "/collineation-path",
+        JSON,
         &json!({"g0": g0, "samples": 10_001, "duration_s": 10}),
     )
     .await;
     assert_eq!(a.status, 200);
     assert_eq!(a.json()["samples"].as_array().unwrap().len(), 10_001);
     let a = post(
+        Via::App(&Config::default()),
         "/collineation-path",
+        JSON,
         &json!({"g0": g0, "times_s": [0, 5, 10], "duration_s": 10}),
     )
     .await;

@@ -5,6 +5,7 @@
 //! still do for a load balancer (D5, R4). Real sockets, real processes where memory is
 //! measured.
 
+#[path = "../support/mod.rs"]
 mod support;
 
 use std::time::{Duration, Instant};

@@ -1,0 +1,14 @@
+//! The geometry core on ground truth: the path, the feature pipeline, estimation under
+//! noise, in-view planning, sensitivity, golden vectors and properties. One binary, so the
+//! crate and its dependencies are linked once.
+
+#[path = "../support/mod.rs"]
+mod support;
+
+mod features;
+mod golden;
+mod in_view;
+mod noise;
+mod path;
+mod props;
+mod sensitivity;
