@@ -11,7 +11,8 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use nalgebra::Vector2;
 use scene::{matches, Class, Rng, Scene};
 use servopath::api::stream::Syntax;
-use servopath::geometry::estimation::{estimate_homography, fundamental_8point};
+use servopath::geometry::estimation::epipolar::determined;
+use servopath::geometry::estimation::{estimate_homography, fundamental_linear};
 use servopath::geometry::features::{self, FeatureInput};
 use servopath::geometry::{
     CollineationPath, Deadline, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
@@ -72,7 +73,10 @@ fn bench_estimation(c: &mut Criterion) {
     group.finish();
     let (_, initial, desired) = points(100, 100);
     c.bench_function("fundamental matrix, 8-point, 100 points", |b| {
-        b.iter(|| fundamental_8point(black_box(&desired), black_box(&initial)).unwrap())
+        b.iter(|| {
+            determined(fundamental_linear(black_box(&desired), black_box(&initial)).unwrap())
+                .unwrap()
+        })
     });
 }
 

@@ -17,12 +17,12 @@ use super::render;
 use super::state::{AppState, Limits};
 use super::stream::{self, Rows, Spliced, Syntax};
 use super::types::*;
-use crate::geometry::coplanarity::PlaneTest;
-use crate::geometry::decomposition::{Decomposition, SelectionReason};
+use crate::geometry::estimation::coplanarity::PlaneTest;
+use crate::geometry::features::uncertainty;
 use crate::geometry::features::{self, FeatureInput, FeaturePlan, InlierThreshold, SampleBuffers};
+use crate::geometry::path::decomposition::{Decomposition, SelectionReason};
+use crate::geometry::path::speed::{self, Binding, SpeedLimits, Speeds};
 use crate::geometry::sensitivity::{self, Probe};
-use crate::geometry::speed::{self, Binding, SpeedLimits, Speeds};
-use crate::geometry::uncertainty;
 use crate::geometry::{
     self as core, CameraPose, CollineationPath, Deadline, InitialCollineation, Intrinsics, Mat3,
     PointArray, SelectionHints, Times, Vec3,
@@ -191,7 +191,7 @@ fn intrinsics(k: Option<&Matrix3>, field: &str) -> Result<Option<Intrinsics>, Ap
 }
 
 fn tolerance(t: Option<f64>) -> Result<f64, ApiError> {
-    Ok(core::collineation::check_tolerance(
+    Ok(core::path::collineation::check_tolerance(
         t.unwrap_or(DEFAULT_TOLERANCE),
     )?)
 }

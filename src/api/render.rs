@@ -10,7 +10,7 @@ use super::negotiate::unsigned_zero;
 use super::types::{
     CameraWire, CollineationPathResponse, FeatureTrajectoriesResponse, PathSampleWire, SampleView,
 };
-use crate::geometry::rotation::exp_so3;
+use crate::geometry::path::rotation::exp_so3;
 use crate::geometry::Vec3;
 
 /// The most point-samples (samples × points; samples of a camera path) a picture draws:

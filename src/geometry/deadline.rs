@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use super::error::{GeometryError, Result};
+use crate::geometry::error::{GeometryError, Result};
 
 /// A moment to give up at, or none.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

@@ -19,11 +19,12 @@ use std::sync::LazyLock;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 
-use super::collineation::{CameraPose, InitialPose, Intrinsics};
-use super::deadline::Deadline;
-use super::error::{GeometryError, Result};
-use super::rotation::{exp_so3, skew};
-use super::{timing_q, timing_q_dot, Mat3, Vec3};
+use crate::geometry::deadline::Deadline;
+use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::path::collineation::{CameraPose, InitialPose};
+use crate::geometry::path::rotation::{exp_so3, skew};
+use crate::geometry::Intrinsics;
+use crate::geometry::{timing_q, timing_q_dot, Mat3, Vec3};
 
 /// Deviation functions per coordinate: φⱼ(t) = 16 t²(1 − t)² Pⱼ(2t − 1), Pⱼ Legendre.
 pub const BASIS: usize = 4;

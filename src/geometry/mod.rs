@@ -5,28 +5,26 @@
 //! plane is n*ᵀX* = d*, the Euclidean homography is H = R + (b/d*) n*ᵀ and the pixel
 //! collineation G = K H K⁻¹ maps desired-image pixels to current-image pixels.
 
-pub mod collineation;
-pub mod coplanarity;
 pub mod deadline;
-pub mod decomposition;
 pub mod error;
 pub mod estimation;
 pub mod features;
 pub mod in_view;
-pub mod paper;
-pub mod rotation;
+pub mod intrinsics;
+pub mod path;
 pub mod sensitivity;
-pub mod speed;
-pub mod uncertainty;
+pub mod times;
 pub mod warning;
 
-pub use collineation::{
-    classify, CameraPose, CollineationPath, InitialCollineation, Intrinsics, Motion, MotionRequest,
-    PathSample, SelectionHints, Times,
-};
 pub use deadline::Deadline;
-pub use decomposition::{Candidate, Decomposition, SelectionReason};
 pub use error::GeometryError;
+pub use intrinsics::Intrinsics;
+pub use path::collineation::{
+    classify, CameraPose, CollineationPath, InitialCollineation, Motion, MotionRequest, PathSample,
+    SelectionHints,
+};
+pub use path::decomposition::{Candidate, Decomposition, SelectionReason};
+pub use times::{timing_q, timing_q_dot, Times};
 pub use warning::{Undetermined, Warning};
 
 /// Scalar type of the core.
@@ -46,18 +44,6 @@ pub const INLINE_POINTS: usize = 64;
 
 /// A per-point working array: on the stack up to [`INLINE_POINTS`] entries.
 pub type PointArray<T> = smallvec::SmallVec<[T; INLINE_POINTS]>;
-
-/// The optimal timing law of the paper, q(t) = 3t² − 2t³ (eq. (15) and its proof).
-#[inline]
-pub fn timing_q(t: f64) -> f64 {
-    t * t * (3.0 - 2.0 * t)
-}
-
-/// dq/dt = 6t(1 − t).
-#[inline]
-pub fn timing_q_dot(t: f64) -> f64 {
-    6.0 * t * (1.0 - t)
-}
 
 /// True when every entry of the matrix is finite.
 pub fn all_finite(m: &Mat3) -> bool {

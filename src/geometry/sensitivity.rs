@@ -4,15 +4,16 @@
 //! and with each reference calibration and compares the normalized G(t) and the image
 //! trajectories of probe points.
 
-use super::collineation::{
-    CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
+use crate::geometry::deadline::Deadline;
+use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::estimation::Point;
+use crate::geometry::features::{self, FeatureInput, FeaturePlan, SampleBuffers};
+use crate::geometry::path::collineation::{
+    CollineationPath, InitialCollineation, MotionRequest, SelectionHints,
 };
-use super::deadline::Deadline;
-use super::error::{GeometryError, Result};
-use super::estimation::Point;
-use super::features::{self, FeatureInput, FeaturePlan, SampleBuffers};
-use super::warning::Warning;
-use super::{relative_distance, Mat3, Motion, Times, Vec3};
+use crate::geometry::warning::Warning;
+use crate::geometry::Intrinsics;
+use crate::geometry::{relative_distance, Mat3, Motion, Times, Vec3};
 
 /// What is compared.
 #[derive(Debug, Clone)]

@@ -421,7 +421,7 @@ fn gross_outliers_on_a_non_coplanar_target_are_flagged() {
 /// components (the service's β) keeps it.
 #[test]
 fn printed_eq26_loses_the_sign_of_beta_on_the_epipoles_row() {
-    use servopath::geometry::paper;
+    use servopath::geometry::path::paper;
     let mut rng = Rng::new(26_26);
     let (mut printed_wrong, mut ls_wrong, mut draws) = (0, 0, 0);
     let mut scenes = 0;

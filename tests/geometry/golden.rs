@@ -5,7 +5,7 @@
 #![allow(clippy::excessive_precision)] // the reference numbers are quoted as published
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
-use servopath::geometry::decomposition::all_solutions;
+use servopath::geometry::path::decomposition::all_solutions;
 use servopath::geometry::{
     CollineationPath, InitialCollineation, Intrinsics, MotionRequest, SelectionHints,
 };

@@ -205,7 +205,7 @@ fn dense_peaks(plan: &FeaturePlan, duration: f64) -> (f64, f64, f64) {
 #[test]
 fn speed_limits_choose_the_shortest_duration_on_optimal_and_constrained_paths() {
     use servopath::geometry::features::SampleBuffers;
-    use servopath::geometry::speed::{shortest_duration, Binding, SpeedLimits};
+    use servopath::geometry::path::speed::{shortest_duration, Binding, SpeedLimits};
     let mut rng = Rng::new(5);
     for case in 0..6 {
         let (scene, xs) = leaving_view(&mut rng, MARGIN, 6 + case, true);

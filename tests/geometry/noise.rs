@@ -3,7 +3,7 @@
 
 use crate::support::scene::{Class, Rng, Scene, V3};
 use nalgebra::Vector2;
-use servopath::geometry::coplanarity::PlaneTest;
+use servopath::geometry::estimation::coplanarity::PlaneTest;
 use servopath::geometry::features::{self, FeatureInput, Plane};
 use servopath::geometry::{Deadline, Intrinsics, MotionRequest, Undetermined, Warning};
 
@@ -188,7 +188,7 @@ fn one_point_off_the_plane_does_not_determine_f() {
 /// as the plan's `plane_evidence` has it (estimated, or the caller's `noise_px`); and
 /// whether every draw was planned coplanar.
 fn coverage(seed: u64, points: usize, draws: usize, noise_px: Option<f64>) -> (f64, bool) {
-    use servopath::geometry::uncertainty::propagate;
+    use servopath::geometry::features::uncertainty::propagate;
     use servopath::geometry::{Deadline, Times};
     let mut rng = Rng::new(seed);
     let scene = Scene::visible(&mut rng, Class::General);

@@ -2,7 +2,7 @@
 //! paper's errors (docs/MATH.md).
 
 use crate::support::scene::{rel, Class, Rng, Scene, M3, V3};
-use servopath::geometry::paper::{self, Printing};
+use servopath::geometry::path::paper::{self, Printing};
 use servopath::geometry::{
     classify, CollineationPath, GeometryError, InitialCollineation, Intrinsics, Motion,
     MotionRequest, SelectionHints,

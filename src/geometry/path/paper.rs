@@ -1,11 +1,11 @@
 //! The paper's closed forms, as printed and as corrected (`docs/MATH.md`, "Where the
-//! printed paper is wrong"). The service plans with [`super::CollineationPath`]; these
+//! printed paper is wrong"). The service plans with [`crate::geometry::CollineationPath`]; these
 //! exist so that the tests can hold the unified formula against Propositions 1 and 2 and
 //! pin the printed errors of eqs. (13), (19), (21), (26) and Section 5 against a
 //! physical ground truth.
 
-use super::rotation::exp_so3;
-use super::{timing_q, Mat3, Vec3};
+use crate::geometry::path::rotation::exp_so3;
+use crate::geometry::{timing_q, Mat3, Vec3};
 
 /// Which version of an equation to evaluate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,7 +56,7 @@ pub fn proposition2(g0: &Mat3, alpha0: f64, t: f64) -> Mat3 {
 
 /// The three real roots of eq. (19), 2α³ − T0α² + D0 = 0.
 pub fn eq19_roots(g0: &Mat3) -> Vec<f64> {
-    super::collineation::eq19_roots(g0).into_vec()
+    crate::geometry::path::collineation::eq19_roots(g0).into_vec()
 }
 
 /// Proposition 3, eq. (21) with Γ = K e^([r0] q) K⁻¹, [r0] = log R0ᵀ (eq. (22)):

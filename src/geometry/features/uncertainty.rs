@@ -8,12 +8,12 @@
 //! decomposition chosen by the hints) held as planned, so that it is the derivative of
 //! the estimate actually returned.
 
-use super::collineation::MotionRequest;
-use super::deadline::Deadline;
-use super::error::Result;
-use super::estimation::Point;
-use super::features::{self, FeatureInput, FeaturePlan, Plane, SampleBuffers};
-use super::{Motion, Times};
+use crate::geometry::deadline::Deadline;
+use crate::geometry::error::Result;
+use crate::geometry::estimation::Point;
+use crate::geometry::features::{self, FeatureInput, FeaturePlan, Plane, SampleBuffers};
+use crate::geometry::path::collineation::MotionRequest;
+use crate::geometry::{Motion, Times};
 
 /// The step of the central differences, in pixels: far below any tracker's noise, far
 /// above the rounding of the pipeline.

@@ -10,99 +10,17 @@
 
 use smallvec::{smallvec, SmallVec};
 
-use super::decomposition::{decompose, Decomposition, Evidence};
-use super::error::{GeometryError, Result};
-use super::rotation::{
+use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::path::decomposition::{decompose, Decomposition, Evidence};
+use crate::geometry::path::rotation::{
     direction_undetermined, exp_so3, log_so3, nearest_rotation, SimilarRotation,
 };
-use super::warning::Warning;
-use super::{all_finite, timing_q, timing_q_dot, Mat3, PointArray, Vec3};
+use crate::geometry::warning::Warning;
+use crate::geometry::Intrinsics;
+use crate::geometry::{all_finite, timing_q, timing_q_dot, Mat3, PointArray, Vec3};
 
 /// Smallest accepted σ_min/σ_max of G0.
 pub const MIN_RELATIVE_CONDITION: f64 = 1e-12;
-
-/// The largest magnitude of an entry of K, in pixels.
-pub const MAX_PIXELS: f64 = 1e8;
-/// The smallest focal length, in pixels.
-pub const MIN_FOCAL: f64 = 1e-6;
-
-/// Camera intrinsics K: upper triangular, last row (0, 0, 1), fx > 0, fy > 0, finite.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Intrinsics {
-    k: Mat3,
-    k_inv: Mat3,
-}
-
-impl Intrinsics {
-    /// Validate `k` (the field is named `field` in errors).
-    pub fn new(k: Mat3, field: &str) -> Result<Self> {
-        if !all_finite(&k) {
-            return Err(GeometryError::invalid(
-                field,
-                "every entry must be a finite number",
-            ));
-        }
-        if k[(1, 0)] != 0.0 || k[(2, 0)] != 0.0 || k[(2, 1)] != 0.0 {
-            return Err(GeometryError::invalid(
-                field,
-                "must be upper triangular (zeros below the diagonal)",
-            ));
-        }
-        if k[(2, 2)] != 1.0 {
-            return Err(GeometryError::invalid(
-                field,
-                "the last row must be [0, 0, 1]",
-            ));
-        }
-        if !(k[(0, 0)] > 0.0 && k[(1, 1)] > 0.0) {
-            return Err(GeometryError::invalid(
-                field,
-                "the focal lengths fx = k[0][0] and fy = k[1][1] must be > 0",
-            ));
-        }
-        // Beyond these no camera lies, and the plan's arithmetic would leave the range
-        // of a double and be blamed on G0.
-        let pixels = [k[(0, 0)], k[(0, 1)], k[(0, 2)], k[(1, 1)], k[(1, 2)]];
-        if pixels.iter().any(|v| v.abs() > MAX_PIXELS) || k[(0, 0)].min(k[(1, 1)]) < MIN_FOCAL {
-            return Err(GeometryError::invalid(
-                field,
-                format!(
-                    "focal lengths, skew and principal point are in pixels: each must lie \
-                     within ±{MAX_PIXELS:e} px, and fx, fy at least {MIN_FOCAL:e} px"
-                ),
-            ));
-        }
-        let k_inv = k
-            .try_inverse()
-            .filter(all_finite)
-            .ok_or_else(|| GeometryError::invalid(field, "is not invertible in floating point"))?;
-        Ok(Self { k, k_inv })
-    }
-
-    pub fn matrix(&self) -> &Mat3 {
-        &self.k
-    }
-
-    pub fn inverse(&self) -> &Mat3 {
-        &self.k_inv
-    }
-
-    /// (u0, v0).
-    pub fn principal_point(&self) -> (f64, f64) {
-        (self.k[(0, 2)], self.k[(1, 2)])
-    }
-
-    /// K̂ with fx, fy scaled and the principal point moved (used by sensitivity checks).
-    pub fn perturbed(&self, fx_scale: f64, fy_scale: f64, du: f64, dv: f64) -> Result<Self> {
-        let mut k = self.k;
-        k[(0, 0)] *= fx_scale;
-        k[(0, 1)] *= fx_scale;
-        k[(1, 1)] *= fy_scale;
-        k[(0, 2)] += du;
-        k[(1, 2)] += dv;
-        Self::new(k, "references")
-    }
-}
 
 /// A finite, invertible initial collineation G0 (any scale and sign).
 ///
@@ -198,78 +116,6 @@ impl Motion {
             Self::Translation => "translation",
             Self::General => "general",
         }
-    }
-}
-
-/// Validated sample times, each in [0, 1]: N evenly spaced, or a caller's list.
-///
-/// Evenly spaced times are computed when read ([`Times::iter`]), not stored: a request
-/// for `samples` allocates nothing for its times.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Times(Spacing);
-
-#[derive(Debug, Clone, PartialEq)]
-enum Spacing {
-    /// `0`, `1 / (n − 1)`, …, `1`, for n ≥ 2.
-    Even(usize),
-    List(Vec<f64>),
-}
-
-impl Times {
-    /// N ≥ 2 evenly spaced times on [0, 1], both ends included.
-    pub fn evenly(samples: usize) -> Result<Self> {
-        if samples < 2 {
-            return Err(GeometryError::invalid(
-                "samples",
-                "must be at least 2 (both ends of [0, 1] are included)",
-            ));
-        }
-        Ok(Self(Spacing::Even(samples)))
-    }
-
-    /// Explicit times, each finite and in [0, 1].
-    pub fn from_list(times: Vec<f64>) -> Result<Self> {
-        if times.is_empty() {
-            return Err(GeometryError::invalid(
-                "times",
-                "must hold at least one time",
-            ));
-        }
-        if let Some((i, t)) = times
-            .iter()
-            .enumerate()
-            .find(|(_, t)| !(0.0..=1.0).contains(*t))
-        {
-            return Err(GeometryError::invalid(
-                format!("times[{i}]"),
-                format!("{t:?} is outside [0, 1]"),
-            ));
-        }
-        Ok(Self(Spacing::List(times)))
-    }
-
-    /// The times, in order.
-    pub fn iter(&self) -> impl ExactSizeIterator<Item = f64> + Clone + '_ {
-        (0..self.len()).map(move |i| self.at(i))
-    }
-
-    /// The `i`-th time (`i < len()`; past the end, 1).
-    pub fn at(&self, i: usize) -> f64 {
-        match &self.0 {
-            Spacing::Even(n) => i as f64 / (n - 1) as f64,
-            Spacing::List(times) => times.get(i).copied().unwrap_or(1.0),
-        }
-    }
-
-    pub fn len(&self) -> usize {
-        match &self.0 {
-            Spacing::Even(n) => *n,
-            Spacing::List(times) => times.len(),
-        }
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
     }
 }
 

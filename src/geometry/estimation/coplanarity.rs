@@ -21,8 +21,10 @@
 
 use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor};
 
-use super::estimation::{fit_fundamental, homography_sampson_squared, sampson_distance, Point};
-use super::Mat3;
+use crate::geometry::estimation::{
+    fit_fundamental, homography_sampson_squared, sampson_distance, Point,
+};
+use crate::geometry::Mat3;
 
 /// The test's level: a coplanar target is called non-coplanar in 1 of 1,000 noisy draws.
 pub const SIGNIFICANCE: f64 = 0.001;

@@ -2,8 +2,8 @@
 //! a path scales with 1/T for a duration T, so T is exact once the largest of each speed
 //! over t in [0, 1] is known: T = max over the limits of peak / limit.
 
-use super::deadline::Deadline;
-use super::error::{GeometryError, Result};
+use crate::geometry::deadline::Deadline;
+use crate::geometry::error::{GeometryError, Result};
 
 /// The limits a caller may set (any subset), per second.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

@@ -5,9 +5,9 @@
 
 use smallvec::{smallvec, SmallVec};
 
-use super::error::{GeometryError, Result};
-use super::rotation::{log_so3, nearest_rotation};
-use super::{Mat3, Vec3};
+use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::path::rotation::{log_so3, nearest_rotation};
+use crate::geometry::{Mat3, Vec3};
 
 /// √(σ₁² − σ₃²) of the normalized homography below which it is a rotation alone.
 const ROTATION_ONLY: f64 = 1e-6;

@@ -1,0 +1,475 @@
+//! Robust estimation (docs/MATH.md, "Outliers"): least quantile of squares for the noise
+//! scale, MSAC on H and on F, the inlier mask refitted.
+
+use std::borrow::Cow;
+
+use super::epipolar::{determined, fit_fundamental, fundamental_linear, sampson_distance};
+use super::homography::{estimate_homography, homography_dlt, homography_sampson_squared};
+use super::{transfer_error, Point};
+use crate::geometry::deadline::Deadline;
+use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::Mat3;
+
+/// A small deterministic generator for sampling (SplitMix64).
+#[derive(Debug, Clone)]
+pub struct SampleRng(u64);
+
+impl SampleRng {
+    pub fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// `k` distinct indices below `n`.
+    pub fn sample(&mut self, n: usize, k: usize, out: &mut Vec<usize>) {
+        out.clear();
+        while out.len() < k {
+            let i = (self.next() % n as u64) as usize;
+            if !out.contains(&i) {
+                out.push(i);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+thread_local! {
+    /// How many times this thread fitted the noise model ([`robust_noise`]): the
+    /// uncertainty tests count that replans reuse it.
+    pub static NOISE_FITS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+/// Limits of the robust search.
+pub const RANSAC_MAX_ITERATIONS: usize = 2000;
+
+/// The robust loops look at the clock every this many samples (each costs O(n)).
+const DEADLINE_EVERY: usize = 8;
+
+const RANSAC_CONFIDENCE: f64 = 0.999;
+
+/// Least quantile of squares (Rousseeuw's least median, at any `quantile`): over
+/// `iterations` random minimal samples, the model whose `quantile` of squared residuals
+/// over the matches outside its sample (which it fits exactly) is smallest; returns that
+/// quantile and its model. It needs no threshold, so it gives the noise scale MSAC's
+/// threshold comes from. No adaptive stop: its own scale would always call the quantile
+/// inliers, so the count is the caller's ([`lqs_iterations`]). Deterministic; `None`
+/// when no sample gave a model. Stops early at `deadline`, whose caller then gives up.
+#[allow(clippy::too_many_arguments)]
+pub fn lqs<M>(
+    n: usize,
+    sample_size: usize,
+    iterations: usize,
+    quantile: f64,
+    fit: impl Fn(&[usize]) -> Option<M>,
+    residual: impl Fn(&M, usize) -> f64,
+    deadline: Deadline,
+) -> Option<(f64, M)> {
+    if n <= sample_size {
+        return None;
+    }
+    let mut rng = SampleRng::new(0x5EED_1A3D_5000_0001 ^ n as u64);
+    let mut best: Option<(f64, M)> = None;
+    let (mut sample, mut squares) = (Vec::with_capacity(sample_size), Vec::with_capacity(n));
+    for k in 0..iterations.min(RANSAC_MAX_ITERATIONS) {
+        if k % DEADLINE_EVERY == 0 && deadline.passed() {
+            break;
+        }
+        rng.sample(n, sample_size, &mut sample);
+        let Some(model) = fit(&sample) else { continue };
+        // Over the matches outside the sample, which the model fits exactly: with 16
+        // matches and 8-point samples the quantile would otherwise be the sample's.
+        squares.clear();
+        squares.extend((0..n).filter(|j| !sample.contains(j)).map(|j| {
+            let r = residual(&model, j);
+            if r.is_finite() {
+                r * r
+            } else {
+                f64::INFINITY
+            }
+        }));
+        let at = ((squares.len() as f64 * quantile) as usize).min(squares.len() - 1);
+        let median = *squares.select_nth_unstable_by(at, f64::total_cmp).1;
+        if best.as_ref().is_none_or(|(b, _)| median < *b) {
+            best = Some((median, model));
+        }
+    }
+    best
+}
+
+/// Samples for one all-inlier minimal sample at `confidence` when half the matches are
+/// outliers: 72 of 4 points, 1,177 of 8 at 99 %.
+pub fn lqs_iterations(sample_size: usize, confidence: f64) -> usize {
+    let p_good = 0.5f64.powi(sample_size as i32);
+    ((1.0 - confidence).ln() / (1.0 - p_good).ln()).ceil() as usize
+}
+
+/// MSAC: fit a model to random minimal samples, score Σ min(r², τ²), keep the best.
+/// Deterministic for a given input (fixed seed). Returns the inlier mask of the best
+/// model (r ≤ τ), or `None` when no sample gave a model. Stops early at `deadline`,
+/// whose caller then gives up.
+pub fn msac<M>(
+    n: usize,
+    sample_size: usize,
+    max_iterations: usize,
+    threshold: f64,
+    fit: impl Fn(&[usize]) -> Option<M>,
+    residual: impl Fn(&M, usize) -> f64,
+    deadline: Deadline,
+) -> Option<Vec<bool>> {
+    if n < sample_size {
+        return None;
+    }
+    let mut rng = SampleRng::new(0x5EED_5E70_0A7B_0001 ^ n as u64);
+    let t2 = threshold * threshold;
+    let mut best: Option<(f64, Vec<bool>)> = None;
+    let mut sample = Vec::with_capacity(sample_size);
+    let mut limit = max_iterations.min(RANSAC_MAX_ITERATIONS);
+    let mut i = 0;
+    while i < limit {
+        if i % DEADLINE_EVERY == 0 && deadline.passed() {
+            break;
+        }
+        i += 1;
+        rng.sample(n, sample_size, &mut sample);
+        let Some(model) = fit(&sample) else { continue };
+        let mut score = 0.0;
+        let mut mask = vec![false; n];
+        for (j, m) in mask.iter_mut().enumerate() {
+            let r = residual(&model, j);
+            let r2 = if r.is_finite() { r * r } else { f64::INFINITY };
+            *m = r2 <= t2;
+            score += r2.min(t2);
+        }
+        if best.as_ref().is_none_or(|(s, _)| score < *s) {
+            let inliers = mask.iter().filter(|m| **m).count() as f64 / n as f64;
+            let p_good = inliers.powi(sample_size as i32);
+            if p_good >= 1.0 {
+                limit = i;
+            } else if p_good > 0.0 {
+                let needed = ((1.0 - RANSAC_CONFIDENCE).ln() / (1.0 - p_good).ln()).ceil();
+                if needed.is_finite() {
+                    limit = limit.min((needed as usize).max(i));
+                }
+            }
+            best = Some((score, mask));
+        }
+    }
+    best.map(|(_, m)| m)
+}
+
+/// The inlier threshold of robust estimation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum InlierThreshold {
+    /// The caller's, on the transfer error in the initial image (px).
+    Pixels(f64),
+    /// From the noise the matches show (docs/MATH.md, "Outliers"): σ̂ by least quantile
+    /// of squares, the thresholds the 99.9 % radii of the Sampson errors at σ̂.
+    FromNoise,
+}
+
+/// What robust estimation used.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustReport {
+    /// The threshold of the model whose mask was taken (px): the caller's, or the 99.9 %
+    /// radius at σ̂ of its Sampson error (3.72 σ̂ for H, 3.29 σ̂ for F).
+    pub threshold_px: f64,
+    /// σ̂ by least quantile of squares, when the threshold came from it.
+    pub noise_px: Option<f64>,
+    /// Matches that repeat an earlier one exactly (both positions), merged into it for
+    /// the estimation; each is reported as its original is.
+    pub merged: usize,
+}
+
+/// The points `mask` keeps: `points` itself when it keeps all (the usual case, without
+/// `robust`), else a copy of those kept.
+pub fn kept<'a>(points: &'a [Point], mask: &[bool]) -> Cow<'a, [Point]> {
+    let count = mask.iter().filter(|&&m| m).count();
+    if count == points.len() {
+        return Cow::Borrowed(points);
+    }
+    let mut out = Vec::with_capacity(count);
+    out.extend(points.iter().zip(mask).filter(|(_, &m)| m).map(|(p, _)| *p));
+    Cow::Owned(out)
+}
+
+/// The matches of the sample `s`, desired and initial.
+pub fn subset(desired: &[Point], initial: &[Point], s: &[usize]) -> (Vec<Point>, Vec<Point>) {
+    s.iter().map(|&j| (desired[j], initial[j])).unzip()
+}
+
+/// H-MSAC iterations when F-MSAC can take over.
+const H_ITERATIONS_WITH_F_FALLBACK: usize = 500;
+
+/// Matches the noise estimate of robust estimation needs (LMedS on H: 4-point samples,
+/// and a median that 50 % of outliers cannot move).
+pub const MIN_POINTS_FOR_NOISE: usize = 8;
+
+/// χ² quantiles of χ²(2) and χ²(1): at [`LQS_QUANTILE`], the median, and 99.9 %.
+const CHI2_2: (f64, f64, f64) = (0.713_350, 1.386_294, 13.815_511);
+
+const CHI2_1: (f64, f64, f64) = (0.148_472, 0.454_936, 10.827_566);
+
+/// The most F's σ falls below the noise on a plane's matches, as a factor (6.6 seen).
+const OVERFIT_RATIO: f64 = 8.0;
+
+/// The quantile least-quantile-of-squares minimizes over the matches outside a sample:
+/// below the median, since an 8-point sample of 16 matches with 4 mismatches leaves
+/// half of the other 8 wrong.
+const LQS_QUANTILE: f64 = 0.3;
+
+/// The smallest σ̂ a threshold is derived from: exact matches give a σ̂ of rounding.
+const MIN_NOISE_PX: f64 = 0.005;
+
+/// Confidence that least quantile of squares drew one all-inlier sample.
+const LQS_CONFIDENCE: f64 = 0.99;
+
+/// σ of one model by least quantile of squares (its squared errors `error`, minimal
+/// samples of `sample_size` fitted by `fit`): the matches within the 99.9 % radius of the
+/// best quantile's scale, the model refitted to them (`refit`), and σ = √(Σ r² / dof)
+/// over the refitted model's matches within the 99.9 % radius of its median,
+/// dof = `per_match` · m − `params`.
+#[allow(clippy::too_many_arguments)]
+fn lqs_sigma<M>(
+    desired: &[Point],
+    initial: &[Point],
+    sample_size: usize,
+    (quantile_chi2, median_chi2, inlier_chi2): (f64, f64, f64),
+    (per_match, params): (f64, f64),
+    fit: impl Fn(&[Point], &[Point]) -> Option<M>,
+    refit: impl Fn(&[Point], &[Point]) -> Option<M>,
+    error: impl Fn(&M, usize) -> f64,
+    deadline: Deadline,
+) -> Option<f64> {
+    let n = desired.len();
+    let (m0, first) = lqs(
+        n,
+        sample_size,
+        lqs_iterations(sample_size, LQS_CONFIDENCE),
+        LQS_QUANTILE,
+        |s| {
+            let (d, i) = subset(desired, initial, s);
+            fit(&d, &i)
+        },
+        |m, j| error(m, j).sqrt(),
+        deadline,
+    )?;
+    // The refits below cost O(n) each: none once the deadline has passed.
+    if deadline.passed() {
+        return None;
+    }
+    let bound = m0 / quantile_chi2 * inlier_chi2;
+    let mask: Vec<bool> = (0..n).map(|j| error(&first, j) <= bound).collect();
+    let model = refit(&kept(desired, &mask), &kept(initial, &mask)).unwrap_or(first);
+    let r2: Vec<f64> = (0..n).map(|j| error(&model, j)).collect();
+    let mut sorted = r2.clone();
+    let median = *sorted.select_nth_unstable_by(n / 2, f64::total_cmp).1;
+    let bound = median / median_chi2 * inlier_chi2;
+    let (sum, count) = r2
+        .iter()
+        .filter(|&&v| v <= bound)
+        .fold((0.0f64, 0.0f64), |(s, c), v| (s + v, c + 1.0));
+    let sigma = (sum / (per_match * count - params).max(1.0)).sqrt();
+    sigma.is_finite().then_some(sigma)
+}
+
+/// The noise the matches show, robustly (docs/MATH.md, "Outliers"): σ_h of the
+/// homography's Sampson errors, and with more than 8 matches σ_f of F's ([`lqs_sigma`]).
+/// The noise lies between: parallax raises σ_h, and F fits a plane's matches too well,
+/// which lowers σ_f (to 1/6.6 of σ_h on planes in the tests). So σ̂ is σ_h, but at most
+/// [`OVERFIT_RATIO`] σ_f: off a plane, where σ_h is the parallax's, the thresholds are
+/// then a few times the noise's instead of the parallax's.
+fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Option<f64> {
+    #[cfg(test)]
+    NOISE_FITS.with(|c| c.set(c.get() + 1));
+    let n = desired.len();
+    let h_error = |g: &Mat3, j: usize| homography_sampson_squared(g, &desired[j], &initial[j]);
+    let sigma_h = lqs_sigma(
+        desired,
+        initial,
+        4,
+        CHI2_2,
+        (2.0, 8.0),
+        |d, i| homography_dlt(d, i).ok(),
+        |d, i| estimate_homography(d, i).ok(),
+        h_error,
+        deadline,
+    )?;
+    let sigma_f = (n > 8 && !deadline.passed())
+        .then(|| {
+            lqs_sigma(
+                desired,
+                initial,
+                8,
+                CHI2_1,
+                (1.0, 7.0),
+                |d, i| fundamental_linear(d, i).and_then(determined).ok(),
+                |d, i| fit_fundamental(d, i).and_then(determined).ok(),
+                |f, j| sampson_distance(f, &desired[j], &initial[j]).powi(2),
+                deadline,
+            )
+        })
+        .flatten();
+    let sigma = sigma_f.map_or(sigma_h, |f| sigma_h.min(OVERFIT_RATIO * f));
+    Some(sigma.max(MIN_NOISE_PX))
+}
+
+/// Robust inlier mask: MSAC on the homography; when it explains fewer than half of the
+/// points and there are ≥ 8, MSAC on the fundamental matrix (Sampson distance). With the
+/// caller's threshold the homography's residual is the transfer error; with one from
+/// σ̂, both models' Sampson errors, against their 99.9 % radii.
+pub fn robust_inliers(
+    desired: &[Point],
+    initial: &[Point],
+    threshold: InlierThreshold,
+    noise_px: Option<f64>,
+    deadline: Deadline,
+) -> Result<(Vec<bool>, RobustReport)> {
+    let n = desired.len();
+    // The caller's threshold, or the 99.9 % radii of both models' Sampson errors at σ̂.
+    let (tau_h, tau_f, noise) = match (threshold, noise_px) {
+        (InlierThreshold::Pixels(t), _) => (t, t, None),
+        // The caller's noise (checked > 0 with the input) needs no estimate, at any n.
+        (InlierThreshold::FromNoise, Some(sigma)) => (
+            CHI2_2.2.sqrt() * sigma,
+            CHI2_1.2.sqrt() * sigma,
+            Some(sigma),
+        ),
+        (InlierThreshold::FromNoise, None) => {
+            if n < MIN_POINTS_FOR_NOISE {
+                return Err(GeometryError::invalid(
+                    "robust.threshold_px",
+                    format!(
+                        "without a threshold the noise is estimated from the matches, which \
+                         needs at least {MIN_POINTS_FOR_NOISE} of them ({n} given): give \
+                         `threshold_px`, or the noise as `noise_px`"
+                    ),
+                ));
+            }
+            let sigma = robust_noise(desired, initial, deadline);
+            deadline.check()?;
+            let sigma = sigma.ok_or_else(|| {
+                GeometryError::degenerate("points", "robust estimation found no homography")
+            })?;
+            (
+                CHI2_2.2.sqrt() * sigma,
+                CHI2_1.2.sqrt() * sigma,
+                Some(sigma),
+            )
+        }
+    };
+    let noise_px = noise;
+    let mut report = RobustReport {
+        threshold_px: tau_h,
+        noise_px,
+        merged: 0,
+    };
+    let fit_h = |s: &[usize]| {
+        let (d, p) = subset(desired, initial, s);
+        homography_dlt(&d, &p).ok()
+    };
+    // With ≥ 8 points F-MSAC follows when the plane explains less than half of them, so
+    // H-MSAC needs only enough iterations for ≥ 40 % inliers (267 at 99.9 % confidence).
+    let h_iterations = if n >= 8 {
+        H_ITERATIONS_WITH_F_FALLBACK
+    } else {
+        RANSAC_MAX_ITERATIONS
+    };
+    let h_residual = |g: &Mat3, j: usize| {
+        if noise_px.is_some() {
+            homography_sampson_squared(g, &desired[j], &initial[j]).sqrt()
+        } else {
+            transfer_error(g, &desired[j], &initial[j])
+        }
+    };
+    let h_mask = msac(n, 4, h_iterations, tau_h, fit_h, h_residual, deadline);
+    deadline.check()?;
+    let h_mask = h_mask.ok_or_else(|| {
+        GeometryError::degenerate("points", "robust estimation found no homography")
+    })?;
+    let h_mask = refit_mask(
+        h_mask,
+        desired,
+        initial,
+        |d, i| estimate_homography(d, i).ok(),
+        h_residual,
+        tau_h,
+    );
+    let h_count = h_mask.iter().filter(|m| **m).count();
+    if h_count * 2 >= n || n < 8 {
+        return Ok((h_mask, report));
+    }
+    let f_mask = f_inliers(desired, initial, tau_f, deadline);
+    deadline.check()?;
+    let mask = f_mask
+        .filter(|m| m.iter().filter(|x| **x).count() > h_count)
+        .map_or(h_mask, |m| {
+            report.threshold_px = tau_f;
+            m
+        });
+    Ok((mask, report))
+}
+
+/// F-MSAC's mask at threshold `tau` on the Sampson distance, refitted ([`refit_mask`]).
+fn f_inliers(
+    desired: &[Point],
+    initial: &[Point],
+    tau: f64,
+    deadline: Deadline,
+) -> Option<Vec<bool>> {
+    let n = desired.len();
+    let fit_f = |s: &[usize]| {
+        let (d, p) = subset(desired, initial, s);
+        fundamental_linear(&d, &p).and_then(determined).ok()
+    };
+    let f_residual = |f: &Mat3, j: usize| sampson_distance(f, &desired[j], &initial[j]);
+    let mask = msac(
+        n,
+        8,
+        RANSAC_MAX_ITERATIONS,
+        tau,
+        fit_f,
+        f_residual,
+        deadline,
+    )?;
+    Some(refit_mask(
+        mask,
+        desired,
+        initial,
+        |d, i| fit_fundamental(d, i).and_then(determined).ok(),
+        f_residual,
+        tau,
+    ))
+}
+
+/// MSAC's mask is that of its best minimal sample, whose model carries the noise of 4
+/// or 8 matches: the model refitted to the mask's matches, and the mask of that model,
+/// twice, kept while it does not shrink.
+fn refit_mask<M>(
+    mut mask: Vec<bool>,
+    desired: &[Point],
+    initial: &[Point],
+    fit: impl Fn(&[Point], &[Point]) -> Option<M>,
+    residual: impl Fn(&M, usize) -> f64,
+    threshold: f64,
+) -> Vec<bool> {
+    for _ in 0..2 {
+        let (d, i) = (kept(desired, &mask), kept(initial, &mask));
+        let Some(model) = fit(&d, &i) else { break };
+        let next: Vec<bool> = (0..mask.len())
+            .map(|j| residual(&model, j) <= threshold)
+            .collect();
+        let count = |m: &[bool]| m.iter().filter(|&&x| x).count();
+        if count(&next) < count(&mask) {
+            break;
+        }
+        mask = next;
+    }
+    mask
+}

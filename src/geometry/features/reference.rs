@@ -1,0 +1,278 @@
+//! Stage 3 of the pipeline: G0 and the reference plane, from the request or the matches,
+//! and the epipole the data give.
+
+use super::{FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX};
+use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::estimation::coplanarity::{self, PlaneEvidence};
+use crate::geometry::estimation::epipolar::{determined, refine_essential, F_ITERATIONS};
+use crate::geometry::estimation::robust::kept;
+use crate::geometry::estimation::{
+    self, estimate_homography, homography_sampson_squared, plane_homography, transfer_error, Point,
+};
+use crate::geometry::path::collineation::InitialCollineation;
+use crate::geometry::warning::{Undetermined, Warning};
+use crate::geometry::{Mat3, Vec3};
+
+/// Indices of the three points spanning the largest triangle (exact up to 64 points,
+/// by coordinate ascent beyond).
+pub fn largest_triangle(points: &[Point], candidates: &[usize]) -> Option<[usize; 3]> {
+    let area = |a: usize, b: usize, c: usize| {
+        let (u, v) = (points[b] - points[a], points[c] - points[a]);
+        (u.x * v.y - u.y * v.x).abs()
+    };
+    let n = candidates.len();
+    if n < 3 {
+        return None;
+    }
+    let mut best = (0.0, [candidates[0], candidates[1], candidates[2]]);
+    if n <= 64 {
+        for i in 0..n {
+            for j in i + 1..n {
+                for k in j + 1..n {
+                    let a = area(candidates[i], candidates[j], candidates[k]);
+                    if a > best.0 {
+                        best = (a, [candidates[i], candidates[j], candidates[k]]);
+                    }
+                }
+            }
+        }
+    } else {
+        let c = candidates
+            .iter()
+            .fold(Point::zeros(), |s, &i| s + points[i])
+            / n as f64;
+        let far = |from: Point, skip: &[usize]| {
+            candidates
+                .iter()
+                .copied()
+                .filter(|i| !skip.contains(i))
+                .max_by(|&a, &b| {
+                    (points[a] - from)
+                        .norm()
+                        .total_cmp(&(points[b] - from).norm())
+                })
+        };
+        let a = far(c, &[])?;
+        let b = far(points[a], &[a])?;
+        let mut tri = [
+            a,
+            b,
+            candidates.iter().copied().find(|&i| i != a && i != b)?,
+        ];
+        for _ in 0..4 {
+            for slot in 0..3 {
+                let (p, q) = (tri[(slot + 1) % 3], tri[(slot + 2) % 3]);
+                if let Some(&best_i) = candidates
+                    .iter()
+                    .filter(|&&i| i != p && i != q)
+                    .max_by(|&&x, &&y| area(p, q, x).total_cmp(&area(p, q, y)))
+                {
+                    tri[slot] = best_i;
+                }
+            }
+        }
+        best = (area(tri[0], tri[1], tri[2]), tri);
+    }
+    (best.0 > 0.0).then_some(best.1)
+}
+
+/// What stage 3 found: G0, the plane it belongs to, and an epipole from the data.
+pub(super) struct Reference {
+    pub(super) g0: InitialCollineation,
+    pub(super) g0_source: Source,
+    pub(super) plane: Plane,
+    pub(super) epipole: Option<(Vec3, Source)>,
+    pub(super) evidence: Option<PlaneEvidence>,
+    pub(super) warnings: Vec<Warning>,
+}
+
+/// Stage 3: G0 and its plane, given or estimated (the coplanar homography, or a virtual
+/// plane through three points with the epipole of F: docs/MATH.md, "Features").
+pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Reference> {
+    let (initial, desired) = (input.initial, input.desired);
+    let (d_in, i_in) = (kept(desired, inliers), kept(initial, inliers));
+    // Plane or not: the caller's tolerance when given, else the data's test (with ≥ 10
+    // points), else the default tolerance.
+    let mut evidence = None;
+    let mut fits_all = |g: &Mat3| {
+        let by_tolerance = |tol_px: f64| {
+            d_in.iter()
+                .zip(i_in.iter())
+                .all(|(d, i)| transfer_error(g, d, i) <= tol_px)
+        };
+        match input.coplanar_tolerance_px {
+            Some(tol_px) => by_tolerance(tol_px),
+            None => {
+                // The caller's noise at every n; else the data's (≥ 10 matches), else the
+                // default noise (5–9); 4 matches always fit a homography.
+                let tested = match input.noise_px {
+                    Some(sigma) => {
+                        coplanarity::plane_evidence_with_noise(g, &d_in, &i_in, sigma, true)
+                    }
+                    None => coplanarity::plane_evidence(g, &d_in, &i_in).or_else(|| {
+                        coplanarity::plane_evidence_with_noise(
+                            g,
+                            &d_in,
+                            &i_in,
+                            coplanarity::DEFAULT_NOISE_PX,
+                            false,
+                        )
+                    }),
+                };
+                match tested {
+                    Some(e) => {
+                        evidence = Some(e);
+                        e.coplanar
+                    }
+                    None => by_tolerance(DEFAULT_COPLANAR_TOLERANCE_PX),
+                }
+            }
+        }
+    };
+    let mut warnings = Vec::new();
+    let mut data_epipole: Option<(Vec3, Source)> = input.epipole.map(|e| (e, Source::Given));
+    // F refined on its Sampson errors (pixels, not algebra): the plane test's when it
+    // fitted one to these matches, else fitted here.
+    let estimate_epipole = |d: &[Point], i: &[Point], evidence: Option<PlaneEvidence>| {
+        let fitted = match evidence.and_then(|e| e.fundamental) {
+            Some(fit) => fit,
+            None => estimation::fit_fundamental(d, i)?,
+        };
+        let mut f = determined(fitted)?;
+        // With K the epipolar geometry is a calibrated camera's, 5 degrees of freedom.
+        if let Some(k) = input.k {
+            if let Some(e) = refine_essential(&f, k.matrix(), k.inverse(), d, i, F_ITERATIONS) {
+                f = e;
+            }
+        }
+        let e = estimation::epipole_of(&f)
+            .ok_or_else(|| GeometryError::degenerate("points", "no epipole from F"))?;
+        Ok::<_, GeometryError>((f, e))
+    };
+    let (g0, g0_source, plane) = match input.g0 {
+        Some(g) => {
+            if !fits_all(&g) && data_epipole.is_none() && d_in.len() >= 8 {
+                // As without G0: points that do not determine F are said, not refused.
+                match fundamental_undetermined(&g, &d_in, &i_in, evidence.as_ref()) {
+                    Some((why, _)) => warnings.push(Warning::EpipoleUndetermined(why)),
+                    None => {
+                        let (_, e) = estimate_epipole(&d_in, &i_in, evidence)?;
+                        data_epipole = Some((e, Source::Estimated));
+                    }
+                }
+            }
+            (g, Source::Given, Plane::Given)
+        }
+        None => {
+            let h = estimate_homography(&d_in, &i_in)?;
+            let coplanar = fits_all(&h);
+            // Points that do not determine F (no parallax where a virtual plane is asked
+            // for, at any n: a planar target, a pure rotation; too few matches, or too few
+            // off the plane; an 8-point system with several null directions): the
+            // homography of all of them is the plane.
+            let undetermined = if coplanar {
+                input
+                    .plane_points
+                    .is_some()
+                    .then_some((Undetermined::NoParallax, h))
+            } else if data_epipole.is_none() {
+                fundamental_undetermined(&h, &d_in, &i_in, evidence.as_ref())
+            } else {
+                None
+            };
+            if let Some((why, plane)) = undetermined {
+                warnings.push(Warning::EpipoleUndetermined(why));
+                (plane, Source::Estimated, Plane::Coplanar)
+            } else if coplanar && input.plane_points.is_none() {
+                (h, Source::Estimated, Plane::Coplanar)
+            } else {
+                // F from the data, or the caller's epipole alone.
+                let (e0, fundamental) = match data_epipole {
+                    Some((e, _)) => (e, None),
+                    None => {
+                        let (f, e) = estimate_epipole(&d_in, &i_in, evidence)?;
+                        data_epipole = Some((e, Source::Estimated));
+                        (e, Some(f))
+                    }
+                };
+                let idx_in: Vec<usize> = (0..desired.len()).filter(|&i| inliers[i]).collect();
+                let three = match input.plane_points {
+                    Some(p) => p,
+                    None => largest_triangle(desired, &idx_in).ok_or_else(|| {
+                        GeometryError::degenerate(
+                            "points",
+                            "all points are collinear in the desired image",
+                        )
+                    })?,
+                };
+                let mut local = [0usize; 3];
+                for (slot, &i) in local.iter_mut().zip(&three) {
+                    *slot = idx_in.iter().position(|&j| j == i).ok_or_else(|| {
+                        GeometryError::invalid(
+                            "plane_points",
+                            format!("points[{i}] is an outlier and cannot define the plane"),
+                        )
+                    })?;
+                }
+                // With F from the data the plane is the one F holds exactly; with the
+                // caller's epipole alone, the least-squares plane through it.
+                let g = match fundamental {
+                    Some(f) => {
+                        estimation::plane_homography_of_fundamental(&f, &d_in, &i_in, local)?
+                    }
+                    None => plane_homography(&d_in, &i_in, &e0, local)?,
+                };
+                (g, Source::Estimated, Plane::Virtual(three))
+            }
+        }
+    };
+    Ok(Reference {
+        g0: InitialCollineation::new(g0)?,
+        g0_source,
+        plane,
+        epipole: data_epipole,
+        evidence,
+        warnings,
+    })
+}
+
+/// Why the points, judged not coplanar, still do not determine F, if they do not, with
+/// the homography to plan with: fewer than 8 of them, every point but the worst-fitting
+/// one passing the test of the plane (only one point off it: a plane and a point leave a
+/// family of F), or an 8-point system without a single null direction.
+pub(super) fn fundamental_undetermined(
+    h: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    evidence: Option<&PlaneEvidence>,
+) -> Option<(Undetermined, Mat3)> {
+    // Judged off the plane, but too few for F: the plane, said (a planar target is not
+    // refused for its noise).
+    if desired.len() < 8 {
+        let matches = desired.len();
+        return Some((Undetermined::FewMatches { matches }, *h));
+    }
+    if evidence.is_some() && desired.len() > coplanarity::MIN_POINTS {
+        let worst = (0..desired.len()).max_by(|&a, &b| {
+            let e = |j: usize| homography_sampson_squared(h, &desired[j], &initial[j]);
+            e(a).total_cmp(&e(b))
+        })?;
+        let mut rest = vec![true; desired.len()];
+        rest[worst] = false;
+        let (d, i) = (kept(desired, &rest), kept(initial, &rest));
+        if let Ok(plane) = estimate_homography(&d, &i) {
+            if coplanarity::plane_evidence(&plane, &d, &i).is_some_and(|e| e.coplanar) {
+                return Some((Undetermined::FewOffPlane { off_plane: 1 }, plane));
+            }
+        }
+    }
+    // The test's own F when it fitted one, else the 8-point system alone.
+    let conditioning = match evidence.and_then(|e| e.fundamental) {
+        Some((_, c)) => Ok(c),
+        None => estimation::fundamental_linear(desired, initial).map(|(_, c)| c),
+    };
+    match conditioning {
+        Ok(c) if c < estimation::DEGENERATE => Some((Undetermined::IllConditioned, *h)),
+        _ => None,
+    }
+}
