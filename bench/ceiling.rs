@@ -13,15 +13,18 @@ use axum::extract::State;
 use axum::response::Response;
 use axum::routing::post;
 use axum::Router;
+use servopath::api::answer::answer_bytes;
 use servopath::api::cost;
+use servopath::api::encode::{write_json, Syntax};
+use servopath::api::endpoints::collineation_path::{self, types::*};
+use servopath::api::endpoints::feature_trajectories::{self, types::*};
 use servopath::api::errors::ApiError;
 use servopath::api::extract::{Admitted, ApiBody};
-use servopath::api::handlers::{collineation_path, feature_trajectories};
-use servopath::api::negotiate::{answer_bytes, Representation};
+use servopath::api::negotiate::Representation;
 use servopath::api::state::AppState;
-use servopath::api::stream::{write_json, Syntax};
-use servopath::api::types::*;
 use servopath::config::Config;
+use servopath::geometry::features::request::FeatureRequest;
+use servopath::geometry::path::request::PathRequest;
 use servopath::geometry::Deadline;
 
 /// A planned answer, and its size written.
@@ -49,10 +52,13 @@ async fn collineation(
     Admitted(mut ticket): Admitted,
     ApiBody(req): ApiBody<CollineationPathRequest>,
 ) -> Result<Response, ApiError> {
-    ticket.reserve(cost::path(&req, Representation::Json, false), "samples")?;
+    let req = PathRequest::from(req);
+    let samples = req.timing.count();
+    ticket.reserve(cost::path(samples, Representation::Json, false), "samples")?;
     written(PATH.get_or_init(|| {
+        let bounds = state.limits.bounds();
         Ok(sized(
-            collineation_path(&req, &state.limits, Deadline::NONE)?.response()?,
+            collineation_path::answer(req, &bounds, Deadline::NONE)?.response()?,
         ))
     }))
 }
@@ -62,11 +68,13 @@ async fn features(
     Admitted(mut ticket): Admitted,
     ApiBody(req): ApiBody<FeatureTrajectoriesRequest>,
 ) -> Result<Response, ApiError> {
+    let req = FeatureRequest::from(req);
     let (bytes, field) = cost::features(&req, Representation::Json, false);
     ticket.reserve(bytes, field)?;
     written(FEATURES.get_or_init(|| {
+        let bounds = state.limits.bounds();
         Ok(sized(
-            feature_trajectories(&req, &state.limits, Deadline::NONE)?.response()?,
+            feature_trajectories::answer(req, &bounds, Deadline::NONE)?.response()?,
         ))
     }))
 }

@@ -10,7 +10,7 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::Vector2;
 use scene::{matches, Class, Rng, Scene};
-use servopath::api::stream::Syntax;
+use servopath::api::encode::Syntax;
 use servopath::geometry::estimation::epipolar::determined;
 use servopath::geometry::estimation::{estimate_homography, fundamental_linear};
 use servopath::geometry::features::{self, FeatureInput};
@@ -120,8 +120,11 @@ fn bench_pipeline(c: &mut Criterion) {
 /// Where a load-test request's time goes inside the process, without HTTP: parsing the
 /// body, the handler's work (geometry and wire types), and writing the JSON.
 fn bench_request(c: &mut Criterion) {
-    use servopath::api::handlers::{collineation_path, feature_trajectories};
-    use servopath::api::types::{CollineationPathRequest, FeatureTrajectoriesRequest};
+    use servopath::api::answer::Answer;
+    use servopath::api::endpoints::collineation_path::{self, types::CollineationPathRequest};
+    use servopath::api::endpoints::feature_trajectories::{
+        self, types::FeatureTrajectoriesRequest,
+    };
     let root = env!("CARGO_MANIFEST_DIR");
     let read = |name: &str| {
         std::fs::read(format!("{root}/bench/requests/{name}.json")).expect("bench request")
@@ -132,28 +135,30 @@ fn bench_request(c: &mut Criterion) {
         b.iter(|| serde_json::from_slice::<CollineationPathRequest>(black_box(&body)).unwrap())
     });
     let req: CollineationPathRequest = serde_json::from_slice(&body).unwrap();
-    let limits = servopath::config::Config::default().limits();
+    let bounds = servopath::config::Config::default().limits().bounds();
     let none = Deadline::NONE;
     group.bench_function("/collineation-path: plan and check", |b| {
         b.iter(|| {
-            collineation_path(black_box(&req), &limits, none)
+            collineation_path::answer(black_box(&req).clone().into(), &bounds, none)
                 .map(|_| ())
                 .unwrap()
         })
     });
     group.bench_function("/collineation-path: plan, check and write JSON", |b| {
         b.iter(|| {
-            let answer = collineation_path(black_box(&req), &limits, none).unwrap();
-            answer.serialized(Syntax::Json, false).unwrap()
+            let answer =
+                collineation_path::answer(black_box(&req).clone().into(), &bounds, none).unwrap();
+            answer.data(Syntax::Json, false).unwrap()
         })
     });
     group.bench_function("/collineation-path: plan, check and write CBOR", |b| {
         b.iter(|| {
-            let answer = collineation_path(black_box(&req), &limits, none).unwrap();
-            answer.serialized(Syntax::Cbor, false).unwrap()
+            let answer =
+                collineation_path::answer(black_box(&req).clone().into(), &bounds, none).unwrap();
+            answer.data(Syntax::Cbor, false).unwrap()
         })
     });
-    let full = collineation_path(&req, &limits, none)
+    let full = collineation_path::answer(req.clone().into(), &bounds, none)
         .unwrap()
         .response()
         .unwrap();
@@ -165,7 +170,7 @@ fn bench_request(c: &mut Criterion) {
     });
     group.bench_function("/feature-trajectories: estimate and check", |b| {
         b.iter(|| {
-            feature_trajectories(black_box(&req), &limits, none)
+            feature_trajectories::answer(black_box(&req).clone().into(), &bounds, none)
                 .map(|_| ())
                 .unwrap()
         })
@@ -174,12 +179,14 @@ fn bench_request(c: &mut Criterion) {
         "/feature-trajectories: estimate, check and write JSON",
         |b| {
             b.iter(|| {
-                let answer = feature_trajectories(black_box(&req), &limits, none).unwrap();
-                answer.serialized(Syntax::Json, false).unwrap()
+                let answer =
+                    feature_trajectories::answer(black_box(&req).clone().into(), &bounds, none)
+                        .unwrap();
+                answer.data(Syntax::Json, false).unwrap()
             })
         },
     );
-    let full = feature_trajectories(&req, &limits, none)
+    let full = feature_trajectories::answer(req.clone().into(), &bounds, none)
         .unwrap()
         .response()
         .unwrap();
@@ -207,9 +214,10 @@ fn write_json<T: serde::Serialize>(
 /// Writing a 100-point × 1,000-sample /feature-trajectories answer (about 8 MB of JSON)
 /// as JSON and as CBOR: the serializer alone, into a buffer already large enough.
 fn bench_answer_encoding(c: &mut Criterion) {
-    use servopath::api::handlers::feature_trajectories;
-    use servopath::api::stream::{write_cbor, write_json};
-    use servopath::api::types::FeatureTrajectoriesRequest;
+    use servopath::api::encode::{write_cbor, write_json};
+    use servopath::api::endpoints::feature_trajectories::{
+        self, types::FeatureTrajectoriesRequest,
+    };
     let (scene, initial, desired) = points(100, 0);
     let pairs: Vec<serde_json::Value> = initial
         .iter()
@@ -224,8 +232,8 @@ fn bench_answer_encoding(c: &mut Criterion) {
         "samples": 1000,
     });
     let req: FeatureTrajectoriesRequest = serde_json::from_value(body).unwrap();
-    let limits = servopath::config::Config::default().limits();
-    let answer = feature_trajectories(&req, &limits, Deadline::NONE)
+    let bounds = servopath::config::Config::default().limits().bounds();
+    let answer = feature_trajectories::answer(req.into(), &bounds, Deadline::NONE)
         .unwrap()
         .response()
         .unwrap();

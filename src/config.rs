@@ -5,7 +5,39 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
-use crate::api::state::Limits;
+use crate::geometry::bounds::Bounds;
+
+/// Per-request limits: what the HTTP layer enforces, and the core's [`Bounds`].
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    /// Largest request body, in bytes (413 beyond).
+    pub max_body_bytes: usize,
+    /// Bytes that all request bodies being read may hold at once (503 beyond).
+    pub body_budget_bytes: usize,
+    /// Samples per request (422 beyond).
+    pub max_samples: usize,
+    /// Samples × points per request (422 beyond).
+    pub max_output: usize,
+    /// Reference calibrations per /validate request (422 beyond).
+    pub max_references: usize,
+    /// How long a request may take until its answer begins (503 beyond).
+    pub request_timeout: Duration,
+    /// Planning requests working at once (503 beyond).
+    pub concurrency_limit: usize,
+    /// Bytes the work of the planning requests may hold at once (503 beyond).
+    pub work_budget_bytes: usize,
+}
+
+impl Limits {
+    /// The limits the core enforces.
+    pub fn bounds(&self) -> Bounds {
+        Bounds {
+            max_samples: self.max_samples,
+            max_output: self.max_output,
+            max_references: self.max_references,
+        }
+    }
+}
 
 /// Every default, once: the flags below and [`Config::default`] read these.
 pub mod defaults {

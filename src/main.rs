@@ -60,7 +60,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command.unwrap_or(Command::Serve) {
         Command::Openapi => {
-            print!("{}", servopath::api::docs::openapi_json());
+            print!("{}", servopath::api::routes::openapi_json());
             ExitCode::SUCCESS
         }
         Command::Healthcheck => healthcheck(cli.config.bind),

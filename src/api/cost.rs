@@ -4,10 +4,10 @@
 //! over what was measured (peak RSS of one request, `tests/resources/main.rs`); CPU is
 //! bounded by the deadline and the concurrency limit instead.
 
-use super::handlers::{feature_timing, path_timing};
 use super::negotiate::Representation;
 use super::stream::PIECE;
-use super::types::{CollineationPathRequest, FeatureTrajectoriesRequest, ValidateRequest};
+use crate::geometry::features::request::FeatureRequest;
+use crate::geometry::sensitivity::ValidateRequest;
 
 /// Every request: its parsed body, its plan, the answer's head.
 const BASE: usize = 64 << 10;
@@ -39,9 +39,8 @@ fn answer(streamed: bool, bytes: usize) -> usize {
     }
 }
 
-/// /collineation-path.
-pub fn path(req: &CollineationPathRequest, repr: Representation, streamed: bool) -> usize {
-    let samples = path_timing(req).count();
+/// /collineation-path, of `samples` samples.
+pub fn path(samples: usize, repr: Representation, streamed: bool) -> usize {
     let held = match repr {
         Representation::Svg => samples.saturating_mul(3 * PER_POINT_SAMPLE_SVG),
         _ => answer(streamed, samples.saturating_mul(PER_PATH_SAMPLE_WHOLE)),
@@ -51,12 +50,12 @@ pub fn path(req: &CollineationPathRequest, repr: Representation, streamed: bool)
 
 /// /feature-trajectories, and the field that asks for most of it (what to ask less of).
 pub fn features(
-    req: &FeatureTrajectoriesRequest,
+    req: &FeatureRequest,
     repr: Representation,
     streamed: bool,
 ) -> (usize, &'static str) {
-    let n = req.points.len();
-    let point_samples = feature_timing(req).count().saturating_mul(n);
+    let n = req.initial.len();
+    let point_samples = req.timing.count().saturating_mul(n);
     let held = match repr {
         Representation::Svg => point_samples.saturating_mul(PER_POINT_SAMPLE_SVG),
         _ => answer(
@@ -92,7 +91,7 @@ pub fn features(
 /// /validate: two plans sampled together, one time at a time.
 pub fn validate(req: &ValidateRequest) -> usize {
     let references = req.references.as_ref().map_or(4, Vec::len);
-    let points = req.points.as_ref().map_or(25, Vec::len);
+    let points = req.points.as_ref().map_or(25, |(initial, _)| initial.len());
     BASE.saturating_add(references.saturating_mul(PER_REFERENCE))
         .saturating_add(points.saturating_mul(2 * PER_POINT))
 }

@@ -104,13 +104,3 @@ fn lift_description(property: &mut RefOr<Schema>) {
         }
     }
 }
-
-/// The whole document as pretty JSON (what `servopath openapi` prints and
-/// `openapi/openapi.json` holds).
-pub fn openapi_json() -> String {
-    let mut s = super::routes::openapi()
-        .to_pretty_json()
-        .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
-    s.push('\n');
-    s
-}

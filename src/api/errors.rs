@@ -5,7 +5,7 @@
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 
-use super::types::{FieldError, Problem};
+use super::wire::{FieldError, Problem};
 use crate::geometry::GeometryError;
 
 /// The problem+json media type.

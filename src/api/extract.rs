@@ -12,7 +12,7 @@ use serde::de::DeserializeOwned;
 use super::admission::Ticket;
 use super::errors::{bare_status, ApiError};
 use super::state::AppState;
-use super::types::FieldError;
+use super::wire::FieldError;
 use crate::geometry::Deadline;
 
 /// A body extractor, JSON or CBOR by its Content-Type, whose every rejection is

@@ -1,19 +1,14 @@
-//! Content negotiation: JSON (default), `image/svg+xml`, `text/csv` and
-//! `application/cbor`, and the responses of each.
+//! Content negotiation: which representation of an answer a request's `Accept` asks for
+//! — JSON (default), `image/svg+xml`, `text/csv` or `application/cbor`.
 
 use std::convert::Infallible;
 
-use axum::body::Body;
 use axum::extract::FromRequestParts;
 use axum::http::request::Parts;
-use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
-use axum::response::{IntoResponse, Response};
-use serde::Serialize;
+use axum::http::{header, HeaderMap, HeaderValue};
 
+use super::encode::Syntax;
 use super::errors::ApiError;
-use super::handlers::{FeatureAnswer, PathAnswer};
-use super::render;
-use super::stream::{write_cbor, Rows, Spliced, Syntax, Written};
 
 /// The representation chosen for a response.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -25,7 +20,7 @@ pub enum Representation {
 }
 
 impl Representation {
-    fn media(self) -> &'static str {
+    pub fn media(self) -> &'static str {
         match self {
             Self::Json => "application/json",
             Self::Svg => "image/svg+xml",
@@ -164,165 +159,6 @@ pub fn choose_data(accept: &Accept) -> Result<Syntax, ApiError> {
     }
 }
 
-fn with_type(body: Vec<u8>, media: &'static str) -> Response {
-    with_body_type(Body::from(body), media)
-}
-
-fn with_body_type(body: Body, media: &'static str) -> Response {
-    let mut r = (StatusCode::OK, body).into_response();
-    r.headers_mut()
-        .insert(header::CONTENT_TYPE, HeaderValue::from_static(media));
-    r
-}
-
-/// −0.0 as 0.0, every other value unchanged (−0.0 + 0.0 is +0.0). The sign of a zero
-/// is an accident of the arithmetic (Ġ of a motion `none` is −0.0 inside (0, 1)); JSON
-/// does not tell the two apart, and a client comparing responses as text expects `0`.
-/// Every representation (JSON here, CSV in `render.rs`) writes its numbers through it.
-pub(crate) fn unsigned_zero(v: f64) -> f64 {
-    v + 0.0
-}
-
-/// serde_json's compact output, but for −0.0, written `0.0` ([`unsigned_zero`]).
-pub(crate) struct Compact;
-
-impl serde_json::ser::Formatter for Compact {
-    fn write_f64<W: ?Sized + std::io::Write>(
-        &mut self,
-        writer: &mut W,
-        value: f64,
-    ) -> std::io::Result<()> {
-        serde_json::ser::CompactFormatter.write_f64(writer, unsigned_zero(value))
-    }
-}
-
-/// Serialize straight to bytes (no intermediate `serde_json::Value`).
-pub fn json<T: Serialize>(body: &T) -> Response {
-    json_sized(body, 1024)
-}
-
-/// [`json`] into a buffer of `capacity` bytes, so that a large response is written
-/// once instead of being reallocated and copied each time the buffer doubles.
-pub fn json_sized<T: Serialize>(body: &T, capacity: usize) -> Response {
-    let mut bytes = Vec::with_capacity(capacity);
-    match body.serialize(&mut serde_json::Serializer::with_formatter(
-        &mut bytes, Compact,
-    )) {
-        Ok(()) => with_type(bytes, "application/json"),
-        Err(e) => ApiError::field("body", format!("the response could not be serialized: {e}"))
-            .into_response(),
-    }
-}
-
-/// A spliced answer (`api/stream.rs`) as a body written piece by piece as the socket
-/// takes it.
-pub fn streamed<F>(syntax: Syntax, answer: Spliced<F>) -> Response
-where
-    F: FnMut(usize, usize, &mut Vec<u8>) -> Written + Send + 'static,
-{
-    with_body_type(answer.into_body(), syntax_media(syntax))
-}
-
-/// An answer already written in `syntax`.
-pub fn answer_bytes(syntax: Syntax, bytes: Vec<u8>) -> Response {
-    with_type(bytes, syntax_media(syntax))
-}
-
-fn syntax_media(syntax: Syntax) -> &'static str {
-    match syntax {
-        Syntax::Json => Representation::Json.media(),
-        Syntax::Cbor => Representation::Cbor.media(),
-    }
-}
-
-/// A whole answer in JSON or CBOR (/validate), 422 naming `field` when a number of it
-/// would not be finite.
-pub fn whole<T: Serialize>(syntax: Syntax, body: &T, field: &str) -> Result<Response, ApiError> {
-    match syntax {
-        Syntax::Json => Ok(json(body)),
-        Syntax::Cbor => {
-            let mut bytes = Vec::with_capacity(1024);
-            if write_cbor(&mut bytes, body).non_finite {
-                return Err(ApiError::field(
-                    field,
-                    "the answer leaves the range of finite numbers for this input",
-                ));
-            }
-            Ok(answer_bytes(Syntax::Cbor, bytes))
-        }
-    }
-}
-
-const CSV: &str = "text/csv; charset=utf-8";
-
-/// A whole table.
-pub fn table(csv: String) -> Response {
-    with_type(csv.into_bytes(), CSV)
-}
-
-/// A table written piece by piece as the socket takes it.
-pub fn streamed_table<F>(rows: Rows<F>) -> Response
-where
-    F: FnMut(usize, &mut String) + Send + 'static,
-{
-    with_body_type(rows.into_body(), CSV)
-}
-
-/// A picture is drawn whole, so it has a size cap instead of being streamed.
-fn picture_fits(point_samples: usize) -> Result<(), ApiError> {
-    if point_samples > render::MAX_PICTURE_POINT_SAMPLES {
-        return Err(ApiError::field(
-            "samples",
-            format!(
-                "a picture draws at most {} point-samples (samples × points), this one would \
-                 draw {point_samples}: ask for fewer samples, or for JSON, CBOR or CSV",
-                render::MAX_PICTURE_POINT_SAMPLES
-            ),
-        ));
-    }
-    Ok(())
-}
-
-pub fn render_path(
-    repr: Representation,
-    answer: PathAnswer,
-    streamed: bool,
-) -> Result<Response, ApiError> {
-    Ok(match repr {
-        Representation::Json => answer.serialized(Syntax::Json, streamed)?,
-        Representation::Cbor => answer.serialized(Syntax::Cbor, streamed)?,
-        Representation::Csv => answer.csv(streamed)?,
-        Representation::Svg => {
-            picture_fits(answer.point_samples())?;
-            with_type(
-                render::camera_svg(&answer.response()?).into_bytes(),
-                "image/svg+xml",
-            )
-        }
-    })
-}
-
-pub fn render_features(
-    repr: Representation,
-    answer: FeatureAnswer,
-    streamed: bool,
-) -> Result<Response, ApiError> {
-    Ok(match repr {
-        Representation::Json => answer.serialized(Syntax::Json, streamed)?,
-        Representation::Cbor => answer.serialized(Syntax::Cbor, streamed)?,
-        Representation::Csv => answer.csv(streamed)?,
-        Representation::Svg => {
-            picture_fits(answer.point_samples())?;
-            let svg = render::trajectories_svg(
-                &answer.response()?,
-                answer.image_size(),
-                &answer.overlay()?,
-            );
-            with_type(svg.into_bytes(), "image/svg+xml")
-        }
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -398,30 +234,5 @@ mod tests {
         assert_eq!(choose(&accept, true).unwrap(), Representation::Csv);
         assert_eq!(choose(&h("TEXT/CSV"), true).unwrap(), Representation::Csv);
         assert_eq!(choose(&h("Image/*"), true).unwrap(), Representation::Svg);
-    }
-
-    #[tokio::test]
-    async fn json_writes_negative_zero_as_zero_and_every_other_number_as_serde_json_does() {
-        let values = [
-            -0.0,
-            0.0,
-            -2.5e-300,
-            1.0 / 3.0,
-            -7.0,
-            f64::MIN_POSITIVE,
-            f64::NAN,
-        ];
-        let r = json_sized(&values, 16);
-        assert_eq!(r.headers()[header::CONTENT_TYPE], "application/json");
-        let body = axum::body::to_bytes(r.into_body(), 1 << 16).await.unwrap();
-        let plain = serde_json::to_string(&values[1..]).unwrap();
-        assert_eq!(
-            std::str::from_utf8(&body).unwrap(),
-            format!("[0.0,{}", &plain[1..])
-        );
-        assert!(
-            plain.contains("-2.5e-300") && plain.ends_with(",null]"),
-            "{plain}"
-        );
     }
 }

@@ -15,10 +15,10 @@ use utoipa_axum::routes;
 use utoipa_swagger_ui::SwaggerUi;
 
 use super::docs::ApiDoc;
+use super::endpoints::{collineation_path, feature_trajectories, validate};
 use super::errors::{bare_status, ApiError};
-use super::handlers;
 use super::state::{AppState, WORK_BUDGET_HELD, WORK_IN_FLIGHT};
-use super::types::Health;
+use super::wire::{Health, Problem};
 
 /// Liveness: the process answers.
 #[utoipa::path(get, path = "/healthz", tag = "operations", responses((status = 200, description = "The process answers", body = Health)))]
@@ -31,7 +31,7 @@ async fn healthz() -> Json<Health> {
 /// Readiness: 503 once shutdown has begun.
 #[utoipa::path(get, path = "/readyz", tag = "operations", responses(
     (status = 200, description = "Ready for requests", body = Health),
-    (status = 503, description = "Shutting down", body = super::types::Problem, content_type = "application/problem+json")
+    (status = 503, description = "Shutting down", body = Problem, content_type = "application/problem+json")
 ))]
 async fn readyz(State(state): State<Arc<AppState>>) -> Response {
     if state.is_ready() {
@@ -92,9 +92,9 @@ async fn require_bearer(State(state): State<Arc<AppState>>, req: Request, next: 
 
 fn planning_routes() -> OpenApiRouter<Arc<AppState>> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
-        .routes(routes!(handlers::post_collineation_path))
-        .routes(routes!(handlers::post_feature_trajectories))
-        .routes(routes!(handlers::post_validate))
+        .routes(routes!(collineation_path::post_collineation_path))
+        .routes(routes!(feature_trajectories::post_feature_trajectories))
+        .routes(routes!(validate::post_validate))
 }
 
 fn ops_routes() -> OpenApiRouter<Arc<AppState>> {
@@ -109,6 +109,16 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     let mut doc = planning_routes().merge(ops_routes()).split_for_parts().1;
     super::docs::finish(&mut doc);
     doc
+}
+
+/// The whole document as pretty JSON (what `servopath openapi` prints and
+/// `openapi/openapi.json` holds).
+pub fn openapi_json() -> String {
+    let mut s = openapi()
+        .to_pretty_json()
+        .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    s.push('\n');
+    s
 }
 
 /// Every route, with `state`; the planning routes behind the token check (their

@@ -4,34 +4,14 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use metrics_exporter_prometheus::{Matcher, PrometheusBuilder, PrometheusRecorder};
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
 use super::admission::Admission;
+use crate::config::Limits;
 use crate::geometry::Deadline;
-
-/// Per-request limits the handlers enforce.
-#[derive(Debug, Clone, Copy)]
-pub struct Limits {
-    /// Largest request body, in bytes (413 beyond).
-    pub max_body_bytes: usize,
-    /// Bytes that all request bodies being read may hold at once (503 beyond).
-    pub body_budget_bytes: usize,
-    /// Samples per request (422 beyond).
-    pub max_samples: usize,
-    /// Samples × points per request (422 beyond).
-    pub max_output: usize,
-    /// Reference calibrations per /validate request (422 beyond).
-    pub max_references: usize,
-    /// How long a request may take until its answer begins (503 beyond).
-    pub request_timeout: Duration,
-    /// Planning requests working at once (503 beyond).
-    pub concurrency_limit: usize,
-    /// Bytes the work of the planning requests may hold at once (503 beyond).
-    pub work_budget_bytes: usize,
-}
 
 /// The request counter and the latency histogram (their names are in [`REQUESTS`] and
 /// [`LATENCY`]), each server its own: several servers in one process keep theirs apart.

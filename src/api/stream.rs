@@ -10,114 +10,12 @@ use std::convert::Infallible;
 
 use axum::body::Body;
 use bytes::Bytes;
-use serde::Serialize;
 
-use super::cbor::{CborItems, WriteCbor};
-use super::negotiate::Compact;
+use super::encode::{Syntax, Written};
 
 /// Bytes written per piece: enough that a piece costs far more to format than to hand
 /// over, small enough that thousands of stalled clients hold little.
 pub const PIECE: usize = 64 * 1024;
-
-/// The encodings an answer is written in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Syntax {
-    Json,
-    /// RFC 8949, every number a 64-bit float as the JSON one would read.
-    Cbor,
-}
-
-/// What a [`Syntax`] writer noticed: a number that is not finite (NaN, ±∞).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Written {
-    pub non_finite: bool,
-}
-
-impl Written {
-    pub fn and(self, other: Written) -> Written {
-        Written {
-            non_finite: self.non_finite || other.non_finite,
-        }
-    }
-}
-
-/// `value` appended to `out` as compact JSON, −0.0 written as 0.0 (`negotiate.rs`).
-/// The values written here are the wire types, which serialize without failing.
-pub fn write_json<T: Serialize + ?Sized>(out: &mut Vec<u8>, value: &T) {
-    let _ = value.serialize(&mut serde_json::Serializer::with_formatter(
-        &mut *out, Compact,
-    ));
-}
-
-/// The bytes minicbor writes, with −0.0 made 0.0 as in JSON and a non-finite number
-/// noted. minicbor writes a double as two writes, its header byte 0xfb alone and then
-/// its 8 bytes, and no other item begins with a lone 0xfb: the floats are found
-/// exactly.
-struct CborOut<'a> {
-    out: &'a mut Vec<u8>,
-    float_next: bool,
-    written: Written,
-}
-
-impl minicbor::encode::Write for CborOut<'_> {
-    type Error = Infallible;
-
-    fn write_all(&mut self, buf: &[u8]) -> Result<(), Infallible> {
-        if self.float_next && buf.len() == 8 {
-            let mut bytes = [0; 8];
-            bytes.copy_from_slice(buf);
-            let v = f64::from_be_bytes(bytes);
-            self.written.non_finite |= !v.is_finite();
-            self.out.extend_from_slice(&(v + 0.0).to_be_bytes());
-        } else {
-            self.out.extend_from_slice(buf);
-        }
-        self.float_next = buf == [0xfb];
-        Ok(())
-    }
-}
-
-/// `value` appended to `out` as CBOR: maps with text keys, every float 64 bits.
-pub fn write_cbor<T: Serialize + ?Sized>(out: &mut Vec<u8>, value: &T) -> Written {
-    let mut sink = CborOut {
-        out,
-        float_next: false,
-        written: Written::default(),
-    };
-    let _ = value.serialize(&mut minicbor_serde::Serializer::new(&mut sink));
-    sink.written
-}
-
-/// `value` appended to `out` in `syntax`.
-pub fn write<T: Serialize + ?Sized>(syntax: Syntax, out: &mut Vec<u8>, value: &T) -> Written {
-    match syntax {
-        Syntax::Json => {
-            write_json(out, value);
-            Written::default()
-        }
-        Syntax::Cbor => write_cbor(out, value),
-    }
-}
-
-/// A sample item appended to `out` in `syntax`: JSON by serde, CBOR by [`CborItems`]
-/// (the same bytes as [`write`], faster).
-pub fn write_item<T: Serialize + WriteCbor>(
-    syntax: Syntax,
-    out: &mut Vec<u8>,
-    value: &T,
-) -> Written {
-    match syntax {
-        Syntax::Json => {
-            write_json(out, value);
-            Written::default()
-        }
-        Syntax::Cbor => {
-            let mut w = CborItems::new(out);
-            value.write_cbor(&mut w);
-            w.written()
-        }
-    }
-}
 
 /// Where a hole is: the template's bytes `start..end` (`[]` in JSON, `0x80` in CBOR),
 /// to be filled with the items of `keys[key]`.
@@ -339,6 +237,8 @@ fn find(haystack: &[u8], needle: &[u8]) -> Option<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::api::encode::write;
+    use serde::Serialize;
 
     #[derive(Serialize)]
     struct Answer {
@@ -420,20 +320,5 @@ mod tests {
         assert_eq!(pieces.concat(), whole.as_bytes());
         let empty: Vec<Bytes> = Rows::new("k\n".into(), 0, row).collect();
         assert_eq!(empty.concat(), b"k\n");
-    }
-
-    #[test]
-    fn cbor_doubles_stay_64_bit_and_negative_zero_is_zero() {
-        let mut out = Vec::new();
-        let written = write_cbor(&mut out, &[1.0, -0.0, 0.5]);
-        assert_eq!(written, Written::default());
-        let mut expected = vec![0x83];
-        for v in [1.0f64, 0.0, 0.5] {
-            expected.push(0xfb);
-            expected.extend_from_slice(&v.to_be_bytes());
-        }
-        assert_eq!(out, expected);
-        let mut out = Vec::new();
-        assert!(write_cbor(&mut out, &[f64::NAN]).non_finite);
     }
 }

@@ -4,15 +4,19 @@
 //! and with each reference calibration and compares the normalized G(t) and the image
 //! trajectories of probe points.
 
+use crate::geometry::bounds::{vector, Bounds};
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::Point;
 use crate::geometry::features::{self, FeatureInput, FeaturePlan, SampleBuffers};
 use crate::geometry::path::collineation::{
-    CollineationPath, InitialCollineation, MotionRequest, SelectionHints,
+    check_tolerance, CollineationPath, InitialCollineation, MotionRequest, SelectionHints,
+    DEFAULT_TOLERANCE,
 };
+use crate::geometry::times::Timing;
 use crate::geometry::warning::Warning;
 use crate::geometry::Intrinsics;
+use crate::geometry::PointArray;
 use crate::geometry::{relative_distance, Mat3, Motion, Times, Vec3};
 
 /// What is compared.
@@ -389,4 +393,136 @@ pub fn validate(
         cases,
         checks,
     })
+}
+/// What a caller asks of /validate: K̂, the references (the defaults when none), the
+/// probe (`g0`, `points`, or both: then the points planned with that G0), the times.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidateRequest {
+    pub k_hat: Mat3,
+    pub references: Option<Vec<Mat3>>,
+    pub motion: MotionRequest,
+    pub tolerance: Option<f64>,
+    pub normal_hint: Option<[f64; 3]>,
+    pub g0: Option<Mat3>,
+    /// The probe points: initial and desired.
+    pub points: Option<(PointArray<Point>, PointArray<Point>)>,
+    pub timing: Timing,
+    /// Pixel deviation up to which the plan counts as invariant (1e-3 when not given).
+    pub tolerance_px: Option<f64>,
+}
+
+/// A /validate request, whole: check, plan with K̂ and each reference, compare.
+pub fn run(req: &ValidateRequest, bounds: &Bounds, deadline: Deadline) -> Result<Report> {
+    let (times, _) = req.timing.clone().resolve(bounds.max_samples)?;
+    let k_hat = Intrinsics::new(req.k_hat, "k_hat")?;
+    let references = match &req.references {
+        Some(list) if list.len() > bounds.max_references => {
+            return Err(GeometryError::invalid(
+                "references",
+                format!(
+                    "at most {} reference calibrations per request, got {}",
+                    bounds.max_references,
+                    list.len()
+                ),
+            ))
+        }
+        Some(list) => list
+            .iter()
+            .enumerate()
+            .map(|(i, m)| Intrinsics::new(*m, &format!("references[{i}]")))
+            .collect::<Result<Vec<_>>>()?,
+        None => default_references(&k_hat)?,
+    };
+    let tolerance = check_tolerance(req.tolerance.unwrap_or(DEFAULT_TOLERANCE))?;
+    let normal_hint = req
+        .normal_hint
+        .map(|v| vector(v, "normal_hint"))
+        .transpose()?;
+    let probe = match (req.g0, &req.points) {
+        (None, None) => return Err(GeometryError::invalid("g0", "give `g0`, `points`, or both")),
+        (Some(g), None) => Probe::Collineation(g),
+        // With points, they are the probe; a given G0 is the one they are planned with.
+        (g0, Some((initial, desired))) => {
+            if times.len().saturating_mul(initial.len()) > bounds.max_output {
+                return Err(GeometryError::invalid(
+                    "samples",
+                    format!(
+                        "samples × points exceeds the output limit of {}",
+                        bounds.max_output
+                    ),
+                ));
+            }
+            Probe::Points(Box::new(FeatureInput {
+                initial,
+                desired,
+                g0,
+                epipole: None,
+                k: None,
+                motion: req.motion,
+                normal_hint,
+                tolerance,
+                plane_points: None,
+                robust: None,
+                coplanar_tolerance_px: None,
+                noise_px: None,
+                held_inliers: None,
+                deadline,
+            }))
+        }
+    };
+    let comparison = Comparison {
+        motion: req.motion,
+        tolerance,
+        times: &times,
+        tolerance_px: req.tolerance_px.unwrap_or(1e-3),
+        normal_hint,
+        deadline,
+    };
+    validate(&probe, &k_hat, &references, &comparison)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::{Duration, Instant};
+
+    use super::*;
+
+    #[test]
+    fn a_validation_stops_at_its_deadline() {
+        let bounds = Bounds {
+            max_samples: 10_000,
+            max_output: 1_000_000,
+            max_references: 1_000_000,
+        };
+        let k_hat = Mat3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0);
+        let req = ValidateRequest {
+            k_hat,
+            references: Some(vec![k_hat; 100_000]),
+            motion: MotionRequest::Auto,
+            tolerance: None,
+            normal_hint: None,
+            g0: Some(Mat3::new(
+                0.4603, 0.4145, -597.3284, -0.2476, 0.6107, -376.0835, -0.0001, 0.0006, -1.5281,
+            )),
+            points: None,
+            timing: Timing {
+                samples: Some(11),
+                ..Timing::default()
+            },
+            tolerance_px: None,
+        };
+        let start = Instant::now();
+        let e = run(
+            &req,
+            &bounds,
+            Deadline::at(start + Duration::from_millis(50)),
+        )
+        .unwrap_err();
+        assert_eq!(e, GeometryError::DeadlinePassed);
+        assert!(
+            start.elapsed() < Duration::from_secs(2),
+            "{:?}",
+            start.elapsed()
+        );
+    }
 }

@@ -275,7 +275,7 @@ async fn a_ten_second_plan_at_one_kilohertz_in_seconds() {
 /// Swagger UI's "Try it out" sends).
 #[tokio::test]
 async fn every_request_example_of_the_spec_plans_without_warnings() {
-    let spec: Value = serde_json::from_str(&servopath::api::docs::openapi_json()).unwrap();
+    let spec: Value = serde_json::from_str(&servopath::api::routes::openapi_json()).unwrap();
     let mut tried = 0;
     for (path, item) in spec["paths"].as_object().unwrap() {
         let Some(post) = item.get("post") else {
@@ -326,7 +326,7 @@ async fn every_request_example_of_the_spec_plans_without_warnings() {
 /// of a request with two of them does.
 #[tokio::test]
 async fn the_schema_says_which_timing_fields_exclude_each_other() {
-    let spec: Value = serde_json::from_str(&servopath::api::docs::openapi_json()).unwrap();
+    let spec: Value = serde_json::from_str(&servopath::api::routes::openapi_json()).unwrap();
     for schema in [
         "CollineationPathRequest",
         "FeatureTrajectoriesRequest",

@@ -575,7 +575,7 @@ async fn request_ids_metrics_docs_and_spec() {
         serde_json::from_str(include_str!("../../openapi/openapi.json")).unwrap();
     assert_eq!(served, committed, "openapi/openapi.json is stale: regenerate with `cargo run -- openapi > openapi/openapi.json`");
     assert_eq!(served["openapi"], "3.1.0");
-    let generated: Value = serde_json::from_str(&servopath::api::docs::openapi_json()).unwrap();
+    let generated: Value = serde_json::from_str(&servopath::api::routes::openapi_json()).unwrap();
     assert_eq!(generated, committed);
     // Fixed-size arrays keep their length in the schema.
     let m = &served["components"]["schemas"]["Matrix3"];

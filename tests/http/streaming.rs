@@ -7,10 +7,10 @@ use crate::support::scene::{Class, Rng, Scene};
 use axum::body::Body;
 use http_body_util::BodyExt;
 use serde_json::{json, Value};
-use servopath::api::handlers::{collineation_path, feature_trajectories};
-use servopath::api::negotiate::whole;
-use servopath::api::stream::Syntax;
-use servopath::api::types::{CollineationPathRequest, FeatureTrajectoriesRequest};
+use servopath::api::answer::{whole, Answer};
+use servopath::api::encode::Syntax;
+use servopath::api::endpoints::collineation_path::{self, types::CollineationPathRequest};
+use servopath::api::endpoints::feature_trajectories::{self, types::FeatureTrajectoriesRequest};
 use servopath::config::Config;
 use servopath::geometry::Deadline;
 
@@ -55,24 +55,27 @@ fn requests(rng: &mut Rng) -> (Vec<Value>, Vec<Value>) {
 
 #[tokio::test]
 async fn streamed_answers_are_the_bytes_of_the_whole_answer() {
-    let limits = Config::default().limits();
+    let bounds = Config::default().limits().bounds();
     let mut rng = Rng::new(2024);
     let (paths, features) = requests(&mut rng);
     for syntax in [Syntax::Json, Syntax::Cbor] {
         for body in &paths {
             let req: CollineationPathRequest = serde_json::from_value(body.clone()).unwrap();
-            let plan = || collineation_path(&req, &limits, Deadline::NONE).unwrap();
+            let plan =
+                || collineation_path::answer(req.clone().into(), &bounds, Deadline::NONE).unwrap();
             let whole = whole(syntax, &plan().response().unwrap(), "g0").unwrap();
-            let streamed = plan().serialized(syntax, true).unwrap();
-            let one = plan().serialized(syntax, false).unwrap();
+            let streamed = plan().data(syntax, true).unwrap();
+            let one = plan().data(syntax, false).unwrap();
             assert_same_bytes(whole, streamed, one, &format!("{syntax:?} {body}")).await;
         }
         for body in &features {
             let req: FeatureTrajectoriesRequest = serde_json::from_value(body.clone()).unwrap();
-            let plan = || feature_trajectories(&req, &limits, Deadline::NONE).unwrap();
+            let plan = || {
+                feature_trajectories::answer(req.clone().into(), &bounds, Deadline::NONE).unwrap()
+            };
             let whole = whole(syntax, &plan().response().unwrap(), "points").unwrap();
-            let streamed = plan().serialized(syntax, true).unwrap();
-            let one = plan().serialized(syntax, false).unwrap();
+            let streamed = plan().data(syntax, true).unwrap();
+            let one = plan().data(syntax, false).unwrap();
             assert_same_bytes(whole, streamed, one, &format!("{syntax:?} {body}")).await;
         }
     }

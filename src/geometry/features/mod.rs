@@ -9,6 +9,7 @@
 mod beta;
 mod matches;
 mod reference;
+pub mod request;
 mod sampling;
 pub mod uncertainty;
 
@@ -291,16 +292,6 @@ pub fn check_image_size(size: [f64; 2]) -> Result<[f64; 2]> {
             "image_size",
             "width and height must be numbers > 0",
         ))
-    }
-}
-
-/// Validate a duration.
-pub fn check_duration(d: Option<f64>) -> Result<Option<f64>> {
-    match d {
-        Some(v) if !(v.is_finite() && v > 0.0) => {
-            Err(GeometryError::invalid("duration_s", "must be a number > 0"))
-        }
-        other => Ok(other),
     }
 }
 

@@ -139,6 +139,16 @@ pub struct PathSample {
     pub g_dot: Mat3,
 }
 
+impl PathSample {
+    /// Whether every number of the sample is finite.
+    pub fn is_finite(&self) -> bool {
+        self.g
+            .iter()
+            .chain(self.g_dot.iter())
+            .all(|v| v.is_finite())
+    }
+}
+
 /// The planned camera pose at t, in F* and units of d*.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CameraPose {
@@ -148,6 +158,15 @@ pub struct CameraPose {
     pub translation: Vec3,
     /// Camera centre −R(t)ᵀ b(t)/d*.
     pub centre: Vec3,
+}
+
+impl CameraPose {
+    /// Whether every number of the pose is finite.
+    pub fn is_finite(&self) -> bool {
+        [self.rotation, self.translation, self.centre]
+            .iter()
+            .all(|v| v.iter().all(|x| x.is_finite()))
+    }
 }
 
 /// The physical parameters of the initial displacement, known when K is.
@@ -331,6 +350,9 @@ pub fn translation_scale(g0: &Mat3) -> (f64, f64) {
     }
     best
 }
+
+/// The default relative tolerance of `motion = auto`.
+pub const DEFAULT_TOLERANCE: f64 = 1e-6;
 
 /// Validate the tolerance of `auto`.
 pub fn check_tolerance(tol: f64) -> Result<f64> {

@@ -5,5 +5,6 @@
 pub mod collineation;
 pub mod decomposition;
 pub mod paper;
+pub mod request;
 pub mod rotation;
 pub mod speed;

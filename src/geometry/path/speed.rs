@@ -2,6 +2,7 @@
 //! a path scales with 1/T for a duration T, so T is exact once the largest of each speed
 //! over t in [0, 1] is known: T = max over the limits of peak / limit.
 
+use crate::geometry::bounds::finite_or;
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
 
@@ -216,6 +217,28 @@ fn moves(probe: &Speeds) -> bool {
         .iter()
         .flatten()
         .any(|&v| v > 0.0)
+}
+
+/// With `limits`, the shortest duration under them ([`shortest_duration`]), refused
+/// beside a given `duration` (the limits choose it); without, none.
+pub fn timed(
+    limits: Option<&SpeedLimits>,
+    duration: Option<f64>,
+    deadline: Deadline,
+    speeds: impl FnMut(f64) -> Speeds,
+) -> Result<Option<Timed>> {
+    let Some(limits) = limits else {
+        return Ok(None);
+    };
+    if duration.is_some() {
+        return Err(GeometryError::invalid(
+            "limits",
+            "give either `limits` (the duration is then chosen) or `duration_s`, not both",
+        ));
+    }
+    let timed = shortest_duration(limits, deadline, speeds)?;
+    finite_or(timed.duration_s.is_finite(), "limits")?;
+    Ok(Some(timed))
 }
 
 #[cfg(test)]
