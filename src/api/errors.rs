@@ -6,7 +6,7 @@ use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 
 use super::wire::{FieldError, Problem};
-use crate::geometry::GeometryError;
+use crate::geometry::error::GeometryError;
 
 /// The problem+json media type.
 pub const PROBLEM_JSON: &str = "application/problem+json";

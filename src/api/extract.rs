@@ -13,7 +13,8 @@ use super::admission::Ticket;
 use super::errors::{bare_status, ApiError};
 use super::state::AppState;
 use super::wire::FieldError;
-use crate::geometry::Deadline;
+use crate::geometry::deadline::Deadline;
+use tokio::sync::OwnedSemaphorePermit;
 
 /// A body extractor, JSON or CBOR by its Content-Type, whose every rejection is
 /// problem+json: 415 for another Content-Type or for a Content-Encoding, 413 past the
@@ -276,6 +277,68 @@ fn is_length_limit(e: &(dyn std::error::Error + 'static)) -> bool {
     false
 }
 
+/// The body's encoding from `Content-Type`, refusing a `Content-Encoding` (415 each).
+fn body_encoding(headers: &axum::http::HeaderMap) -> Result<Encoding, ApiError> {
+    let Some(encoding) = encoding(headers.get(header::CONTENT_TYPE)) else {
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported-media-type",
+            "Unsupported media type",
+            "send the body as JSON with `Content-Type: application/json`, or as CBOR \
+             with `Content-Type: application/cbor`",
+        ));
+    };
+    if let Some(coding) = content_coding(headers.get(header::CONTENT_ENCODING)) {
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported-content-encoding",
+            "Unsupported content encoding",
+            shorten(&format!(
+                "the body is sent with `Content-Encoding: {coding}`; servopath reads \
+                 uncompressed bodies only: send it without a content encoding"
+            )),
+        ));
+    }
+    Ok(encoding)
+}
+
+/// The whole body, holding a share of the body budget for each byte as it arrives (not
+/// for the length it declares): the bytes and the share, held until they are parsed.
+async fn read_budgeted(
+    mut body: axum::body::Body,
+    state: &AppState,
+) -> Result<(Vec<u8>, Option<OwnedSemaphorePermit>), ApiError> {
+    let mut bytes = Vec::new();
+    let mut held: Option<OwnedSemaphorePermit> = None;
+    while let Some(frame) = body.frame().await {
+        let frame = frame.map_err(|e| {
+            let inner = e.into_inner();
+            if is_length_limit(inner.as_ref()) {
+                bare_status(StatusCode::PAYLOAD_TOO_LARGE)
+            } else {
+                ApiError::new(
+                    StatusCode::BAD_REQUEST,
+                    "unreadable-body",
+                    "Unreadable body",
+                    format!("failed to read the request body: {inner}"),
+                )
+            }
+        })?;
+        let Ok(data) = frame.into_data() else {
+            continue;
+        };
+        let share = state
+            .take_body_bytes(data.len())
+            .ok_or_else(|| ApiError::overloaded(1))?;
+        match &mut held {
+            None => held = Some(share),
+            Some(h) => h.merge(share),
+        }
+        bytes.extend_from_slice(&data);
+    }
+    Ok((bytes, held))
+}
+
 /// Bodies over this size are parsed on the blocking pool.
 const LARGE_BODY: usize = 64 * 1024;
 
@@ -283,57 +346,8 @@ impl<T: DeserializeOwned + Send + 'static> FromRequest<Arc<AppState>> for ApiBod
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &Arc<AppState>) -> Result<Self, Self::Rejection> {
-        let Some(encoding) = encoding(req.headers().get(header::CONTENT_TYPE)) else {
-            return Err(ApiError::new(
-                StatusCode::UNSUPPORTED_MEDIA_TYPE,
-                "unsupported-media-type",
-                "Unsupported media type",
-                "send the body as JSON with `Content-Type: application/json`, or as CBOR \
-                 with `Content-Type: application/cbor`",
-            ));
-        };
-        if let Some(coding) = content_coding(req.headers().get(header::CONTENT_ENCODING)) {
-            return Err(ApiError::new(
-                StatusCode::UNSUPPORTED_MEDIA_TYPE,
-                "unsupported-content-encoding",
-                "Unsupported content encoding",
-                shorten(&format!(
-                    "the body is sent with `Content-Encoding: {coding}`; servopath reads \
-                     uncompressed bodies only: send it without a content encoding"
-                )),
-            ));
-        }
-        // The body holds a share of the body budget for each byte as it arrives (not
-        // for the length it declares), until it has been parsed.
-        let mut body = req.into_body();
-        let mut bytes = Vec::new();
-        let mut held = None;
-        while let Some(frame) = body.frame().await {
-            let frame = frame.map_err(|e| {
-                let inner = e.into_inner();
-                if is_length_limit(inner.as_ref()) {
-                    bare_status(StatusCode::PAYLOAD_TOO_LARGE)
-                } else {
-                    ApiError::new(
-                        StatusCode::BAD_REQUEST,
-                        "unreadable-body",
-                        "Unreadable body",
-                        format!("failed to read the request body: {inner}"),
-                    )
-                }
-            })?;
-            let Ok(data) = frame.into_data() else {
-                continue;
-            };
-            let share = state
-                .take_body_bytes(data.len())
-                .ok_or_else(|| ApiError::overloaded(1))?;
-            match &mut held {
-                None => held = Some(share),
-                Some(h) => h.merge(share),
-            }
-            bytes.extend_from_slice(&data);
-        }
+        let encoding = body_encoding(req.headers())?;
+        let (bytes, held) = read_budgeted(req.into_body(), state).await?;
         let bytes_len = bytes.len();
         let parse = move || {
             let parsed = match encoding {

@@ -111,6 +111,33 @@ impl Panel {
                 .set("fill", "none")
                 .set("stroke", "#444"),
         );
+        g = self.x_ticks(g, top, used_h);
+        g = self.y_ticks(g);
+        let label_y = if self.y_down {
+            top - 28.0
+        } else {
+            top + used_h + 32.0
+        };
+        g = g.add(
+            Text::new(x_label)
+                .set("x", self.x0 + used_w / 2.0)
+                .set("y", label_y)
+                .set("text-anchor", "middle"),
+        );
+        g.add(
+            Text::new(y_label)
+                .set("x", self.x0 - 48.0)
+                .set("y", top + used_h / 2.0)
+                .set("text-anchor", "middle")
+                .set(
+                    "transform",
+                    format!("rotate(-90 {} {})", self.x0 - 48.0, top + used_h / 2.0),
+                ),
+        )
+    }
+
+    /// The ticks and numbers of the x axis, on the edge the y axis starts from.
+    fn x_ticks(&self, mut g: Group, top: f64, used_h: f64) -> Group {
         let step = tick_step(self.b[2] - self.b[0], 6.0);
         let mut v = (self.b[0] / step).ceil() * step;
         while v <= self.b[2] {
@@ -133,6 +160,11 @@ impl Panel {
             );
             v += step;
         }
+        g
+    }
+
+    /// The ticks and numbers of the y axis, on the left.
+    fn y_ticks(&self, mut g: Group) -> Group {
         let step = tick_step(self.b[3] - self.b[1], 6.0);
         let mut v = (self.b[1] / step).ceil() * step;
         while v <= self.b[3] {
@@ -153,27 +185,7 @@ impl Panel {
             );
             v += step;
         }
-        let label_y = if self.y_down {
-            top - 28.0
-        } else {
-            top + used_h + 32.0
-        };
-        g = g.add(
-            Text::new(x_label)
-                .set("x", self.x0 + used_w / 2.0)
-                .set("y", label_y)
-                .set("text-anchor", "middle"),
-        );
-        g.add(
-            Text::new(y_label)
-                .set("x", self.x0 - 48.0)
-                .set("y", top + used_h / 2.0)
-                .set("text-anchor", "middle")
-                .set(
-                    "transform",
-                    format!("rotate(-90 {} {})", self.x0 - 48.0, top + used_h / 2.0),
-                ),
-        )
+        g
     }
 }
 

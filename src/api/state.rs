@@ -11,7 +11,7 @@ use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
 use super::admission::Admission;
 use crate::config::Limits;
-use crate::geometry::Deadline;
+use crate::geometry::deadline::Deadline;
 
 /// The request counter and the latency histogram (their names are in [`REQUESTS`] and
 /// [`LATENCY`]), each server its own: several servers in one process keep theirs apart.

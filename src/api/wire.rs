@@ -665,7 +665,7 @@ impl CameraWire {
 }
 
 /// The request's points as the core's, initial and desired apart (on the stack for up to
-/// [`INLINE_POINTS`](crate::geometry::INLINE_POINTS) points).
+/// [`INLINE_POINTS`](crate::geometry::linalg::INLINE_POINTS) points).
 pub fn points_of(points: &[PointPair]) -> (PointArray<Point>, PointArray<Point>) {
     let initial = points
         .iter()

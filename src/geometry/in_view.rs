@@ -21,10 +21,11 @@ use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeCone
 
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::intrinsics::Intrinsics;
+use crate::geometry::linalg::{Mat3, Vec3};
 use crate::geometry::path::collineation::{CameraPose, InitialPose};
 use crate::geometry::path::rotation::{exp_so3, skew};
-use crate::geometry::Intrinsics;
-use crate::geometry::{timing_q, timing_q_dot, Mat3, Vec3};
+use crate::geometry::times::{timing_q, timing_q_dot};
 
 /// Deviation functions per coordinate: φⱼ(t) = 16 t²(1 − t)² Pⱼ(2t − 1), Pⱼ Legendre.
 pub const BASIS: usize = 4;

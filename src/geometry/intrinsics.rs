@@ -1,7 +1,7 @@
 //! The camera's intrinsic parameters K, checked.
 
 use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::{all_finite, Mat3};
+use crate::geometry::linalg::{all_finite, Mat3};
 
 /// The largest magnitude of an entry of K, in pixels.
 pub const MAX_PIXELS: f64 = 1e8;

@@ -9,15 +9,17 @@ use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::Point;
 use crate::geometry::features::{self, FeatureInput, FeaturePlan, SampleBuffers};
+use crate::geometry::intrinsics::Intrinsics;
+use crate::geometry::linalg::PointArray;
+use crate::geometry::linalg::{relative_distance, Mat3, Vec3};
+use crate::geometry::path::collineation::Motion;
 use crate::geometry::path::collineation::{
     check_tolerance, CollineationPath, InitialCollineation, MotionRequest, SelectionHints,
     DEFAULT_TOLERANCE,
 };
+use crate::geometry::times::Times;
 use crate::geometry::times::Timing;
 use crate::geometry::warning::Warning;
-use crate::geometry::Intrinsics;
-use crate::geometry::PointArray;
-use crate::geometry::{relative_distance, Mat3, Motion, Times, Vec3};
 
 /// What is compared.
 #[derive(Debug, Clone)]

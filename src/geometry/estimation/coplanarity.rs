@@ -24,7 +24,7 @@ use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor};
 use crate::geometry::estimation::{
     fit_fundamental, homography_sampson_squared, sampson_distance, Point,
 };
-use crate::geometry::Mat3;
+use crate::geometry::linalg::Mat3;
 
 /// The test's level: a coplanar target is called non-coplanar in 1 of 1,000 noisy draws.
 pub const SIGNIFICANCE: f64 = 0.001;

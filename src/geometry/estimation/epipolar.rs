@@ -5,12 +5,12 @@
 use nalgebra::SVector;
 
 use super::least_squares::{least_squares, Numeric};
-use super::{
+use super::linear::{
     add_row, mat_of, normalized_pairs, null_vector, Mat9, Normalization, Point, Vec9, DEGENERATE,
 };
 use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::linalg::{all_finite, Mat3, PointArray, Vec3};
 use crate::geometry::path::rotation::{exp_so3, skew};
-use crate::geometry::{all_finite, Mat3, PointArray, Vec3};
 
 /// An F with the conditioning of its 8-point system, refused where the points do not
 /// determine it.

@@ -2,12 +2,12 @@
 //! refined on the transfer error, then on the Sampson error of both images.
 
 use super::least_squares::{least_squares, Jacobian};
-use super::{
+use super::linear::{
     add_row, finite_or, mat_of, normalized_pairs, null_vector, Mat9, Normalization, Point, Vec9,
     DEGENERATE,
 };
 use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::{Mat3, PointArray, Vec3};
+use crate::geometry::linalg::{Mat3, PointArray, Vec3};
 
 /// Normalized DLT of the homography (Hartley & Zisserman, Alg. 4.2), ≥ 4 points.
 pub fn homography_dlt(desired: &[Point], initial: &[Point]) -> Result<Mat3> {

@@ -3,7 +3,7 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::geometry::PointArray;
+use crate::geometry::linalg::PointArray;
 
 /// The normal equations JᵀJ and Jᵀr of a problem in N parameters.
 pub type Normal<const N: usize> = (SMatrix<f64, N, N>, SVector<f64, N>);

@@ -11,116 +11,12 @@ pub mod coplanarity;
 pub mod epipolar;
 pub mod homography;
 pub mod least_squares;
+pub mod linear;
 pub mod robust;
 pub mod virtual_plane;
 
 pub use epipolar::{epipole_of, fit_fundamental, fundamental_linear, sampson_distance};
 pub use homography::{estimate_homography, homography_dlt, homography_sampson_squared};
+pub use linear::{dehomogenize, transfer_error, Normalization, Point, DEGENERATE};
 pub use robust::{InlierThreshold, RobustReport};
 pub use virtual_plane::{plane_homography, plane_homography_of_fundamental};
-
-use nalgebra::{SMatrix, SVector, SymmetricEigen, Vector2};
-
-use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::{all_finite, Mat3, Vec3};
-
-pub type Point = Vector2<f64>;
-
-type Mat9 = SMatrix<f64, 9, 9>;
-
-type Vec9 = SVector<f64, 9>;
-
-/// Hartley's normalization: centroid to the origin, mean distance √2.
-#[derive(Debug, Clone, Copy)]
-pub struct Normalization {
-    pub t: Mat3,
-    pub t_inv: Mat3,
-}
-
-impl Normalization {
-    pub fn of<'a>(points: impl Iterator<Item = &'a Point> + Clone) -> Self {
-        let n = points.clone().count().max(1) as f64;
-        let c = points.clone().fold(Point::zeros(), |a, p| a + p) / n;
-        let d = points.map(|p| (p - c).norm()).sum::<f64>() / n;
-        let s = if d > 0.0 {
-            std::f64::consts::SQRT_2 / d
-        } else {
-            1.0
-        };
-        let t = Mat3::new(s, 0.0, -s * c.x, 0.0, s, -s * c.y, 0.0, 0.0, 1.0);
-        let t_inv = Mat3::new(1.0 / s, 0.0, c.x, 0.0, 1.0 / s, c.y, 0.0, 0.0, 1.0);
-        Self { t, t_inv }
-    }
-
-    #[inline]
-    pub fn apply(&self, p: &Point) -> Vec3 {
-        self.t * Vec3::new(p.x, p.y, 1.0)
-    }
-}
-
-/// The projection of a homogeneous point, or `None` at infinity.
-#[inline]
-pub fn dehomogenize(h: &Vec3) -> Option<Point> {
-    let p = Point::new(h.x / h.z, h.y / h.z);
-    (p.x.is_finite() && p.y.is_finite()).then_some(p)
-}
-
-/// Distance in pixels between π(G x*) and x0 (infinite when G x* is at infinity).
-pub fn transfer_error(g: &Mat3, desired: &Point, initial: &Point) -> f64 {
-    dehomogenize(&(g * Vec3::new(desired.x, desired.y, 1.0)))
-        .map_or(f64::INFINITY, |p| (p - initial).norm())
-}
-
-/// The unit null vector of a 9 × 9 normal matrix AᵀA and the conditioning of its null
-/// space: √(λ₂/λ_max), small when the null space has dimension > 1.
-fn null_vector(ata: &Mat9) -> (Vec9, f64) {
-    let eig = SymmetricEigen::new(*ata);
-    let mut order: [usize; 9] = std::array::from_fn(|i| i);
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let max = eig.eigenvalues[order[8]].max(f64::MIN_POSITIVE);
-    let second = eig.eigenvalues[order[1]].max(0.0);
-    (
-        eig.eigenvectors.column(order[0]).into_owned(),
-        (second / max).sqrt(),
-    )
-}
-
-fn add_row(ata: &mut Mat9, row: &Vec9) {
-    *ata += row * row.transpose();
-}
-
-fn mat_of(v: &Vec9) -> Mat3 {
-    Mat3::from_row_slice(v.as_slice())
-}
-
-/// Hartley-normalize both point sets; yields the normalizations and the normalized
-/// homogeneous pairs (x*ᵢ, x0ᵢ).
-fn normalized_pairs<'a>(
-    desired: &'a [Point],
-    initial: &'a [Point],
-) -> (
-    Normalization,
-    Normalization,
-    impl Iterator<Item = (Vec3, Vec3)> + 'a,
-) {
-    let (nd, ni) = (
-        Normalization::of(desired.iter()),
-        Normalization::of(initial.iter()),
-    );
-    let pairs = desired
-        .iter()
-        .zip(initial)
-        .map(move |(d, i)| (nd.apply(d), ni.apply(i)));
-    (nd, ni, pairs)
-}
-
-/// Conditioning below which a linear system counts as degenerate.
-pub const DEGENERATE: f64 = 1e-7;
-
-fn finite_or(g: Mat3, message: &str) -> Result<Mat3> {
-    if all_finite(&g) && g.determinant() != 0.0 {
-        Ok(g)
-    } else {
-        Err(GeometryError::degenerate("points", message))
-    }
-}

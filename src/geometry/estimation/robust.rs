@@ -5,10 +5,10 @@ use std::borrow::Cow;
 
 use super::epipolar::{determined, fit_fundamental, fundamental_linear, sampson_distance};
 use super::homography::{estimate_homography, homography_dlt, homography_sampson_squared};
-use super::{transfer_error, Point};
+use super::linear::{transfer_error, Point};
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::Mat3;
+use crate::geometry::linalg::Mat3;
 
 /// A small deterministic generator for sampling (SplitMix64).
 #[derive(Debug, Clone)]

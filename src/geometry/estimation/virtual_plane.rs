@@ -1,13 +1,13 @@
 //! The homography of a virtual plane through three matches: from F, or from the epipole.
 
 use super::epipolar::{epipole_of, onto_epipolar};
-use super::{
+use super::linear::{
     add_row, finite_or, mat_of, normalized_pairs, null_vector, Mat9, Normalization, Point, Vec9,
     DEGENERATE,
 };
 use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::linalg::{Mat3, Vec3};
 use crate::geometry::path::rotation::skew;
-use crate::geometry::{Mat3, Vec3};
 
 /// The homography of the plane through the three matches `plane` that the epipolar
 /// geometry F holds exactly: G = [e0]× F + e0 vᵀ, for which F ∝ [e0]× G (Hartley &

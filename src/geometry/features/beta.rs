@@ -1,12 +1,13 @@
 //! Stages 4–5: the collineation path of G0, the epipole of the trajectories, and βᵢ
 //! (docs/MATH.md item 5, in place of eq. (26)).
 
+use super::input::{FeatureInput, Plane, Source};
 use super::reference::Reference;
-use super::{FeatureInput, Plane, Source};
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::{dehomogenize, Point};
+use crate::geometry::linalg::{Mat3, PointArray, Vec3};
+use crate::geometry::path::collineation::Motion;
 use crate::geometry::path::collineation::{CollineationPath, SelectionHints};
-use crate::geometry::{Mat3, Motion, PointArray, Vec3};
 
 /// Stage 4: the collineation path of G0, its decomposition settled by the points on Π
 /// (the three of a virtual plane, else the inliers) and the data's epipole.

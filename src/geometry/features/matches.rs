@@ -2,7 +2,7 @@
 
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::Point;
-use crate::geometry::PointArray;
+use crate::geometry::linalg::PointArray;
 
 /// The points are usable: as many of each, at least 4, finite, and (unless robust
 /// estimation sorts them out, `duplicates_allowed`) no position twice in an image.

@@ -1,7 +1,7 @@
 //! Stage 3 of the pipeline: G0 and the reference plane, from the request or the matches,
 //! and the epipole the data give.
 
-use super::{FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX};
+use super::input::{FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX};
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::coplanarity::{self, PlaneEvidence};
 use crate::geometry::estimation::epipolar::{determined, refine_essential, F_ITERATIONS};
@@ -9,9 +9,9 @@ use crate::geometry::estimation::robust::kept;
 use crate::geometry::estimation::{
     self, estimate_homography, homography_sampson_squared, plane_homography, transfer_error, Point,
 };
+use crate::geometry::linalg::{Mat3, Vec3};
 use crate::geometry::path::collineation::InitialCollineation;
 use crate::geometry::warning::{Undetermined, Warning};
-use crate::geometry::{Mat3, Vec3};
 
 /// Indices of the three points spanning the largest triangle (exact up to 64 points,
 /// by coordinate ascent beyond).

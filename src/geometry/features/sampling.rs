@@ -1,13 +1,16 @@
 //! Sampling the plan: sᵢ*(t) and its velocity at the requested times (eqs. (24)–(27)),
 //! in reusable buffers, and the visibility check.
 
-use super::{FeaturePlan, Visibility};
+use super::plan::{FeaturePlan, Visibility};
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::in_view::{self, Imaging, InView};
+use crate::geometry::intrinsics::Intrinsics;
+use crate::geometry::linalg::{PointArray, Vec3};
+use crate::geometry::path::collineation::Motion;
 use crate::geometry::path::collineation::{CameraPose, InitialPose};
 use crate::geometry::path::speed::Speeds;
-use crate::geometry::{timing_q, timing_q_dot, Intrinsics, Motion, PointArray, Times, Vec3};
+use crate::geometry::times::{timing_q, timing_q_dot, Times};
 
 /// The sampled trajectories: `points` and `velocities` are row-major, sample by sample.
 #[derive(Debug, Clone, PartialEq)]

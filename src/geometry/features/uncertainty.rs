@@ -8,12 +8,16 @@
 //! decomposition chosen by the hints) held as planned, so that it is the derivative of
 //! the estimate actually returned.
 
+use super::input::{FeatureInput, Plane};
+use super::pipeline;
+use super::plan::FeaturePlan;
+use super::sampling::SampleBuffers;
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::Result;
 use crate::geometry::estimation::Point;
-use crate::geometry::features::{self, FeatureInput, FeaturePlan, Plane, SampleBuffers};
+use crate::geometry::path::collineation::Motion;
 use crate::geometry::path::collineation::MotionRequest;
-use crate::geometry::{Motion, Times};
+use crate::geometry::times::Times;
 
 /// The step of the central differences, in pixels: far below any tracker's noise, far
 /// above the rounding of the pipeline.
@@ -76,7 +80,7 @@ pub fn propagate(
     let mut buffers = SampleBuffers::with_capacity(n);
     // One side of a difference: every sample's points and poses of the replanned input.
     let mut side = |initial: &[Point], desired: &[Point]| -> Result<Sampled> {
-        let replanned = features::plan(&FeatureInput {
+        let replanned = pipeline::plan(&FeatureInput {
             initial,
             desired,
             ..held.clone()
@@ -154,4 +158,140 @@ pub fn propagate(
                 .collect()
         }),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::cell::Cell;
+
+    use super::*;
+    use crate::geometry::deadline::Deadline;
+    use crate::geometry::error::GeometryError;
+    use crate::geometry::estimation::robust::NOISE_FITS;
+    use crate::geometry::estimation::InlierThreshold;
+    use crate::geometry::estimation::Point;
+    use crate::geometry::features::pipeline::plan;
+
+    use crate::geometry::intrinsics::Intrinsics;
+    use crate::geometry::linalg::{Mat3, Vec3};
+    use crate::geometry::path::collineation::MotionRequest;
+    use crate::geometry::times::Times;
+
+    /// 40 matches of a non-planar scene, 4 of them wrong.
+    fn matches() -> (Vec<Point>, Vec<Point>) {
+        matches_of(40)
+    }
+
+    /// `n` matches of a non-planar scene, one in ten wrong.
+    fn matches_of(n: usize) -> (Vec<Point>, Vec<Point>) {
+        let mut state = 7u64;
+        let mut unit = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let r = crate::geometry::path::rotation::exp_so3(&Vec3::new(0.05, -0.1, 0.08));
+        let t = Vec3::new(0.1, 0.05, 0.02);
+        let k = Mat3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0);
+        let (mut desired, mut initial) = (Vec::new(), Vec::new());
+        for j in 0..n {
+            let x = Vec3::new(unit() - 0.5, unit() - 0.5, 2.0 + unit());
+            let (a, b) = (k * x, k * (r * x + t));
+            desired.push(Point::new(a.x / a.z, a.y / a.z));
+            let wrong = if j % 10 == 3 { 40.0 } else { 0.0 };
+            initial.push(Point::new(
+                b.x / b.z + wrong + 0.3 * (unit() - 0.5),
+                b.y / b.z,
+            ));
+        }
+        (desired, initial)
+    }
+
+    fn intrinsics() -> Intrinsics {
+        let k = Mat3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0);
+        Intrinsics::new(k, "k").unwrap()
+    }
+
+    /// The matches with K, `robust: {}`, and everything else by default.
+    fn robust_input<'a>(
+        initial: &'a [Point],
+        desired: &'a [Point],
+        k: &'a Intrinsics,
+        deadline: Deadline,
+    ) -> FeatureInput<'a> {
+        FeatureInput {
+            initial,
+            desired,
+            g0: None,
+            epipole: None,
+            k: Some(k),
+            motion: MotionRequest::Auto,
+            normal_hint: None,
+            tolerance: 1e-6,
+            plane_points: None,
+            robust: Some(InlierThreshold::FromNoise),
+            coplanar_tolerance_px: None,
+            noise_px: None,
+            held_inliers: None,
+            deadline,
+        }
+    }
+
+    #[test]
+    fn robust_uncertainty_fits_the_noise_model_once_not_per_replan() {
+        let (desired, initial) = matches();
+        let k = intrinsics();
+        let input = robust_input(&initial, &desired, &k, Deadline::NONE);
+        NOISE_FITS.with(|c| c.set(0));
+        let plan = plan(&input).unwrap();
+        assert_eq!(NOISE_FITS.with(Cell::get), 1);
+        let evidence = plan.plane_evidence.expect("the data decided the plane");
+        let times = Times::evenly(3).unwrap();
+        let u = propagate(&input, &plan, &times, evidence.noise_px, Deadline::NONE).unwrap();
+        assert_eq!(u.covariances.len(), 3 * 40);
+        assert_eq!(
+            NOISE_FITS.with(Cell::get),
+            1,
+            "the 320 replans hold the first plan's inliers"
+        );
+    }
+
+    #[test]
+    fn robust_estimation_and_uncertainty_stop_at_their_deadline() {
+        use std::time::{Duration, Instant};
+        let k = intrinsics();
+        let (desired, initial) = matches_of(20_000);
+        let started = Instant::now();
+        let deadline = Deadline::at(started + Duration::from_millis(50));
+        let input = robust_input(&initial, &desired, &k, deadline);
+        assert_eq!(plan(&input).unwrap_err(), GeometryError::DeadlinePassed);
+        let late = started.elapsed();
+        eprintln!("robust, 20,000 matches: gave up {late:?} after starting, 50 ms allowed");
+        assert!(late < Duration::from_millis(150), "robust: {late:?}");
+        // 2,000 points: 16,000 replans for uncertainty, each a few milliseconds.
+        let (desired, initial) = (&desired[..2000], &initial[..2000]);
+        let planned = plan(&FeatureInput {
+            initial,
+            desired,
+            robust: None,
+            deadline: Deadline::NONE,
+            ..input.clone()
+        })
+        .unwrap();
+        let times = Times::evenly(5).unwrap();
+        let started = Instant::now();
+        let deadline = Deadline::at(started + Duration::from_millis(50));
+        let held = FeatureInput {
+            initial,
+            desired,
+            robust: None,
+            ..input.clone()
+        };
+        let e = propagate(&held, &planned, &times, 0.5, deadline).unwrap_err();
+        assert_eq!(e, GeometryError::DeadlinePassed);
+        let late = started.elapsed();
+        eprintln!("uncertainty, 2,000 points: gave up {late:?} after starting, 50 ms allowed");
+        assert!(late < Duration::from_millis(150), "uncertainty: {late:?}");
+    }
 }

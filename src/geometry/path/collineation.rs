@@ -11,13 +11,14 @@
 use smallvec::{smallvec, SmallVec};
 
 use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::intrinsics::Intrinsics;
+use crate::geometry::linalg::{all_finite, Mat3, PointArray, Vec3};
 use crate::geometry::path::decomposition::{decompose, Decomposition, Evidence};
 use crate::geometry::path::rotation::{
     direction_undetermined, exp_so3, log_so3, nearest_rotation, SimilarRotation,
 };
+use crate::geometry::times::{timing_q, timing_q_dot};
 use crate::geometry::warning::Warning;
-use crate::geometry::Intrinsics;
-use crate::geometry::{all_finite, timing_q, timing_q_dot, Mat3, PointArray, Vec3};
 
 /// Smallest accepted σ_min/σ_max of G0.
 pub const MIN_RELATIVE_CONDITION: f64 = 1e-12;

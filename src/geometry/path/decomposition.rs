@@ -6,8 +6,8 @@
 use smallvec::{smallvec, SmallVec};
 
 use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::linalg::{Mat3, Vec3};
 use crate::geometry::path::rotation::{log_so3, nearest_rotation};
-use crate::geometry::{Mat3, Vec3};
 
 /// √(σ₁² − σ₃²) of the normalized homography below which it is a rotation alone.
 const ROTATION_ONLY: f64 = 1e-6;

@@ -1,11 +1,12 @@
 //! The paper's closed forms, as printed and as corrected (`docs/MATH.md`, "Where the
-//! printed paper is wrong"). The service plans with [`crate::geometry::CollineationPath`]; these
+//! printed paper is wrong"). The service plans with [`crate::geometry::path::collineation::CollineationPath`]; these
 //! exist so that the tests can hold the unified formula against Propositions 1 and 2 and
 //! pin the printed errors of eqs. (13), (19), (21), (26) and Section 5 against a
 //! physical ground truth.
 
+use crate::geometry::linalg::{Mat3, Vec3};
 use crate::geometry::path::rotation::exp_so3;
-use crate::geometry::{timing_q, Mat3, Vec3};
+use crate::geometry::times::timing_q;
 
 /// Which version of an equation to evaluate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

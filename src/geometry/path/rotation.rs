@@ -5,7 +5,7 @@
 //! computed by Shepperd's method, which is exact at and near π.
 
 use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::{Mat3, Vec3};
+use crate::geometry::linalg::{Mat3, Vec3};
 
 /// Angles within this distance of π are reported as a half-turn: two geodesics exist.
 pub const HALF_TURN_EPS: f64 = 1e-7;
@@ -47,7 +47,7 @@ pub fn exp_so3(r: &Vec3) -> Mat3 {
 /// The rotation closest to `m` in the Frobenius norm (polar factor with det +1), or
 /// `None` when `m` is not finite or too far from full rank to have one.
 pub fn nearest_rotation(m: &Mat3) -> Option<Mat3> {
-    if !crate::geometry::all_finite(m) {
+    if !crate::geometry::linalg::all_finite(m) {
         return None;
     }
     let svd = m.svd(true, true);
@@ -57,7 +57,7 @@ pub fn nearest_rotation(m: &Mat3) -> Option<Mat3> {
         d[(2, 2)] = -1.0;
     }
     let r = u * d * v_t;
-    crate::geometry::all_finite(&r).then_some(r)
+    crate::geometry::linalg::all_finite(&r).then_some(r)
 }
 
 /// Unit quaternion (w, x, y, z) with w ≥ 0 of a rotation matrix (Shepperd's method).

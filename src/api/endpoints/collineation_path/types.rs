@@ -5,7 +5,7 @@ use utoipa::ToSchema;
 
 use crate::api::encode::{CborItems, WriteCbor};
 use crate::api::wire::*;
-use crate::geometry::PathSample;
+use crate::geometry::path::collineation::PathSample;
 
 /// POST /collineation-path.
 #[derive(Debug, Clone, Deserialize, ToSchema)]

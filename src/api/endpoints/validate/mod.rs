@@ -126,7 +126,7 @@ mod tests {
     use super::*;
     use crate::geometry::path::collineation::MotionRequest;
 
-    fn k_hat() -> crate::geometry::Mat3 {
+    fn k_hat() -> crate::geometry::linalg::Mat3 {
         Matrix3([[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]).core()
     }
 

@@ -1,0 +1,151 @@
+//! The pipeline's stages in order: check the input, find the inliers, estimate G0 and
+//! the plane, plan the collineation path, choose the epipole, fit βᵢ.
+
+use super::beta::{fit_beta, plan_path, trajectory_epipole};
+use super::input::{FeatureInput, Plane, EPIPOLE_SCALE_RANGE};
+use super::matches::{check_points, duplicates};
+use super::plan::FeaturePlan;
+use super::reference::reference_plane;
+use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::estimation::robust;
+use crate::geometry::estimation::{InlierThreshold, RobustReport};
+use crate::geometry::linalg::{PointArray, Vec3};
+use robust::{robust_inliers, subset};
+
+/// Plan the features, stage by stage: check the input, find the inliers, estimate G0
+/// and the plane, plan the collineation path (decomposition), choose the epipole, fit βᵢ.
+/// Sampling ([`FeaturePlan::trajectories`]) and the visibility check follow.
+pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
+    check_input(input)?;
+    let (estimated, inliers, robust) = inlier_mask(input)?;
+    input.deadline.check()?;
+    let reference = reference_plane(input, &estimated)?;
+    input.deadline.check()?;
+    let desired_h: PointArray<Vec3> = input
+        .desired
+        .iter()
+        .map(|p| Vec3::new(p.x, p.y, 1.0))
+        .collect();
+    let path = plan_path(input, &reference, &estimated, &desired_h)?;
+    let (epipole, epipole_source) = trajectory_epipole(&path, reference.epipole);
+    let path = path.with_epipole(epipole);
+    let coplanar = matches!(reference.plane, Plane::Coplanar);
+    let (beta, residual_px) = fit_beta(
+        path.initial(),
+        epipole.filter(|_| !coplanar),
+        &desired_h,
+        input.initial,
+    )?;
+    Ok(FeaturePlan {
+        path,
+        g0_source: reference.g0_source,
+        plane: reference.plane,
+        epipole,
+        epipole_source,
+        beta,
+        residual_px,
+        inliers,
+        plane_evidence: reference.evidence,
+        robust,
+        warnings: reference.warnings,
+        desired_h,
+        estimated,
+        constrained: None,
+    })
+}
+
+/// Stage 1: the points and options are usable.
+fn check_input(input: &FeatureInput<'_>) -> Result<()> {
+    check_points(input.initial, input.desired, input.robust.is_some())?;
+    let n = input.initial.len();
+    if input
+        .coplanar_tolerance_px
+        .is_some_and(|t| !(t.is_finite() && t > 0.0))
+    {
+        return Err(GeometryError::invalid(
+            "coplanar_tolerance_px",
+            "must be a number > 0",
+        ));
+    }
+    if input.noise_px.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
+        return Err(GeometryError::invalid("noise_px", "must be a number > 0"));
+    }
+    if let Some(p) = input.plane_points {
+        if let Some(&bad) = p.iter().find(|&&i| i >= n) {
+            return Err(GeometryError::invalid(
+                "plane_points",
+                format!("index {bad} is out of range (there are {n} points)"),
+            ));
+        }
+        if p[0] == p[1] || p[1] == p[2] || p[0] == p[2] {
+            return Err(GeometryError::invalid(
+                "plane_points",
+                "the three indices must be distinct",
+            ));
+        }
+    }
+    if let Some(e) = input.epipole {
+        let largest = e.amax();
+        if !e.iter().all(|v| v.is_finite()) || largest == 0.0 {
+            return Err(GeometryError::invalid(
+                "epipole",
+                "must be a finite, non-zero homogeneous point",
+            ));
+        }
+        // β comes from |e × x0|², which underflows or overflows far from 1 (the
+        // norm of 1e-200 · e is 0), and βᵢ is given in the epipole's own scale.
+        if !EPIPOLE_SCALE_RANGE.contains(&largest) {
+            return Err(GeometryError::invalid(
+                "epipole",
+                format!(
+                    "its largest entry, {largest:e}, is too far from 1 to compute with: give the \
+                     same point at another scale (divided by {largest:e}, say), β follows it"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The estimation's mask, the inliers reported, and what robust estimation used.
+type Masks = (Vec<bool>, Vec<bool>, Option<RobustReport>);
+
+/// Stage 2: the matches the estimation uses (the inliers, all of them without `robust`,
+/// less the exact duplicates of earlier ones, which robust estimation merges), the
+/// inliers reported (a duplicate is what its original is), and what robust estimation
+/// used.
+fn inlier_mask(input: &FeatureInput<'_>) -> Result<Masks> {
+    let n = input.initial.len();
+    let (estimated, inliers, report) = match (input.held_inliers, input.robust) {
+        (Some((mask, report)), _) if mask.len() == n => (mask.to_vec(), mask.to_vec(), report),
+        (_, Some(InlierThreshold::Pixels(t))) if !(t.is_finite() && t > 0.0) => {
+            return Err(GeometryError::invalid(
+                "robust.threshold_px",
+                "must be a number > 0",
+            ))
+        }
+        (_, Some(threshold)) => {
+            let copy_of = duplicates(input.initial, input.desired);
+            let unique: Vec<usize> = (0..n).filter(|&j| copy_of[j].is_none()).collect();
+            let (d, i) = subset(input.desired, input.initial, &unique);
+            let (mask, mut report) =
+                robust_inliers(&d, &i, threshold, input.noise_px, input.deadline)?;
+            report.merged = n - unique.len();
+            let mut estimated = vec![false; n];
+            for (&j, &m) in unique.iter().zip(&mask) {
+                estimated[j] = m;
+            }
+            let inliers = (0..n).map(|j| estimated[copy_of[j].unwrap_or(j)]).collect();
+            (estimated, inliers, Some(report))
+        }
+        (_, None) => (vec![true; n], vec![true; n], None),
+    };
+    let count = estimated.iter().filter(|&&m| m).count();
+    if count < 4 {
+        return Err(GeometryError::degenerate(
+            "points",
+            format!("only {count} inliers: at least 4 are needed"),
+        ));
+    }
+    Ok((estimated, inliers, report))
+}
