@@ -90,7 +90,7 @@ pub fn write<T: Serialize + ?Sized>(syntax: Syntax, out: &mut Vec<u8>, value: &T
 }
 
 /// A sample item appended to `out` in `syntax`: JSON by serde, CBOR by [`CborItems`]
-/// (the same bytes as [`write`], faster).
+/// (the same bytes as [`write()`], faster).
 pub fn write_item<T: Serialize + WriteCbor>(
     syntax: Syntax,
     out: &mut Vec<u8>,

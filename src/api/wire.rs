@@ -248,19 +248,19 @@ impl<'de> Deserialize<'de> for Number {
     }
 }
 
-/// A number field ([`Number`]).
+/// A number field (`Number`).
 pub fn any_number<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
     Number::deserialize(deserializer).map(|n| n.0)
 }
 
-/// An optional number field ([`Number`]).
+/// An optional number field (`Number`).
 pub fn optional_number<'de, D: Deserializer<'de>>(
     deserializer: D,
 ) -> Result<Option<f64>, D::Error> {
     Option::<Number>::deserialize(deserializer).map(|v| v.map(|n| n.0))
 }
 
-/// An optional list of numbers ([`Number`]).
+/// An optional list of numbers (`Number`).
 pub fn optional_numbers<'de, D: Deserializer<'de>>(
     deserializer: D,
 ) -> Result<Option<Vec<f64>>, D::Error> {
@@ -268,7 +268,7 @@ pub fn optional_numbers<'de, D: Deserializer<'de>>(
         .map(|v| v.map(|list| list.into_iter().map(|n| n.0).collect()))
 }
 
-/// An optional count (`samples`), integral floats included ([`Integral`]).
+/// An optional count (`samples`), integral floats included (`Integral`).
 pub fn optional_count<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Option<u64>, D::Error> {
     Option::<Integral>::deserialize(deserializer).map(|v| v.map(|i| i.0))
 }

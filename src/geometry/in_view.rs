@@ -142,8 +142,8 @@ impl Imaging {
     }
 }
 
-/// A camera pose on a path and its rates: R = e^[r], b/d*, the spatial angular velocity
-/// ω (Ṙ = [ω] R), ḃ/d*, and u = 1 − q(t) with its rate (for the fit residual).
+/// A camera pose on a path and its rates: R = e^\[r\], b/d*, the spatial angular velocity
+/// ω (Ṙ = \[ω\] R), ḃ/d*, and u = 1 − q(t) with its rate (for the fit residual).
 #[derive(Debug, Clone, Copy)]
 pub struct Pose {
     pub r: Vec3,
@@ -196,7 +196,7 @@ fn basis(t: f64) -> [[f64; 3]; BASIS] {
     out
 }
 
-/// The left Jacobian of SO(3): ω = J(r) ṙ for R = e^[r].
+/// The left Jacobian of SO(3): ω = J(r) ṙ for R = e^\[r\].
 fn left_jacobian(r: &Vec3) -> Mat3 {
     let th = r.norm();
     let (a, b) = if th < 1e-4 {

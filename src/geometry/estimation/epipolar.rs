@@ -29,7 +29,7 @@ pub fn determined((f, conditioning): (Mat3, f64)) -> Result<Mat3> {
 pub const F_ITERATIONS: usize = 15;
 
 /// F fitted to the matches, whatever their configuration: the 8-point estimate refined
-/// on its Sampson errors ([`refine_fundamental`]), with the 8-point system's
+/// on its Sampson errors (`refine_fundamental`), with the 8-point system's
 /// conditioning (small where the points do not determine F).
 pub fn fit_fundamental(desired: &[Point], initial: &[Point]) -> Result<(Mat3, f64)> {
     let (f, conditioning) = fundamental_linear(desired, initial)?;
@@ -148,7 +148,7 @@ fn refine_fundamental(f: &Mat3, desired: &[Point], initial: &[Point], iterations
     f / f.norm()
 }
 
-/// F refined as a calibrated camera's: F = K⁻ᵀ [t]× R K⁻¹ with R a rotation and t a unit
+/// F refined as a calibrated camera's: F = K⁻ᵀ \[t\]× R K⁻¹ with R a rotation and t a unit
 /// vector (5 degrees of freedom instead of 7), by Levenberg–Marquardt on the same Sampson
 /// errors in pixels, started from the essential matrix nearest to Kᵀ F K. The four
 /// (R, t) an essential matrix decomposes into give one F up to sign, so any of them

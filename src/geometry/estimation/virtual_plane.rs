@@ -10,10 +10,10 @@ use crate::geometry::linalg::{Mat3, Vec3};
 use crate::geometry::path::rotation::skew;
 
 /// The homography of the plane through the three matches `plane` that the epipolar
-/// geometry F holds exactly: G = [e0]× F + e0 vᵀ, for which F ∝ [e0]× G (Hartley &
+/// geometry F holds exactly: G = \[e0\]× F + e0 vᵀ, for which F ∝ \[e0\]× G (Hartley &
 /// Zisserman, result 13.6; docs/MATH.md, "Estimating from matched points"). The three
 /// matches are first moved onto F (their ML positions given F), which makes each give
-/// one exact equation vᵀx* = −(x0 × A x*)·(x0 × e0)/‖x0 × e0‖², A = [e0]× F: so the
+/// one exact equation vᵀx* = −(x0 × A x*)·(x0 × e0)/‖x0 × e0‖², A = \[e0\]× F: so the
 /// rotation and translation G decomposes into are those of F, not of three noisy points.
 pub fn plane_homography_of_fundamental(
     f: &Mat3,
@@ -32,7 +32,7 @@ pub fn plane_homography_of_fundamental(
              (they are collinear, or one lies at the epipole)",
         )
     };
-    // F in normalized coordinates, where [e0]× F is of one scale.
+    // F in normalized coordinates, where \[e0\]× F is of one scale.
     let fh = ni.t_inv.transpose() * f * nd.t_inv;
     let e = epipole_of(&fh).ok_or_else(degenerate)?;
     let a = skew(&e) * fh;

@@ -9,7 +9,7 @@ use crate::geometry::linalg::{Mat3, Vec3};
 use crate::geometry::path::collineation::MotionRequest;
 
 /// Pixel tolerance under which a homography "fits every point" (coplanar target) when the
-/// data are too few for the test (fewer than [`coplanarity::MIN_POINTS`]).
+/// data are too few for the test (fewer than [`coplanarity::MIN_POINTS`](crate::geometry::estimation::coplanarity::MIN_POINTS)).
 pub const DEFAULT_COPLANAR_TOLERANCE_PX: f64 = 1.0;
 
 /// The largest entry of a given epipole must lie in this range (any scale is the same
@@ -73,11 +73,11 @@ pub struct FeatureInput<'a> {
     /// match is an inlier.
     pub robust: Option<InlierThreshold>,
     /// A pixel tolerance under which one homography "fits every point": the caller's
-    /// override of the test of the data ([`coplanarity`]), `None` to let the data decide.
+    /// override of the test of the data ([`coplanarity`](crate::geometry::estimation::coplanarity)), `None` to let the data decide.
     pub coplanar_tolerance_px: Option<f64>,
     /// The image noise of the matches, σ px in each coordinate (the tracker's), when the
     /// caller knows it: plane-or-not is then the χ² test at σ at every n ≥ 5, and robust
-    /// estimation's thresholds come from it ([`coplanarity`]).
+    /// estimation's thresholds come from it ([`coplanarity`](crate::geometry::estimation::coplanarity)).
     pub noise_px: Option<f64>,
     /// The inliers decided already, and what robust estimation used for them: the
     /// replans of [`uncertainty`](super::uncertainty) hold the first plan's, so that the

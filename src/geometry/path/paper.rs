@@ -60,7 +60,7 @@ pub fn eq19_roots(g0: &Mat3) -> Vec<f64> {
     crate::geometry::path::collineation::eq19_roots(g0).into_vec()
 }
 
-/// Proposition 3, eq. (21) with Γ = K e^([r0] q) K⁻¹, [r0] = log R0ᵀ (eq. (22)):
+/// Proposition 3, eq. (21) with Γ = K e^(\[r0\] q) K⁻¹, \[r0\] = log R0ᵀ (eq. (22)):
 /// printed (1 − q)Φ0 + (G0 + Φ0)Γ; corrected (1 − q)Φ0 + (G(0) − Φ0)Γ.
 /// `g_initial` is G(0) in the scale where G(1) = I, `r0` the rotation vector of R0.
 pub fn proposition3(

@@ -18,7 +18,7 @@ pub fn direction_undetermined(angle: f64, misfit: f64) -> bool {
     std::f64::consts::PI - angle < HALF_TURN_EPS || (0.5 * angle).cos() <= 2.0 * misfit
 }
 
-/// The skew-symmetric matrix [r] of the paper (Section 3.1), [r] x = r × x.
+/// The skew-symmetric matrix \[r\] of the paper (Section 3.1), \[r\] x = r × x.
 pub fn skew(r: &Vec3) -> Mat3 {
     Mat3::new(0.0, -r.z, r.y, r.z, 0.0, -r.x, -r.y, r.x, 0.0)
 }
@@ -37,7 +37,7 @@ fn rodrigues_coefficients(x: f64) -> (f64, f64) {
     }
 }
 
-/// e^[r] by the Rodrigues formula, eq. (7).
+/// e^\[r\] by the Rodrigues formula, eq. (7).
 pub fn exp_so3(r: &Vec3) -> Mat3 {
     let (a, b) = rodrigues_coefficients(r.norm());
     let s = skew(r);
@@ -129,16 +129,16 @@ pub fn log_so3(r: &Mat3) -> (Vec3, bool) {
 /// The rotation part M = K R0 K⁻¹ of a collineation, stored in a form that gives its
 /// principal powers directly:
 ///
-/// M^s = I + sin(sφ) U + (1 − cos(sφ)) U²,   U = K[u]K⁻¹, R0 = e^(φ[u])
+/// M^s = I + sin(sφ) U + (1 − cos(sφ)) U²,   U = K\[u\]K⁻¹, R0 = e^(φ\[u\])
 ///
 /// which is eq. (12) of the paper with {g} = φU (docs/MATH.md, "One formula for all cases").
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimilarRotation {
     /// φ in [0, π].
     pub angle: f64,
-    /// U = K[u]K⁻¹ (zero when φ = 0).
+    /// U = K\[u\]K⁻¹ (zero when φ = 0).
     pub u: Mat3,
-    /// U² = K[u]²K⁻¹, computed in the better-conditioned of two ways.
+    /// U² = K\[u\]²K⁻¹, computed in the better-conditioned of two ways.
     pub u2: Mat3,
     /// True when φ is within [`HALF_TURN_EPS`] of π: two geodesics are equally short.
     pub half_turn: bool,
