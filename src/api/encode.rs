@@ -112,7 +112,7 @@ pub fn write_item<T: Serialize + WriteCbor>(
 /// −0.0 as 0.0, every other value unchanged (−0.0 + 0.0 is +0.0). The sign of a zero
 /// is an accident of the arithmetic (Ġ of a motion `none` is −0.0 inside (0, 1)); JSON
 /// does not tell the two apart, and a client comparing responses as text expects `0`.
-/// Every representation (JSON here, CSV in `render.rs`) writes its numbers through it.
+/// Every representation (JSON here, CSV in the endpoints' `render.rs`) writes its numbers through it.
 pub fn unsigned_zero(v: f64) -> f64 {
     v + 0.0
 }

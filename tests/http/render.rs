@@ -189,7 +189,7 @@ async fn camera_trajectory_as_svg_and_path_as_csv() {
 }
 
 /// A request of more than 20,000 point-samples is planned and written off the worker
-/// (`api/handlers.rs`, `compute`); its answer in each representation must be the one the
+/// (`api/answer.rs`, `compute`); its answer in each representation must be the one the
 /// inline path gives. Each sample depends on its own t only, so the large request's
 /// samples at some t must equal, number for number, a small request's at the same t.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

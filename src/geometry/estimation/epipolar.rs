@@ -4,7 +4,7 @@
 
 use nalgebra::SVector;
 
-use super::least_squares::{least_squares, Numeric};
+use super::least_squares::{least_squares, Numeric, Stopping};
 use super::linear::{
     add_row, mat_of, normalized_pairs, null_vector, Mat9, Normalization, Point, Vec9, DEGENERATE,
 };
@@ -107,6 +107,15 @@ fn rank2(f: &Mat3) -> Option<Mat3> {
     (n > 0.0 && all_finite(&r)).then(|| r / n)
 }
 
+/// The stopping rule of the refinements on the Sampson errors.
+fn sampson_stopping(iterations: usize) -> Stopping {
+    Stopping {
+        iterations,
+        tries: 8,
+        min_gain: 1e-12,
+    }
+}
+
 /// The Sampson residuals of every match to the F a state stands for.
 fn sampson_residuals<'a>(
     desired: &'a [Point],
@@ -139,7 +148,7 @@ fn refine_fundamental(f: &Mat3, desired: &[Point], initial: &[Point], iterations
     let start = ni.t_inv.transpose() * f * nd.t_inv;
     let (g, _) = least_squares(
         start / start.norm(),
-        iterations,
+        sampson_stopping(iterations),
         Numeric::<Mat3, 9>::CentralDifferences(1e-6),
         |g, p| rank2(&(g + mat_of(p))),
         |g, out| sampson(&to_pixels(g), out),
@@ -192,7 +201,8 @@ pub fn refine_essential(
         Some((exp_so3(&Vec3::new(p[0], p[1], p[2])) * r, t / t.norm()))
     };
     let numeric = Numeric::<(Mat3, Vec3), 5>::CentralDifferences(1e-7);
-    let (pose, cost) = least_squares(start, iterations, numeric, moved, |pose, out| {
+    let stop = sampson_stopping(iterations);
+    let (pose, cost) = least_squares(start, stop, numeric, moved, |pose, out| {
         sampson(&fundamental(pose), out)
     });
     let f = fundamental(&pose);

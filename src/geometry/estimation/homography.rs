@@ -1,7 +1,7 @@
 //! The homography of matched points: normalized DLT (Hartley & Zisserman, Alg. 4.2),
 //! refined on the transfer error, then on the Sampson error of both images.
 
-use super::least_squares::{least_squares, Jacobian};
+use super::least_squares::{least_squares, Jacobian, Stopping};
 use super::linear::{
     add_row, finite_or, mat_of, normalized_pairs, null_vector, Mat9, Normalization, Point, Vec9,
     DEGENERATE,
@@ -90,7 +90,12 @@ pub fn refine_homography(
         let c = h + mat_of(p);
         Some(c / c.norm())
     };
-    let (h, _) = least_squares(h, iterations, Jacobian::Analytic(normal), moved, residuals);
+    let stop = Stopping {
+        iterations,
+        tries: 10,
+        min_gain: 1e-10,
+    };
+    let (h, _) = least_squares(h, stop, Jacobian::Analytic(normal), moved, residuals);
     ni.t_inv * h * nd.t
 }
 

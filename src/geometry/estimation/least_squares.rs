@@ -16,13 +16,24 @@ pub enum Jacobian<F> {
     Analytic(F),
 }
 
+/// When the iterations stop.
+#[derive(Debug, Clone, Copy)]
+pub struct Stopping {
+    /// Steps at most.
+    pub iterations: usize,
+    /// Dampings tried for one step before giving up.
+    pub tries: usize,
+    /// A step that gains less than this share of the cost is the last.
+    pub min_gain: f64,
+}
+
 /// Levenberg–Marquardt on Σ rᵢ² over a state moved by N-vectors (`moved(state, p)`,
-/// `None` where the move leaves the model), the damping scaled by JᵀJ's diagonal; at most
-/// `iterations` steps, stopped when a step gains less than 1e-12 of the cost or the cost
-/// is that of an exact fit (1e-12 RMS). Returns the state and its cost.
+/// `None` where the move leaves the model), the damping scaled by JᵀJ's diagonal, until
+/// `stop` or until the cost is that of an exact fit (1e-12 RMS). Returns the state and
+/// its cost.
 pub fn least_squares<S: Copy, const N: usize, F>(
     start: S,
-    iterations: usize,
+    stop: Stopping,
     jacobian: Jacobian<F>,
     moved: impl Fn(&S, &SVector<f64, N>) -> Option<S>,
     residuals: impl Fn(&S, &mut PointArray<f64>),
@@ -36,7 +47,7 @@ where
     residuals(&state, &mut r);
     let mut current = cost(&r);
     let mut mu = 1e-3;
-    for _ in 0..iterations {
+    for _ in 0..stop.iterations {
         if !current.is_finite() || current <= 1e-24 * r.len() as f64 {
             break;
         }
@@ -48,7 +59,7 @@ where
         };
         let Some((jtj, jtr)) = normal else { break };
         let mut improved = false;
-        for _ in 0..10 {
+        for _ in 0..stop.tries {
             let mut a = jtj;
             for d in 0..N {
                 a[(d, d)] += mu * (jtj[(d, d)] + 1e-12);
@@ -65,7 +76,7 @@ where
                 (state, current) = (candidate, c);
                 std::mem::swap(&mut r, &mut trial);
                 mu = (mu * 0.3).max(1e-12);
-                improved = gain > 1e-12 * current;
+                improved = gain > stop.min_gain * current;
                 break;
             }
             mu *= 10.0;

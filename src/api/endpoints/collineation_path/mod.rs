@@ -103,23 +103,28 @@ impl PathAnswer {
     /// The answer in one buffer, each sample checked as it is written.
     fn whole(self, syntax: Syntax, template: Vec<u8>) -> Result<Response, ApiError> {
         let len = self.plan.times.len();
+        let duration = self.plan.duration;
+        // serde_json writes a NaN as null, so JSON checks each number; the CBOR writer
+        // notes a non-finite one itself.
+        let json = syntax == Syntax::Json;
         let finite = std::cell::Cell::new(true);
-        let spliced = Spliced::new(
-            syntax,
-            template,
-            &["samples", "camera"],
-            len,
-            |key, k, out| {
-                let t = self.plan.times.at(k);
-                // serde_json writes a NaN as null, so each number is checked; the CBOR
-                // writer notes a non-finite one itself.
-                finite.set(finite.get() && self.plan.sample_is_finite(t));
-                match key {
-                    0 => encode::write_item(syntax, out, &self.sample(t)),
-                    _ => encode::write_item(syntax, out, &self.camera(t)),
+        let keys = ["samples", "camera"];
+        let spliced = Spliced::new(syntax, template, &keys, len, |key, k, out| {
+            let t = self.plan.times.at(k);
+            if key == 0 {
+                let s = self.plan.sample(t);
+                if json {
+                    finite.set(finite.get() && s.is_finite());
                 }
-            },
-        );
+                return encode::write_item(syntax, out, &PathSampleWire::at(&s, duration));
+            }
+            let pose = self.plan.camera(t);
+            if json {
+                finite.set(finite.get() && pose.is_none_or(|p| p.is_finite()));
+            }
+            let camera = pose.map(|p| CameraWire::at(t, duration, &p));
+            encode::write_item(syntax, out, &camera)
+        });
         let (bytes, written) = spliced.collect_all(len * PATH_SAMPLE_BYTES);
         finite_or(finite.get() && !written.non_finite, "g0")?;
         Ok(answer::answer_bytes(syntax, bytes))
