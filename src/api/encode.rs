@@ -22,6 +22,7 @@ pub struct Written {
 }
 
 impl Written {
+    #[inline]
     pub fn and(self, other: Written) -> Written {
         Written {
             non_finite: self.non_finite || other.non_finite,
@@ -113,6 +114,7 @@ pub fn write_item<T: Serialize + WriteCbor>(
 /// is an accident of the arithmetic (Ġ of a motion `none` is −0.0 inside (0, 1)); JSON
 /// does not tell the two apart, and a client comparing responses as text expects `0`.
 /// Every representation (JSON here, CSV in the endpoints' `render.rs`) writes its numbers through it.
+#[inline]
 pub fn unsigned_zero(v: f64) -> f64 {
     v + 0.0
 }
@@ -143,6 +145,7 @@ pub struct CborItems<'a> {
 }
 
 impl<'a> CborItems<'a> {
+    #[inline]
     pub fn new(out: &'a mut Vec<u8>) -> Self {
         Self {
             out,
@@ -150,22 +153,27 @@ impl<'a> CborItems<'a> {
         }
     }
 
+    #[inline]
     pub fn written(&self) -> Written {
         self.written
     }
 
+    #[inline]
     pub fn map(&mut self, len: u64) {
         let _ = Encoder::new(&mut *self.out).map(len);
     }
 
+    #[inline]
     pub fn array(&mut self, len: u64) {
         let _ = Encoder::new(&mut *self.out).array(len);
     }
 
+    #[inline]
     pub fn key(&mut self, key: &str) {
         let _ = Encoder::new(&mut *self.out).str(key);
     }
 
+    #[inline]
     pub fn f64(&mut self, v: f64) {
         self.written.non_finite |= !v.is_finite();
         self.out.push(F64);
@@ -173,6 +181,7 @@ impl<'a> CborItems<'a> {
     }
 
     /// A fixed-length array of doubles, in one copy (N ≤ 23: a one-byte array header).
+    #[inline]
     pub fn floats<const N: usize>(&mut self, values: &[f64; N]) {
         debug_assert!(N <= 23);
         self.out.push(0x80 | N as u8);
@@ -181,6 +190,7 @@ impl<'a> CborItems<'a> {
         }
     }
 
+    #[inline]
     pub fn matrix(&mut self, m: &[[f64; 3]; 3]) {
         self.array(3);
         for row in m {
@@ -188,11 +198,13 @@ impl<'a> CborItems<'a> {
         }
     }
 
+    #[inline]
     pub fn vector(&mut self, v: &[f64; 3]) {
         self.floats(v);
     }
 
     /// `t` and, when present, `time_s`: the first fields of every sample item.
+    #[inline]
     pub fn times(&mut self, fields: u64, t: f64, time_s: Option<f64>) {
         self.map(fields + u64::from(time_s.is_some()));
         self.key("t");
