@@ -4,7 +4,6 @@
 
 use serde::Serialize;
 
-use minicbor::data::Type;
 use minicbor::Encoder;
 
 /// The encodings an answer is written in.
@@ -40,41 +39,57 @@ pub fn write_json<T: Serialize + ?Sized>(out: &mut Vec<u8>, value: &T) {
 
 /// `value` appended to `out` as CBOR: maps with text keys, every float 64 bits, −0.0 as
 /// 0.0 as in JSON, and whether a number is not finite. minicbor_serde writes the items;
-/// the doubles are then found by walking them as RFC 8949 lays them out, whatever calls
-/// minicbor made to write them.
+/// the doubles are then found by reading the items' heads as RFC 8949 lays them out
+/// ([`unsigned_doubles`]), whatever calls minicbor made to write them.
 pub fn write_cbor<T: Serialize + ?Sized>(out: &mut Vec<u8>, value: &T) -> Written {
     let start = out.len();
     let _ = value.serialize(&mut minicbor_serde::Serializer::new(&mut *out));
     unsigned_doubles(&mut out[start..])
 }
 
+/// CBOR's head of a 64-bit float (major type 7, additional information 27).
+const F64_HEAD: u8 = 0xfb;
+
 /// Every 64-bit float of the CBOR items in `bytes` with its zero made unsigned, and
-/// whether one is not finite.
+/// whether one is not finite: one pass over the items' heads (RFC 8949 §3), stepping
+/// over arguments and string payloads. Stops at a head that is not CBOR.
 fn unsigned_doubles(bytes: &mut [u8]) -> Written {
-    let mut doubles = Vec::new();
-    let mut d = minicbor::Decoder::new(bytes);
-    while d.position() < d.input().len() {
-        let at = d.position();
-        let step = match d.datatype() {
-            Ok(Type::F64) => d.f64().map(|v| doubles.push((at, v))),
-            Ok(Type::Array | Type::ArrayIndef) => d.array().map(drop),
-            Ok(Type::Map | Type::MapIndef) => d.map().map(drop),
-            Ok(Type::Tag) => d.tag().map(drop),
-            Ok(Type::Break) => {
-                d.set_position(at + 1);
-                Ok(())
-            }
-            Ok(_) => d.skip(),
-            Err(e) => Err(e),
-        };
-        if step.is_err() {
-            break;
-        }
-    }
     let mut written = Written::default();
-    for (at, v) in doubles {
-        written.non_finite |= !v.is_finite();
-        bytes[at + 1..at + 9].copy_from_slice(&unsigned_zero(v).to_be_bytes());
+    let mut i = 0;
+    while let Some(&b) = bytes.get(i) {
+        if b == F64_HEAD {
+            let Some(double) = bytes.get_mut(i + 1..i + 9) else {
+                break;
+            };
+            let mut be = [0; 8];
+            be.copy_from_slice(double);
+            let v = f64::from_be_bytes(be);
+            written.non_finite |= !v.is_finite();
+            if v == 0.0 {
+                double.copy_from_slice(&0.0f64.to_be_bytes());
+            }
+            i += 9;
+            continue;
+        }
+        let (major, info) = (b >> 5, b & 0x1f);
+        let argument_len = match info {
+            0..=23 | 31 => 0,
+            24..=27 => 1usize << (info - 24),
+            _ => break,
+        };
+        i += 1;
+        if (major == 2 || major == 3) && info != 31 {
+            let Some(argument) = bytes.get(i..i + argument_len) else {
+                break;
+            };
+            let len = if info < 24 {
+                u64::from(info)
+            } else {
+                argument.iter().fold(0, |n, &b| (n << 8) | u64::from(b))
+            };
+            i = i.saturating_add(usize::try_from(len).unwrap_or(usize::MAX));
+        }
+        i = i.saturating_add(argument_len);
     }
     written
 }
