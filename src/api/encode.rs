@@ -40,7 +40,7 @@ pub fn write_json<T: Serialize + ?Sized>(out: &mut Vec<u8>, value: &T) {
 /// `value` appended to `out` as CBOR: maps with text keys, every float 64 bits, −0.0 as
 /// 0.0 as in JSON, and whether a number is not finite. minicbor_serde writes the items;
 /// the doubles are then found by reading the items' heads as RFC 8949 lays them out
-/// ([`unsigned_doubles`]), whatever calls minicbor made to write them.
+/// (`unsigned_doubles`), whatever calls minicbor made to write them.
 pub fn write_cbor<T: Serialize + ?Sized>(out: &mut Vec<u8>, value: &T) -> Written {
     let start = out.len();
     let _ = value.serialize(&mut minicbor_serde::Serializer::new(&mut *out));
