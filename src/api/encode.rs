@@ -47,9 +47,6 @@ pub fn write_cbor<T: Serialize + ?Sized>(out: &mut Vec<u8>, value: &T) -> Writte
     unsigned_doubles(&mut out[start..])
 }
 
-/// CBOR's head of a 64-bit float (major type 7, additional information 27).
-const F64_HEAD: u8 = 0xfb;
-
 /// Every 64-bit float of the CBOR items in `bytes` with its zero made unsigned, and
 /// whether one is not finite: one pass over the items' heads (RFC 8949 §3), stepping
 /// over arguments and string payloads. Stops at a head that is not CBOR.
@@ -57,7 +54,7 @@ fn unsigned_doubles(bytes: &mut [u8]) -> Written {
     let mut written = Written::default();
     let mut i = 0;
     while let Some(&b) = bytes.get(i) {
-        if b == F64_HEAD {
+        if b == F64 {
             let Some(double) = bytes.get_mut(i + 1..i + 9) else {
                 break;
             };

@@ -143,10 +143,7 @@ pub struct PathSample {
 impl PathSample {
     /// Whether every number of the sample is finite.
     pub fn is_finite(&self) -> bool {
-        self.g
-            .iter()
-            .chain(self.g_dot.iter())
-            .all(|v| v.is_finite())
+        all_finite(&self.g) && all_finite(&self.g_dot)
     }
 }
 

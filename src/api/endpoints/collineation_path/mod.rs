@@ -85,17 +85,29 @@ impl PathAnswer {
     /// The whole answer, every sample in memory (for CSV and SVG); 422 when a number
     /// would not be finite.
     pub fn response(&self) -> Result<CollineationPathResponse, ApiError> {
-        let times = self.plan.times.iter();
-        for t in times.clone() {
-            finite_or(self.plan.sample_is_finite(t), "g0")?;
-        }
+        let (times, duration) = (self.plan.times.iter(), self.plan.duration);
+        let mut finite = true;
+        let samples = times
+            .clone()
+            .map(|t| {
+                let s = self.plan.sample(t);
+                finite &= s.is_finite();
+                PathSampleWire::at(&s, duration)
+            })
+            .collect();
+        let camera = self.head.camera.as_ref().map(|_| {
+            times
+                .filter_map(|t| {
+                    let pose = self.plan.camera(t)?;
+                    finite &= pose.is_finite();
+                    Some(CameraWire::at(t, duration, &pose))
+                })
+                .collect()
+        });
+        finite_or(finite, "g0")?;
         Ok(CollineationPathResponse {
-            samples: times.clone().map(|t| self.sample(t)).collect(),
-            camera: self
-                .head
-                .camera
-                .as_ref()
-                .map(|_| times.filter_map(|t| self.camera(t)).collect()),
+            samples,
+            camera,
             ..self.head.clone()
         })
     }
