@@ -170,6 +170,64 @@ def run(url, scenes, seed):
     return rows
 
 
+def plane_point(k_inv, n, d, u):
+    """The point of the plane (n, d) seen at pixel u in the desired image."""
+    ray = k_inv @ np.array([u[0], u[1], 1.0])
+    return ray * (d / (n @ ray))
+
+
+def run_lines(url, scenes, seed):
+    """A coplanar target of 4 points, planned alone and with 4 lines of the plane (each by
+    two noisy points in each image, the initial ones elsewhere on the 3-D line): the
+    points' s*(0.5) error, for short (40–60 px) and long (≥ 300 px) lines."""
+    rows = []
+    for length in ("short", "long"):
+        for sigma in (0.5, 1.0):
+            rng = np.random.default_rng(seed)
+            alone, with_lines, refused = [], [], {"alone": 0, "with lines": 0}
+            for _ in range(scenes):
+                while True:
+                    k, n, d, r0, b0, x = scene(rng, True)
+                    x = x[:4]
+                    k_inv = np.linalg.inv(k)
+                    segments = []
+                    for _ in range(4):
+                        while True:
+                            a = rng.uniform([0.1 * W, 0.1 * H], [0.9 * W, 0.9 * H])
+                            b = rng.uniform([0.1 * W, 0.1 * H], [0.9 * W, 0.9 * H])
+                            gap = np.linalg.norm(a - b)
+                            if (length == "long" and gap >= 300) or (
+                                    length == "short" and 40 <= gap <= 60):
+                                break
+                        segments.append((plane_point(k_inv, n, d, a), plane_point(k_inv, n, d, b)))
+                    ends0 = np.array([p for a, b in segments
+                                      for p in (a + 0.2 * (b - a), a + 0.85 * (b - a))])
+                    p0 = project(k, r0, b0, ends0, 0.0)
+                    if np.all((p0[:, 0] > 0) & (p0[:, 0] < W) & (p0[:, 1] > 0) & (p0[:, 1] < H)):
+                        break
+                noisy = lambda p: p + rng.normal(scale=sigma, size=p.shape)
+                initial = noisy(project(k, r0, b0, x, 0.0))
+                desired = noisy(project(k, r0, b0, x, 1.0))
+                truth = project(k, r0, b0, x, 0.5)
+                ends1 = np.array([p for a, b in segments for p in (a, b)])
+                l0, l1 = noisy(p0), noisy(project(k, r0, b0, ends1, 1.0))
+                points = [{"initial": a.tolist(), "desired": b.tolist()}
+                          for a, b in zip(initial, desired)]
+                lines = [{"initial": l0[2 * j:2 * j + 2].tolist(),
+                          "desired": l1[2 * j:2 * j + 2].tolist()} for j in range(4)]
+                body = {"points": points, "k": k.tolist(), "normal_hint": n.tolist(), "samples": 3}
+                for out, extra, arm in ((alone, {}, "alone"),
+                                        (with_lines, {"lines": lines}, "with lines")):
+                    a = post(url, "/feature-trajectories", {**body, **extra})
+                    if "refused" in a:
+                        refused[arm] += 1
+                        continue
+                    got = np.array(a["samples"][1]["points"])
+                    out.extend(np.linalg.norm(got - truth, axis=1))
+            rows.append((length, sigma, stats(alone), stats(with_lines), refused))
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--url", default="http://127.0.0.1:8080")
@@ -194,6 +252,14 @@ def main():
                   f"{ratio}")
     print("targets (coplanar): ratios ≤ 1.05 median, 1.1 95th, 1.5 worst; nothing refused "
           "that OpenCV answers")
+    print("4 coplanar points, alone (= OpenCV's findHomography of them: 4 points are fitted "
+          "exactly) and with 4 lines of the plane; the points' s*(0.5) error:")
+    print(f"{'lines':<13}{'σ px':>6}  {'4 points':>26}  {'4 points + 4 lines':>26}  ratios  "
+          "refused")
+    for length, sigma, alone, with_lines, refused in run_lines(args.url, args.scenes, args.seed):
+        ratio = " ".join(f"{a / b:.2f}" for a, b in zip(with_lines, alone))
+        print(f"{length:<13}{sigma:>6}  {fmt(alone):>26}  {fmt(with_lines):>26}  {ratio:<11} "
+              f"{refused}")
 
 
 if __name__ == "__main__":

@@ -89,6 +89,7 @@ fn bench_pipeline(c: &mut Criterion) {
         let input = FeatureInput {
             initial: &initial,
             desired: &desired,
+            lines: &[],
             g0: None,
             epipole: None,
             k: Some(&k),
@@ -113,6 +114,61 @@ fn bench_pipeline(c: &mut Criterion) {
                 })
             },
         );
+    }
+    group.finish();
+}
+
+/// Lines against points (issue: 20 points + 20 lines within 2 × 40 points): a planar
+/// target, each line by two of its points in each image, 101 samples.
+fn bench_lines(c: &mut Criterion) {
+    use servopath::geometry::estimation::lines::LineMatch;
+    let mut group = c.benchmark_group("points and lines, 101 samples");
+    let scene = general_scene();
+    let k = Intrinsics::new(scene.k, "k").unwrap();
+    let times = Times::evenly(101).unwrap();
+    let xs = scene.points(&mut Rng::new(40), 80, 0);
+    let (initial, desired) = matches(&scene, &xs);
+    let px = |x: &scene::V3, t: f64| Vector2::from(scene.project(x, t));
+    let lines: Vec<LineMatch> = xs[40..]
+        .chunks(2)
+        .map(|p| {
+            let at = |s: f64| p[0] + (p[1] - p[0]) * s;
+            LineMatch::new(
+                [px(&at(0.2), 0.0), px(&at(0.85), 0.0)],
+                [px(&p[0], 1.0), px(&p[1], 1.0)],
+                0,
+            )
+            .unwrap()
+        })
+        .collect();
+    let input = |n: usize, lines: &'static [LineMatch]| FeatureInput {
+        initial: &initial[..n],
+        desired: &desired[..n],
+        lines,
+        g0: None,
+        epipole: None,
+        k: Some(&k),
+        motion: MotionRequest::Auto,
+        normal_hint: Some(scene.normal),
+        tolerance: 1e-6,
+        plane_points: None,
+        robust: None,
+        coplanar_tolerance_px: None,
+        noise_px: None,
+        held_inliers: None,
+        deadline: Deadline::NONE,
+    };
+    let lines: &'static [LineMatch] = Box::leak(lines.into_boxed_slice());
+    for (name, inp) in [
+        ("40 points", input(40, &[])),
+        ("20 points + 20 lines", input(20, lines)),
+    ] {
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let plan = features::plan(black_box(&inp)).unwrap();
+                plan.trajectories(&times, None, None).unwrap()
+            })
+        });
     }
     group.finish();
 }
@@ -272,6 +328,7 @@ fn bench_in_view(c: &mut Criterion) {
         let plan = features::plan(&FeatureInput {
             initial: &initial,
             desired: &desired,
+            lines: &[],
             g0: None,
             epipole: None,
             k: Some(&k),
@@ -335,6 +392,7 @@ criterion_group!(
     bench_path,
     bench_estimation,
     bench_pipeline,
+    bench_lines,
     bench_request
 );
 criterion_main!(benches);

@@ -80,5 +80,15 @@ int main(int argc, char** argv) {
               << point[0].get<double>() << ", " << point[1].get<double>() << "], velocity ["
               << velocity[0].get<double>() << ", " << velocity[1].get<double>() << "]\n";
   }
+  // With `lines` in the request: each sample's lines as (rho, theta), x cos θ + y sin θ = ρ.
+  for (size_t k = 0; k < 2 && k < plan["samples"].size(); ++k) {
+    const json& sample = plan["samples"][k];
+    if (!sample.contains("lines") || sample["lines"].empty()) break;
+    const json& line = sample["lines"][0];
+    const json& rate = sample["line_velocities"][0];
+    std::cout << "  t = " << sample["t"].get<double>() << ": line 0 (rho, theta) = ["
+              << line[0].get<double>() << ", " << line[1].get<double>() << "], rate ["
+              << rate[0].get<double>() << ", " << rate[1].get<double>() << "]\n";
+  }
   return 0;
 }

@@ -41,6 +41,14 @@ print("plane", features["plane"], "g0 from", features["g0_source"])
 for s in features["samples"][:2]:
     print(f"  t = {s['t']}: s*(t) of point 0 = {s['points'][0]}, velocity {s['velocities'][0]}")
 
+box = post("/feature-trajectories", load("readme_lines"))
+print("a box's edges: plane", box["plane"], "epipole from", box["epipole_source"])
+for s in box["samples"][:2]:
+    rho, theta = s["lines"][0]
+    rho_dot, theta_dot = s["line_velocities"][0]
+    print(f"  t = {s['t']}: line 0 at rho = {rho:.3f} px, theta = {theta:.5f} rad, "
+          f"rate ({rho_dot:.3f} px, {theta_dot:.5f} rad) per unit t")
+
 report = post("/validate", load("readme_validate"))
 print("invariant under the reference calibrations:", report["invariant"],
       f"(largest deviation {report['max_deviation_px']:.3f} px)")

@@ -54,7 +54,11 @@ pub fn features(
     repr: Representation,
     streamed: bool,
 ) -> (usize, &'static str) {
-    let n = req.initial.len();
+    // A line is sampled as its two points, and a little more.
+    let n = req
+        .initial
+        .len()
+        .saturating_add(req.lines.len().saturating_mul(2));
     let point_samples = req.timing.count().saturating_mul(n);
     let held = match repr {
         Representation::Svg => point_samples.saturating_mul(PER_POINT_SAMPLE_SVG),

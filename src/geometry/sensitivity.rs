@@ -457,6 +457,7 @@ pub fn run(req: &ValidateRequest, bounds: &Bounds, deadline: Deadline) -> Result
             Probe::Points(Box::new(FeatureInput {
                 initial,
                 desired,
+                lines: &[],
                 g0,
                 epipole: None,
                 k: None,

@@ -15,6 +15,7 @@ fn input<'a>(
     FeatureInput {
         initial,
         desired,
+        lines: &[],
         g0: None,
         epipole: None,
         k,
@@ -369,7 +370,7 @@ fn leaving_the_image_is_reported() {
             x < 0.0 || y < 0.0 || x > size[0] || y > size[1]
         });
         if let Some((_, t)) = first_out {
-            expected.push((i, t));
+            expected.push((features::Feature::Point(i), t));
         }
     }
     assert!(!expected.is_empty());

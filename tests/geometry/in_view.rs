@@ -14,6 +14,7 @@ fn plan_of(scene: &Scene, xs: &[V3], k: &Intrinsics) -> Result<FeaturePlan, Geom
     features::plan(&FeatureInput {
         initial: &initial,
         desired: &desired,
+        lines: &[],
         g0: None,
         epipole: None,
         k: Some(k),

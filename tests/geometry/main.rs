@@ -8,6 +8,7 @@ mod support;
 mod features;
 mod golden;
 mod in_view;
+mod lines;
 mod noise;
 mod path;
 mod props;

@@ -38,6 +38,7 @@ fn input<'a>(
     FeatureInput {
         initial,
         desired,
+        lines: &[],
         g0: None,
         epipole: None,
         k: Some(k),

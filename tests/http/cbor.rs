@@ -2,7 +2,7 @@
 //! number, and the same errors for the same faults.
 
 use crate::support::http::{json_post, oneshot, Answer};
-use crate::support::json::{mat_json, points_json};
+use crate::support::json::{lines_json, mat_json, points_json};
 use crate::support::scene::{Class, Rng, Scene};
 use axum::body::Body;
 use axum::http::Request;
@@ -95,6 +95,17 @@ fn requests() -> Vec<(&'static str, Value)> {
             json!({"g0": g0, "k_hat": k, "normal_hint": normal}),
         ));
         out.push(("/validate", json!({"points": points, "k_hat": k})));
+        if class == Class::General {
+            // Lines, small and streamed.
+            let ends = scene.points(&mut rng, 0, 4);
+            let lines = lines_json(&scene, &[(ends[0], ends[1]), (ends[2], ends[3])]);
+            for samples in [11, 1000] {
+                out.push((
+                    "/feature-trajectories",
+                    json!({"points": points, "lines": lines, "k": k, "samples": samples}),
+                ));
+            }
+        }
     }
     out
 }

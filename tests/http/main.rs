@@ -9,6 +9,7 @@ mod cbor;
 mod contract;
 mod endpoints;
 mod in_view;
+mod lines;
 mod operations;
 mod render;
 mod robustness;

@@ -32,3 +32,19 @@ pub fn json_mat(v: &Value) -> M3 {
 pub fn json_vec(v: &Value) -> V3 {
     V3::from_fn(|i, _| v[i].as_f64().expect("a number"))
 }
+
+/// Matched lines `[{"initial": [[x, y], [x, y]], "desired": [[x, y], [x, y]]}, …]` of 3-D
+/// segments (a, b): the desired image's points at a and b, the initial image's elsewhere
+/// on the 3-D line (at 0.2 and 0.85 of the way), so that no point corresponds.
+pub fn lines_json(scene: &Scene, segments: &[(V3, V3)]) -> Vec<Value> {
+    segments
+        .iter()
+        .map(|(a, b)| {
+            let at = |s: f64, t: f64| scene.project(&(a + (b - a) * s), t);
+            json!({
+                "initial": [at(0.2, 0.0), at(0.85, 0.0)],
+                "desired": [at(0.0, 1.0), at(1.0, 1.0)],
+            })
+        })
+        .collect()
+}

@@ -3,8 +3,8 @@
 
 use super::least_squares::{least_squares, Jacobian, Stopping};
 use super::linear::{
-    add_row, finite_or, mat_of, normalized_pairs, null_vector, Mat9, Normalization, Point, Vec9,
-    DEGENERATE,
+    add_point_rows, finite_or, mat_of, normalized_pairs, null_vector, Mat9, Normalization, Point,
+    Vec9, DEGENERATE,
 };
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::linalg::{Mat3, PointArray, Vec3};
@@ -20,15 +20,7 @@ pub fn homography_dlt(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
     let (nd, ni, pairs) = normalized_pairs(desired, initial);
     let mut ata = Mat9::zeros();
     for (x, y) in pairs {
-        let (u, v) = (y.x, y.y);
-        add_row(
-            &mut ata,
-            &Vec9::from_column_slice(&[0.0, 0.0, 0.0, -x.x, -x.y, -1.0, v * x.x, v * x.y, v]),
-        );
-        add_row(
-            &mut ata,
-            &Vec9::from_column_slice(&[x.x, x.y, 1.0, 0.0, 0.0, 0.0, -u * x.x, -u * x.y, -u]),
-        );
+        add_point_rows(&mut ata, &x, &y);
     }
     let (h, conditioning) = null_vector(&ata);
     if conditioning < DEGENERATE {
@@ -218,6 +210,17 @@ pub fn refine_homography_sampson(
 /// both images: ε ᵀ(J Jᵀ)⁻¹ ε ≈ the squared geometric distance of the match to the model
 /// in the 4-D space of (x*, x0) (Hartley & Zisserman, eq. 4.13). Squared pixels.
 pub fn homography_sampson_squared(g: &Mat3, desired: &Point, initial: &Point) -> f64 {
+    let (e, [a, b, c]) = sampson_terms(g, desired, initial);
+    let det = a * c - b * b;
+    if det.is_nan() || det <= 0.0 {
+        return f64::INFINITY;
+    }
+    (c * e[0] * e[0] - 2.0 * b * e[0] * e[1] + a * e[1] * e[1]) / det
+}
+
+/// ε = (x0 × G x*)₁,₂ and the entries (a, b, c) of its spread J Jᵀ = [a b; b c], J its
+/// derivative in (x*, y*, u, v): the terms of the Sampson error.
+pub(super) fn sampson_terms(g: &Mat3, desired: &Point, initial: &Point) -> ([f64; 2], [f64; 3]) {
     let h = g * Vec3::new(desired.x, desired.y, 1.0);
     let (u, v) = (initial.x, initial.y);
     let e = [v * h.z - h.y, h.x - u * h.z];
@@ -227,10 +230,5 @@ pub fn homography_sampson_squared(g: &Mat3, desired: &Point, initial: &Point) ->
         [g.m11 - u * g.m31, g.m12 - u * g.m32, -h.z, 0.0],
     ];
     let dot = |a: &[f64; 4], b: &[f64; 4]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-    let (a, b, c) = (dot(&j[0], &j[0]), dot(&j[0], &j[1]), dot(&j[1], &j[1]));
-    let det = a * c - b * b;
-    if det.is_nan() || det <= 0.0 {
-        return f64::INFINITY;
-    }
-    (c * e[0] * e[0] - 2.0 * b * e[0] * e[1] + a * e[1] * e[1]) / det
+    (e, [dot(&j[0], &j[0]), dot(&j[0], &j[1]), dot(&j[1], &j[1])])
 }

@@ -71,6 +71,19 @@ pub(super) fn add_row(ata: &mut Mat9, row: &Vec9) {
     *ata += row * row.transpose();
 }
 
+/// The two DLT rows of a point match, x0 × H x* = 0, x* and x0 = (u, v, 1) homogeneous.
+pub(super) fn add_point_rows(ata: &mut Mat9, x: &Vec3, y: &Vec3) {
+    let (u, v) = (y.x, y.y);
+    add_row(
+        ata,
+        &Vec9::from_column_slice(&[0.0, 0.0, 0.0, -x.x, -x.y, -1.0, v * x.x, v * x.y, v]),
+    );
+    add_row(
+        ata,
+        &Vec9::from_column_slice(&[x.x, x.y, 1.0, 0.0, 0.0, 0.0, -u * x.x, -u * x.y, -u]),
+    );
+}
+
 pub(super) fn mat_of(v: &Vec9) -> Mat3 {
     Mat3::from_row_slice(v.as_slice())
 }

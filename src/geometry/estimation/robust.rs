@@ -211,8 +211,8 @@ const H_ITERATIONS_WITH_F_FALLBACK: usize = 500;
 /// and a median that 50 % of outliers cannot move).
 pub const MIN_POINTS_FOR_NOISE: usize = 8;
 
-/// χ² quantiles of χ²(2) and χ²(1): at [`LQS_QUANTILE`], the median, and 99.9 %.
-const CHI2_2: (f64, f64, f64) = (0.713_350, 1.386_294, 13.815_511);
+/// χ² quantiles of χ²(2) and χ²(1): at the LQS quantile, the median, and 99.9 %.
+pub const CHI2_2: (f64, f64, f64) = (0.713_350, 1.386_294, 13.815_511);
 
 const CHI2_1: (f64, f64, f64) = (0.148_472, 0.454_936, 10.827_566);
 

@@ -2,6 +2,7 @@
 
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::estimation::lines::LineMatch;
 use crate::geometry::estimation::Point;
 use crate::geometry::estimation::{InlierThreshold, RobustReport};
 use crate::geometry::intrinsics::Intrinsics;
@@ -62,6 +63,8 @@ pub struct FeatureInput<'a> {
     pub initial: &'a [Point],
     /// x*ᵢ, desired image.
     pub desired: &'a [Point],
+    /// Matched lines (docs/MATH.md, "Lines"): with the points, at least 4 features.
+    pub lines: &'a [LineMatch],
     pub g0: Option<Mat3>,
     pub epipole: Option<Vec3>,
     pub k: Option<&'a Intrinsics>,

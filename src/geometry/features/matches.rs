@@ -4,12 +4,13 @@ use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::Point;
 use crate::geometry::linalg::PointArray;
 
-/// The points are usable: as many of each, at least 4, finite, and (unless robust
+/// The points are usable: as many of each, at least `min_points`, finite, and (unless robust
 /// estimation sorts them out, `duplicates_allowed`) no position twice in an image.
 pub(super) fn check_points(
     initial: &[Point],
     desired: &[Point],
     duplicates_allowed: bool,
+    min_points: usize,
 ) -> Result<()> {
     if initial.len() != desired.len() {
         return Err(GeometryError::invalid(
@@ -17,11 +18,11 @@ pub(super) fn check_points(
             "every point needs an initial and a desired position",
         ));
     }
-    if initial.len() < 4 {
+    if initial.len() < min_points {
         return Err(GeometryError::invalid(
             "points",
             format!(
-                "at least 4 matched points are needed, got {}",
+                "at least {min_points} matched points are needed, got {}",
                 initial.len()
             ),
         ));

@@ -8,6 +8,7 @@
 
 mod beta;
 mod input;
+mod lines;
 mod matches;
 mod pipeline;
 mod plan;
@@ -21,7 +22,8 @@ pub use input::{
     check_image_size, FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX,
     EPIPOLE_SCALE_RANGE,
 };
+pub use lines::PlannedLine;
 pub use pipeline::plan;
-pub use plan::{FeaturePlan, Visibility};
+pub use plan::{Feature, FeaturePlan, Visibility};
 pub use reference::largest_triangle;
 pub use sampling::{SampleBuffers, Trajectories};

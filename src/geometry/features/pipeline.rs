@@ -3,13 +3,17 @@
 
 use super::beta::{fit_beta, plan_path, trajectory_epipole};
 use super::input::{FeatureInput, Plane, EPIPOLE_SCALE_RANGE};
+use super::lines::PlannedLine;
 use super::matches::{check_points, duplicates};
 use super::plan::FeaturePlan;
 use super::reference::reference_plane;
+use super::reference::{reference_with_lines, WithLines};
 use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::estimation::dehomogenize;
+use crate::geometry::estimation::lines::LineMatch;
 use crate::geometry::estimation::robust;
 use crate::geometry::estimation::{InlierThreshold, RobustReport};
-use crate::geometry::linalg::{PointArray, Vec3};
+use crate::geometry::linalg::{Mat3, PointArray, Vec3};
 use robust::{robust_inliers, subset};
 
 /// Plan the features, stage by stage: check the input, find the inliers, estimate G0
@@ -17,25 +21,54 @@ use robust::{robust_inliers, subset};
 /// Sampling ([`FeaturePlan::trajectories`]) and the visibility check follow.
 pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
     check_input(input)?;
-    let (estimated, inliers, robust) = inlier_mask(input)?;
+    let n = input.initial.len();
+    let WithLines {
+        reference,
+        estimated,
+        inliers,
+        line_inliers,
+        robust,
+    } = if input.lines.is_empty() {
+        let (estimated, inliers, robust) = inlier_mask(input)?;
+        input.deadline.check()?;
+        WithLines {
+            reference: reference_plane(input, &estimated)?,
+            estimated,
+            inliers,
+            line_inliers: Vec::new(),
+            robust,
+        }
+    } else {
+        // Fewer than 4 points: the points and lines decide together.
+        let masks = (n >= 4).then(|| inlier_mask(input)).transpose()?;
+        input.deadline.check()?;
+        reference_with_lines(input, masks)?
+    };
     input.deadline.check()?;
-    let reference = reference_plane(input, &estimated)?;
-    input.deadline.check()?;
-    let desired_h: PointArray<Vec3> = input
+    // The points, then the two desired points of each line: all travel as points do.
+    let mut desired_h: PointArray<Vec3> = input
         .desired
         .iter()
+        .chain(input.lines.iter().flat_map(|l| l.desired()))
         .map(|p| Vec3::new(p.x, p.y, 1.0))
         .collect();
-    let path = plan_path(input, &reference, &estimated, &desired_h)?;
+    let mut tracked = estimated.clone();
+    tracked.extend(line_inliers.iter().flat_map(|&k| [k, k]));
+    let path = plan_path(input, &reference, &tracked, &desired_h)?;
     let (epipole, epipole_source) = trajectory_epipole(&path, reference.epipole);
     let path = path.with_epipole(epipole);
     let coplanar = matches!(reference.plane, Plane::Coplanar);
-    let (beta, residual_px) = fit_beta(
+    let line_epipole = epipole.filter(|_| !coplanar);
+    let (mut beta, residual_px) =
+        fit_beta(path.initial(), line_epipole, &desired_h[..n], input.initial)?;
+    let lines = plan_lines(
         path.initial(),
-        epipole.filter(|_| !coplanar),
-        &desired_h,
-        input.initial,
+        line_epipole.as_ref(),
+        input.lines,
+        &line_inliers,
     )?;
+    beta.extend(lines.iter().flat_map(|l| l.beta));
+    desired_h.shrink_to_fit();
     Ok(FeaturePlan {
         path,
         g0_source: reference.g0_source,
@@ -45,19 +78,64 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         beta,
         residual_px,
         inliers,
+        lines,
         plane_evidence: reference.evidence,
         robust,
         warnings: reference.warnings,
+        point_count: n,
         desired_h,
         estimated,
         constrained: None,
     })
 }
 
+/// Stage 6 for lines: each line's β and orientation ([`PlannedLine::new`]).
+fn plan_lines(
+    g0: &Mat3,
+    epipole: Option<&Vec3>,
+    lines: &[LineMatch],
+    inliers: &[bool],
+) -> Result<Vec<PlannedLine>> {
+    let start = |x: &Vec3, b: f64| {
+        let h = g0 * x + epipole.map_or(Vec3::zeros(), |e| e * b);
+        dehomogenize(&h).map(|p| [p.x, p.y])
+    };
+    lines
+        .iter()
+        .zip(inliers)
+        .enumerate()
+        .map(|(j, (line, &inlier))| {
+            PlannedLine::new(g0, epipole, line, inlier, start).ok_or_else(|| {
+                GeometryError::degenerate(
+                    format!("lines[{j}]"),
+                    "its points map to one point or to infinity at t = 0: G0 does not fit the line",
+                )
+            })
+        })
+        .collect()
+}
+
 /// Stage 1: the points and options are usable.
 fn check_input(input: &FeatureInput<'_>) -> Result<()> {
-    check_points(input.initial, input.desired, input.robust.is_some())?;
+    // With lines, points are optional: 4 features in all.
+    let min_points = if input.lines.is_empty() { 4 } else { 0 };
+    check_points(
+        input.initial,
+        input.desired,
+        input.robust.is_some(),
+        min_points,
+    )?;
     let n = input.initial.len();
+    if !input.lines.is_empty() && n + input.lines.len() < 4 {
+        return Err(GeometryError::invalid(
+            "lines",
+            format!(
+                "at least 4 features are needed, points and lines together: got {n} points and \
+                 {} lines",
+                input.lines.len()
+            ),
+        ));
+    }
     if input
         .coplanar_tolerance_px
         .is_some_and(|t| !(t.is_finite() && t > 0.0))

@@ -5,10 +5,14 @@ use super::input::{FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX};
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::coplanarity::{self, PlaneEvidence};
 use crate::geometry::estimation::epipolar::{determined, refine_essential, F_ITERATIONS};
-use crate::geometry::estimation::robust::kept;
+use crate::geometry::estimation::lines::{
+    estimate_homography_with_lines, line_error, refine_with_lines, robust_features, LineMatch,
+};
+use crate::geometry::estimation::robust::{kept, CHI2_2};
 use crate::geometry::estimation::{
     self, estimate_homography, homography_sampson_squared, plane_homography, transfer_error, Point,
 };
+use crate::geometry::estimation::{InlierThreshold, RobustReport};
 use crate::geometry::linalg::{Mat3, Vec3};
 use crate::geometry::path::collineation::InitialCollineation;
 use crate::geometry::warning::{Undetermined, Warning};
@@ -275,4 +279,134 @@ pub(super) fn fundamental_undetermined(
         Ok(c) if c < estimation::DEGENERATE => Some((Undetermined::IllConditioned, *h)),
         _ => None,
     }
+}
+
+/// What stages 2–3 found with lines: the reference, the points' masks (as
+/// `pipeline::inlier_mask` gives them), the lines' inliers and what robust estimation
+/// used.
+pub(super) struct WithLines {
+    pub(super) reference: Reference,
+    pub(super) estimated: Vec<bool>,
+    pub(super) inliers: Vec<bool>,
+    pub(super) line_inliers: Vec<bool>,
+    pub(super) robust: Option<RobustReport>,
+}
+
+/// The points' masks of stage 2, with what robust estimation used.
+pub(super) type PointMasks = (Vec<bool>, Vec<bool>, Option<RobustReport>);
+
+/// Stages 2–3 with lines: G0 and its plane as [`reference_plane`] gives them from the
+/// points (`masks`: at least 4 of them), refit to the points and lines together when
+/// the target is one plane; without `masks` (fewer than 4 points), the homography of
+/// all features, robust over both when asked (a target of lines is a plane's unless G0
+/// is given). Lines off the plane cannot be judged (two image lines are always the
+/// images of some 3-D line): only a plane's lines can be outliers.
+pub(super) fn reference_with_lines(
+    input: &FeatureInput<'_>,
+    masks: Option<PointMasks>,
+) -> Result<WithLines> {
+    let lines = input.lines;
+    if let Some((estimated, inliers, robust)) = masks {
+        let mut reference = reference_plane(input, &estimated)?;
+        let judged = reference.plane == Plane::Coplanar
+            || (reference.plane == Plane::Given && reference.epipole.is_none());
+        let line_inliers: Vec<bool> = match robust.as_ref().map(|r| r.threshold_px) {
+            Some(t) if judged => lines
+                .iter()
+                .map(|l| line_error(reference.g0.matrix(), l) <= t)
+                .collect(),
+            _ => vec![true; lines.len()],
+        };
+        if reference.plane == Plane::Coplanar && !lines.is_empty() {
+            // From the points' homography, which is near: the lines refine it.
+            let kept_lines = kept_lines(lines, &line_inliers);
+            let g = refine_with_lines(
+                reference.g0.matrix(),
+                &kept(input.desired, &estimated),
+                &kept(input.initial, &estimated),
+                &kept_lines,
+            );
+            reference.g0 = InitialCollineation::new(g)?;
+        }
+        return Ok(WithLines {
+            reference,
+            estimated,
+            inliers,
+            line_inliers,
+            robust,
+        });
+    }
+    let n = input.initial.len();
+    let (points, line_inliers, robust) = match input.robust {
+        None => (vec![true; n], vec![true; lines.len()], None),
+        Some(threshold) => {
+            let t = match (threshold, input.noise_px) {
+                (InlierThreshold::Pixels(t), _) => t,
+                (InlierThreshold::FromNoise, Some(sigma)) => CHI2_2.2.sqrt() * sigma,
+                (InlierThreshold::FromNoise, None) => {
+                    return Err(GeometryError::invalid(
+                        "robust.threshold_px",
+                        "with fewer than 4 points the noise cannot be estimated from the \
+                         matches: give `threshold_px`, or the noise as `noise_px`",
+                    ))
+                }
+            };
+            let (p, l) = match input.g0 {
+                Some(g) => (
+                    (0..n)
+                        .map(|j| transfer_error(&g, &input.desired[j], &input.initial[j]) <= t)
+                        .collect(),
+                    lines.iter().map(|l| line_error(&g, l) <= t).collect(),
+                ),
+                None => robust_features(input.desired, input.initial, lines, t, input.deadline)?,
+            };
+            let report = RobustReport {
+                threshold_px: t,
+                noise_px: None,
+                merged: 0,
+            };
+            (p, l, Some(report))
+        }
+    };
+    let (g0, g0_source, plane) = match input.g0 {
+        Some(g) => (g, Source::Given, Plane::Given),
+        None => (
+            homography_of(input, &points, &line_inliers)?,
+            Source::Estimated,
+            Plane::Coplanar,
+        ),
+    };
+    let reference = Reference {
+        g0: InitialCollineation::new(g0)?,
+        g0_source,
+        plane,
+        epipole: input.epipole.map(|e| (e, Source::Given)),
+        evidence: None,
+        warnings: Vec::new(),
+    };
+    Ok(WithLines {
+        reference,
+        estimated: points.clone(),
+        inliers: points,
+        line_inliers,
+        robust,
+    })
+}
+
+/// The lines `mask` keeps.
+fn kept_lines(lines: &[LineMatch], mask: &[bool]) -> Vec<LineMatch> {
+    lines
+        .iter()
+        .zip(mask)
+        .filter_map(|(l, &k)| k.then_some(*l))
+        .collect()
+}
+
+/// The homography of the kept points and lines (docs/MATH.md, "Lines").
+fn homography_of(input: &FeatureInput<'_>, points: &[bool], lines: &[bool]) -> Result<Mat3> {
+    estimate_homography_with_lines(
+        &kept(input.desired, points),
+        &kept(input.initial, points),
+        &kept_lines(input.lines, lines),
+    )
 }

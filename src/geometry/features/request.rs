@@ -7,6 +7,7 @@ use crate::geometry::bounds::{finite_or, vector, Bounds};
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::coplanarity::PlaneTest;
+use crate::geometry::estimation::lines::LineMatch;
 use crate::geometry::estimation::{InlierThreshold, Point};
 use crate::geometry::features::uncertainty::{self, Uncertainty};
 use crate::geometry::features::{self, check_image_size, FeatureInput, FeaturePlan, SampleBuffers};
@@ -27,6 +28,8 @@ pub struct FeatureRequest {
     pub initial: PointArray<Point>,
     /// x*ᵢ, desired image.
     pub desired: PointArray<Point>,
+    /// The lines as given, (initial, desired) points of each: checked by [`plan`].
+    pub lines: Vec<([Point; 2], [Point; 2])>,
     pub g0: Option<Mat3>,
     pub epipole: Option<[f64; 3]>,
     pub k: Option<Mat3>,
@@ -77,23 +80,26 @@ pub struct PlannedFeatures {
 
 /// The features of a request, every stage in order.
 pub fn plan(req: FeatureRequest, bounds: &Bounds, deadline: Deadline) -> Result<PlannedFeatures> {
-    let n = req.initial.len();
+    // A line's sample is a point's and a little more.
+    let n = req.initial.len() + req.lines.len();
     let (times, mut duration) = req.timing.resolve(bounds.max_samples)?;
     if times.len().saturating_mul(n) > bounds.max_output {
         return Err(GeometryError::invalid(
             "samples",
             format!(
-                "samples × points = {} × {n} exceeds the output limit of {}: ask for fewer samples",
+                "samples × features = {} × {n} exceeds the output limit of {}: ask for fewer samples",
                 times.len(),
                 bounds.max_output
             ),
         ));
     }
+    let lines = LineMatch::all(&req.lines)?;
     let k = req.k.map(|k| Intrinsics::new(k, "k")).transpose()?;
     let image_size = req.image_size.map(check_image_size).transpose()?;
     let input = FeatureInput {
         initial: &req.initial,
         desired: &req.desired,
+        lines: &lines,
         g0: req.g0,
         epipole: req.epipole.map(|e| vector(e, "epipole")).transpose()?,
         k: k.as_ref(),
@@ -147,7 +153,7 @@ pub fn plan(req: FeatureRequest, bounds: &Bounds, deadline: Deadline) -> Result<
     } else {
         None
     };
-    let mut buffers = SampleBuffers::with_capacity(plan.point_count());
+    let mut buffers = SampleBuffers::with_capacity(plan.tracked_count());
     let timed = speed::timed(req.limits.as_ref(), duration, deadline, |t| {
         plan.speeds(t, &mut buffers)
     })?;
@@ -158,6 +164,7 @@ pub fn plan(req: FeatureRequest, bounds: &Bounds, deadline: Deadline) -> Result<
         .beta
         .iter()
         .chain(&plan.residual_px)
+        .chain(plan.lines.iter().map(|l| &l.residual_px))
         .all(|v| v.is_finite())
         && plan.epipole.is_none_or(|e| e.iter().all(|v| v.is_finite()));
     // G0 comes from the request when given, else from the points.
@@ -185,10 +192,12 @@ fn uncertainty_of(
     times: &Times,
     deadline: Deadline,
 ) -> Result<Uncertainty> {
-    let Some(evidence) = plan
+    // The caller's noise, else the noise the matches showed the plane test.
+    let shown = plan
         .plane_evidence
         .filter(|e| e.test != PlaneTest::ChiSquareDefault)
-    else {
+        .map(|e| e.noise_px);
+    let Some(noise_px) = input.noise_px.or(shown) else {
         return Err(GeometryError::invalid(
             "uncertainty",
             "needs the image noise: give `noise_px`, or at least 10 points for the noise \
@@ -202,7 +211,9 @@ fn uncertainty_of(
              (constraint active): ask without `keep_in_view`",
         ));
     }
-    if times.len().saturating_mul(plan.point_count()) > MAX_UNCERTAIN_POINT_SAMPLES {
+    // A line costs the replans of two points.
+    let tracked = plan.point_count() + 2 * plan.line_count();
+    if times.len().saturating_mul(tracked) > MAX_UNCERTAIN_POINT_SAMPLES {
         return Err(GeometryError::invalid(
             "uncertainty",
             format!(
@@ -211,8 +222,13 @@ fn uncertainty_of(
             ),
         ));
     }
-    let u = uncertainty::propagate(input, plan, times, evidence.noise_px, deadline)?;
-    let finite = u.covariances.iter().flatten().all(|v| v.is_finite())
+    let u = uncertainty::propagate(input, plan, times, noise_px, deadline)?;
+    let finite = u
+        .covariances
+        .iter()
+        .chain(&u.line_covariances)
+        .flatten()
+        .all(|v| v.is_finite())
         && u.pose_sigma
             .iter()
             .flatten()

@@ -1,7 +1,7 @@
 //! Sampling the plan: sᵢ*(t) and its velocity at the requested times (eqs. (24)–(27)),
 //! in reusable buffers, and the visibility check.
 
-use super::plan::{FeaturePlan, Visibility};
+use super::plan::{Feature, FeaturePlan, Visibility};
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::in_view::{self, Imaging, InView};
@@ -22,6 +22,16 @@ pub struct Trajectories {
     /// Zᵢ(t)/Z*ᵢ, per sample and point.
     pub depth_ratios: Vec<f64>,
     pub visibility: Option<Visibility>,
+    pub line_count: usize,
+    /// (ρ, θ) per sample and line (docs/MATH.md, "Lines").
+    pub lines: Vec<[f64; 2]>,
+    /// (ρ̇, θ̇) per sample and line.
+    pub line_velocities: Vec<[f64; 2]>,
+    /// Zᵢ(t)/Z*ᵢ of the two desired points of each line, per sample and line.
+    pub line_depth_ratios: Vec<[f64; 2]>,
+    /// The image of the two desired points of each line (the segment that travels), per
+    /// sample and line.
+    pub line_points: Vec<[[f64; 2]; 2]>,
 }
 
 impl Trajectories {
@@ -36,6 +46,15 @@ impl Trajectories {
 
     pub fn sample_depth_ratios(&self, k: usize) -> &[f64] {
         &self.depth_ratios[k * self.point_count..(k + 1) * self.point_count]
+    }
+
+    /// The lines' (ρ, θ) of sample `k`.
+    pub fn sample_lines(&self, k: usize) -> &[[f64; 2]] {
+        &self.lines[k * self.line_count..(k + 1) * self.line_count]
+    }
+
+    pub fn sample_line_velocities(&self, k: usize) -> &[[f64; 2]] {
+        &self.line_velocities[k * self.line_count..(k + 1) * self.line_count]
     }
 }
 
@@ -59,14 +78,22 @@ impl FeaturePlan {
         image_size: Option<[f64; 2]>,
         deadline: Deadline,
     ) -> Result<Trajectories> {
-        let n = self.desired_h.len();
+        let (n, m) = (self.point_count, self.lines.len());
         let mut points = Vec::with_capacity(times.len() * n);
         let mut velocities = Vec::with_capacity(times.len() * n);
         let mut depth_ratios = Vec::with_capacity(times.len() * n);
+        let mut lines = Vec::with_capacity(times.len() * m);
+        let mut line_velocities = Vec::with_capacity(times.len() * m);
+        let mut line_depth_ratios = Vec::with_capacity(times.len() * m);
+        let mut line_points = Vec::with_capacity(times.len() * m);
         let visibility = self.sweep(times, duration_s, image_size, deadline, |s| {
-            points.extend_from_slice(&s.points);
-            velocities.extend_from_slice(&s.velocities);
-            depth_ratios.extend_from_slice(&s.depth_ratios);
+            points.extend_from_slice(s.points());
+            velocities.extend_from_slice(s.velocities());
+            depth_ratios.extend_from_slice(s.depth_ratios());
+            lines.extend_from_slice(&s.lines);
+            line_velocities.extend_from_slice(&s.line_velocities);
+            line_depth_ratios.extend_from_slice(&s.line_depth_ratios);
+            line_points.extend(s.points[n..].chunks_exact(2).map(|e| [e[0], e[1]]));
         })?;
         Ok(Trajectories {
             times: times.iter().collect(),
@@ -75,6 +102,11 @@ impl FeaturePlan {
             velocities,
             depth_ratios,
             visibility,
+            line_count: m,
+            lines,
+            line_velocities,
+            line_depth_ratios,
+            line_points,
         })
     }
 
@@ -94,6 +126,17 @@ impl FeaturePlan {
 
     /// The number of points sampled.
     pub fn point_count(&self) -> usize {
+        self.point_count
+    }
+
+    /// The number of lines sampled.
+    pub fn line_count(&self) -> usize {
+        self.lines.len()
+    }
+
+    /// The image positions each sample computes: the points and the two points of
+    /// every line.
+    pub fn tracked_count(&self) -> usize {
         self.desired_h.len()
     }
 
@@ -102,6 +145,29 @@ impl FeaturePlan {
     /// appended to `out`; `per` scales the velocities (1 / duration). On a constrained
     /// path, the same of that path ([`in_view::Imaging`]).
     pub fn sample_at(&self, t: f64, per: f64, out: &mut SampleBuffers) -> Result<()> {
+        out.point_count = self.point_count;
+        self.sample_points(t, per, out)?;
+        // Each line is the join of its two points (docs/MATH.md, "Lines").
+        for (j, line) in self.lines.iter().enumerate() {
+            let (a, b) = (self.point_count + 2 * j, self.point_count + 2 * j + 1);
+            let (p, q) = (out.points[a], out.points[b]);
+            let (vp, vq) = (out.velocities[a], out.velocities[b]);
+            let Some((polar, rate)) = line.polar(p, q, vp, vq) else {
+                return Err(GeometryError::degenerate(
+                    format!("lines[{j}]"),
+                    format!("its two points meet at t = {t:?}: the line is undefined there"),
+                ));
+            };
+            out.lines.push(polar);
+            out.line_velocities.push(rate);
+            out.line_depth_ratios
+                .push([out.depth_ratios[a], out.depth_ratios[b]]);
+        }
+        Ok(())
+    }
+
+    /// The points' part of [`FeaturePlan::sample_at`], the lines' points included.
+    fn sample_points(&self, t: f64, per: f64, out: &mut SampleBuffers) -> Result<()> {
         if let Some(c) = &self.constrained {
             let (imaging, path) = &**c;
             let pose = path.pose(t);
@@ -224,8 +290,15 @@ impl FeaturePlan {
                 ))
             }
         };
+        let n = self.point_count;
         let kept: PointArray<usize> = (0..self.desired_h.len())
-            .filter(|&i| self.inliers[i])
+            .filter(|&i| {
+                if i < n {
+                    self.inliers[i]
+                } else {
+                    self.lines[(i - n) / 2].inlier
+                }
+            })
             .collect();
         let pick = |v: &[f64]| kept.iter().map(|&i| v[i]).collect::<Vec<_>>();
         let desired: Vec<Vec3> = kept.iter().map(|&i| self.desired_h[i]).collect();
@@ -282,10 +355,22 @@ impl FeaturePlan {
             sink(&buffers);
         }
         Ok(image_size.map(|_| {
-            let exits: Vec<(usize, f64)> = exits
+            let first = self.point_count;
+            let mut seen = vec![false; self.lines.len()];
+            let exits: Vec<(Feature, f64)> = exits
                 .iter()
                 .enumerate()
-                .filter_map(|(i, e)| e.map(|t| (i, t)))
+                .filter_map(|(i, e)| {
+                    let t = (*e)?;
+                    if i < first {
+                        return Some((Feature::Point(i), t));
+                    }
+                    // A line leaves when the first of its points does.
+                    let j = (i - first) / 2;
+                    let e2 = exits[first + 2 * j + (1 - (i - first) % 2)];
+                    let earliest = e2.map_or(t, |u| u.min(t));
+                    (!std::mem::replace(&mut seen[j], true)).then_some((Feature::Line(j), earliest))
+                })
                 .collect();
             Visibility {
                 inside: exits.is_empty(),
@@ -296,12 +381,18 @@ impl FeaturePlan {
     }
 }
 
-/// The samples of one time: every point's position, velocity and depth ratio.
+/// The samples of one time: every point's position, velocity and depth ratio (the
+/// lines' two points after the points), and every line's (ρ, θ) and rate.
 #[derive(Debug, Clone, Default)]
 pub struct SampleBuffers {
     pub points: Vec<[f64; 2]>,
     pub velocities: Vec<[f64; 2]>,
     pub depth_ratios: Vec<f64>,
+    pub lines: Vec<[f64; 2]>,
+    pub line_velocities: Vec<[f64; 2]>,
+    pub line_depth_ratios: Vec<[f64; 2]>,
+    /// How many of `points` are the points; the lines' follow.
+    point_count: usize,
 }
 
 impl SampleBuffers {
@@ -310,6 +401,7 @@ impl SampleBuffers {
             points: Vec::with_capacity(n),
             velocities: Vec::with_capacity(n),
             depth_ratios: Vec::with_capacity(n),
+            ..Self::default()
         }
     }
 
@@ -317,19 +409,42 @@ impl SampleBuffers {
         self.points.clear();
         self.velocities.clear();
         self.depth_ratios.clear();
+        self.lines.clear();
+        self.line_velocities.clear();
+        self.line_depth_ratios.clear();
+    }
+
+    /// The points' positions (the lines' points left out).
+    pub fn points(&self) -> &[[f64; 2]] {
+        &self.points[..self.point_count.min(self.points.len())]
+    }
+
+    pub fn velocities(&self) -> &[[f64; 2]] {
+        &self.velocities[..self.point_count.min(self.velocities.len())]
+    }
+
+    pub fn depth_ratios(&self) -> &[f64] {
+        &self.depth_ratios[..self.point_count.min(self.depth_ratios.len())]
     }
 
     /// One point's sample, refused when it is not finite.
+    #[inline]
     fn push(&mut self, i: usize, t: f64, s: [f64; 2], v: [f64; 2], depth: f64) -> Result<()> {
         if !(s[0] + s[1] + v[0] + v[1] + depth).is_finite() {
-            return Err(GeometryError::degenerate(
-                "points",
-                format!("points[{i}] has no finite image position at t = {t:?}"),
-            ));
+            return Err(not_finite(i, t));
         }
         self.points.push(s);
         self.velocities.push(v);
         self.depth_ratios.push(depth);
         Ok(())
     }
+}
+
+/// The error of a sample that is not finite (out of the sampling loop: it is rare).
+#[cold]
+fn not_finite(i: usize, t: f64) -> GeometryError {
+    GeometryError::degenerate(
+        "points",
+        format!("points[{i}] has no finite image position at t = {t:?}"),
+    )
 }

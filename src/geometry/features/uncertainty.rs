@@ -14,6 +14,7 @@ use super::plan::FeaturePlan;
 use super::sampling::SampleBuffers;
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::Result;
+use crate::geometry::estimation::lines::LineMatch;
 use crate::geometry::estimation::Point;
 use crate::geometry::path::collineation::Motion;
 use crate::geometry::path::collineation::MotionRequest;
@@ -23,8 +24,9 @@ use crate::geometry::times::Times;
 /// above the rounding of the pipeline.
 const STEP_PX: f64 = 1e-4;
 
-/// Every sample's points, and poses (rotation vector, b/d*), of one replanned input.
-type Sampled = (Vec<[f64; 2]>, Vec<[f64; 6]>);
+/// Every sample's points, lines' (ρ, θ), and poses (rotation vector, b/d*), of one
+/// replanned input.
+type Sampled = (Vec<[f64; 2]>, Vec<[f64; 2]>, Vec<[f64; 6]>);
 
 /// The propagated covariances.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,6 +35,9 @@ pub struct Uncertainty {
     pub noise_px: f64,
     /// Per sample and point, row-major like the samples: [σxx, σxy, σyy] (px²).
     pub covariances: Vec<[f64; 3]>,
+    /// Per sample and line: the covariance of (ρ, θ) as [σρρ, σρθ, σθθ] (px², px·rad,
+    /// rad²).
+    pub line_covariances: Vec<[f64; 3]>,
     /// Per sample, with a decomposition: the 1σ of the rotation vector and of b/d*, each
     /// the root of the trace of its 3 × 3 covariance.
     pub pose_sigma: Option<Vec<[f64; 2]>>,
@@ -57,9 +62,43 @@ fn held<'a>(input: &FeatureInput<'a>, plan: &'a FeaturePlan) -> FeatureInput<'a>
     held
 }
 
+/// The image coordinates noise moves: 4 per point (x*, y*, x0, y0), then 8 per line
+/// (its two desired points, then its two initial ones).
+#[derive(Clone)]
+struct Coordinates {
+    initial: Vec<Point>,
+    desired: Vec<Point>,
+    lines: Vec<([Point; 2], [Point; 2])>,
+}
+
+impl Coordinates {
+    fn count(&self) -> usize {
+        4 * self.initial.len() + 8 * self.lines.len()
+    }
+
+    fn nudge(&mut self, c: usize, by: f64) {
+        let n = self.initial.len();
+        if c < 4 * n {
+            let (i, image, axis) = (c / 4, (c / 2) % 2, c % 2);
+            let set = if image == 0 {
+                &mut self.desired
+            } else {
+                &mut self.initial
+            };
+            set[i][axis] += by;
+        } else {
+            let c = c - 4 * n;
+            let (j, k) = (c / 8, c % 8);
+            let (initial, desired) = &mut self.lines[j];
+            let set = if k < 4 { desired } else { initial };
+            set[(k % 4) / 2][k % 2] += by;
+        }
+    }
+}
+
 /// Propagate noise of `noise_px` through `plan` (planned from `input`) to every sample of
-/// `times` (velocities are not propagated). Costs 8n replans and samplings; gives up at
-/// `deadline`.
+/// `times` (velocities are not propagated). Costs 8n + 16m replans and samplings (n
+/// points, m lines); gives up at `deadline`.
 pub fn propagate(
     input: &FeatureInput<'_>,
     plan: &FeaturePlan,
@@ -67,30 +106,44 @@ pub fn propagate(
     noise_px: f64,
     deadline: Deadline,
 ) -> Result<Uncertainty> {
-    let n = input.initial.len();
+    let (n, m) = (input.initial.len(), input.lines.len());
     let samples = times.len();
     let with_pose = plan.camera_pose(0.0).is_some();
     let mut covariances = vec![[0.0; 3]; samples * n];
+    let mut line_covariances = vec![[0.0; 3]; samples * m];
     let mut pose_var = vec![[0.0; 2]; if with_pose { samples } else { 0 }];
     let held = FeatureInput {
         deadline,
         ..held(input, plan)
     };
-    let (mut initial, mut desired) = (input.initial.to_vec(), input.desired.to_vec());
-    let mut buffers = SampleBuffers::with_capacity(n);
-    // One side of a difference: every sample's points and poses of the replanned input.
-    let mut side = |initial: &[Point], desired: &[Point]| -> Result<Sampled> {
+    let mut coordinates = Coordinates {
+        initial: input.initial.to_vec(),
+        desired: input.desired.to_vec(),
+        lines: input
+            .lines
+            .iter()
+            .map(|l| (*l.initial(), *l.desired()))
+            .collect(),
+    };
+    let mut buffers = SampleBuffers::with_capacity(plan.tracked_count());
+    // One side of a difference: every sample's points, lines and poses of the replanned
+    // input.
+    let mut side = |c: &Coordinates| -> Result<Sampled> {
+        let lines = LineMatch::all(&c.lines)?;
         let replanned = pipeline::plan(&FeatureInput {
-            initial,
-            desired,
+            initial: &c.initial,
+            desired: &c.desired,
+            lines: &lines,
             ..held.clone()
         })?;
         let mut points = Vec::with_capacity(samples * n);
+        let mut polar = Vec::with_capacity(samples * m);
         let mut poses = Vec::with_capacity(if with_pose { samples } else { 0 });
         for t in times.iter() {
             buffers.clear();
             replanned.sample_at(t, 1.0, &mut buffers)?;
-            points.extend_from_slice(&buffers.points);
+            points.extend_from_slice(buffers.points());
+            polar.extend_from_slice(&buffers.lines);
             if with_pose {
                 if let Some(p) = replanned.camera_pose(t) {
                     poses.push([
@@ -104,41 +157,28 @@ pub fn propagate(
                 }
             }
         }
-        Ok((points, poses))
+        Ok((points, polar, poses))
     };
     let variance = noise_px * noise_px;
-    for coordinate in 0..4 * n {
-        deadline.check()?;
-        let (i, image, axis) = (coordinate / 4, (coordinate / 2) % 2, coordinate % 2);
-        let moved = |set: &mut Vec<Point>, by: f64| set[i][axis] += by;
-        let target = if image == 0 {
-            &mut desired
-        } else {
-            &mut initial
-        };
-        moved(target, STEP_PX);
-        let plus = side(&initial, &desired);
-        let target = if image == 0 {
-            &mut desired
-        } else {
-            &mut initial
-        };
-        moved(target, -2.0 * STEP_PX);
-        let minus = side(&initial, &desired);
-        let target = if image == 0 {
-            &mut desired
-        } else {
-            &mut initial
-        };
-        moved(target, STEP_PX);
-        let ((p_plus, q_plus), (p_minus, q_minus)) = (plus?, minus?);
-        for (k, c) in covariances.iter_mut().enumerate() {
-            let dx = (p_plus[k][0] - p_minus[k][0]) / (2.0 * STEP_PX);
-            let dy = (p_plus[k][1] - p_minus[k][1]) / (2.0 * STEP_PX);
+    let accumulate = |into: &mut [[f64; 3]], plus: &[[f64; 2]], minus: &[[f64; 2]]| {
+        for (k, c) in into.iter_mut().enumerate() {
+            let dx = (plus[k][0] - minus[k][0]) / (2.0 * STEP_PX);
+            let dy = (plus[k][1] - minus[k][1]) / (2.0 * STEP_PX);
             c[0] += variance * dx * dx;
             c[1] += variance * dx * dy;
             c[2] += variance * dy * dy;
         }
+    };
+    for coordinate in 0..coordinates.count() {
+        deadline.check()?;
+        coordinates.nudge(coordinate, STEP_PX);
+        let plus = side(&coordinates);
+        coordinates.nudge(coordinate, -2.0 * STEP_PX);
+        let minus = side(&coordinates);
+        coordinates.nudge(coordinate, STEP_PX);
+        let ((p_plus, l_plus, q_plus), (p_minus, l_minus, q_minus)) = (plus?, minus?);
+        accumulate(&mut covariances, &p_plus, &p_minus);
+        accumulate(&mut line_covariances, &l_plus, &l_minus);
         for (k, v) in pose_var.iter_mut().enumerate() {
             if let (Some(a), Some(b)) = (q_plus.get(k), q_minus.get(k)) {
                 for c in 0..6 {
@@ -151,6 +191,7 @@ pub fn propagate(
     Ok(Uncertainty {
         noise_px,
         covariances,
+        line_covariances,
         pose_sigma: with_pose.then(|| {
             pose_var
                 .iter()
@@ -223,6 +264,7 @@ mod tests {
         FeatureInput {
             initial,
             desired,
+            lines: &[],
             g0: None,
             epipole: None,
             k: Some(k),

@@ -17,15 +17,17 @@ use crate::api::negotiate::{self, Accept};
 use crate::api::state::AppState;
 use crate::api::stream::{Rows, Spliced};
 use crate::api::wire::{
-    points_of, CameraWire, DecompositionWire, Matrix3, PlanningProblems, Problem, Triple, Vector3,
+    points_of, CameraWire, DecompositionWire, Matrix3, PlanningProblems, Point2, Problem, Triple,
+    Vector3,
 };
 use crate::geometry::bounds::{finite_or, Bounds};
 use crate::geometry::deadline::Deadline;
 use crate::geometry::estimation::coplanarity::{PlaneEvidence, PlaneTest};
+use crate::geometry::estimation::Point;
 use crate::geometry::estimation::{InlierThreshold, RobustReport};
 use crate::geometry::features::request::{self, Constraint, FeatureRequest, PlannedFeatures};
 use crate::geometry::features::uncertainty::Uncertainty;
-use crate::geometry::features::{Plane, SampleBuffers, Source, Visibility};
+use crate::geometry::features::{Feature, Plane, SampleBuffers, Source, Visibility};
 use crate::geometry::times::Timing;
 use types::*;
 
@@ -38,9 +40,21 @@ const FEATURE_CAMERA_BYTES: usize = 256;
 impl From<FeatureTrajectoriesRequest> for FeatureRequest {
     fn from(req: FeatureTrajectoriesRequest) -> Self {
         let (initial, desired) = points_of(&req.points);
+        let point = |p: &Point2| Point::new(p.0[0], p.0[1]);
+        let lines = req
+            .lines
+            .iter()
+            .map(|l| {
+                (
+                    l.initial.each_ref().map(point),
+                    l.desired.each_ref().map(point),
+                )
+            })
+            .collect();
         Self {
             initial,
             desired,
+            lines,
             g0: req.g0.as_ref().map(Matrix3::core),
             epipole: req.epipole.map(|v| v.0),
             k: req.k.as_ref().map(Matrix3::core),
@@ -76,7 +90,18 @@ impl From<&Visibility> for VisibilityWire {
             exits: v
                 .exits
                 .iter()
-                .map(|&(point, t)| ExitWire { point, t })
+                .map(|&(feature, t)| match feature {
+                    Feature::Point(i) => ExitWire {
+                        point: Some(i),
+                        line: None,
+                        t,
+                    },
+                    Feature::Line(j) => ExitWire {
+                        point: None,
+                        line: Some(j),
+                        t,
+                    },
+                })
                 .collect(),
         }
     }
@@ -125,12 +150,17 @@ impl From<Constraint> for ConstraintWire {
 }
 
 /// The covariances per sample and point, as the answer nests them.
-fn uncertainty_wire(u: Uncertainty, points: usize) -> UncertaintyWire {
+fn uncertainty_wire(u: Uncertainty, points: usize, lines: usize) -> UncertaintyWire {
     UncertaintyWire {
         noise_px: u.noise_px,
         covariances: u
             .covariances
             .chunks(points.max(1))
+            .map(<[_]>::to_vec)
+            .collect(),
+        line_covariances: u
+            .line_covariances
+            .chunks(lines.max(1))
             .map(<[_]>::to_vec)
             .collect(),
         camera_sigma: u.pose_sigma,
@@ -155,7 +185,7 @@ pub struct FeatureAnswer {
 
 impl From<PlannedFeatures> for FeatureAnswer {
     fn from(mut planned: PlannedFeatures) -> Self {
-        let n = planned.plan.point_count();
+        let (n, m) = (planned.plan.point_count(), planned.plan.line_count());
         let plan = &mut planned.plan;
         let head = FeatureTrajectoriesResponse {
             motion: plan.path.motion().into(),
@@ -179,20 +209,27 @@ impl From<PlannedFeatures> for FeatureAnswer {
             epipole: plan.epipole.as_ref().map(Vector3::from_core),
             epipole_source: plan.epipole_source.map(epipole_source),
             // β stays in the plan too, which samples with it; the rest is moved.
-            beta: plan.beta.clone(),
+            beta: plan.beta[..n].to_vec(),
             residual_px: std::mem::take(&mut plan.residual_px),
             inliers: std::mem::take(&mut plan.inliers),
+            line_beta: plan.lines.iter().map(|l| l.beta).collect(),
+            line_residual_px: plan.lines.iter().map(|l| l.residual_px).collect(),
+            line_inliers: plan.lines.iter().map(|l| l.inlier).collect(),
             // Known once the samples are: `FeatureAnswer::data`.
             visibility: None,
             samples: FeatureSamples {
                 duration_s: planned.duration,
                 point_count: n,
+                line_count: m,
                 ..FeatureSamples::default()
             },
             camera: plan.camera_pose(0.0).map(|_| Vec::new()),
             constraint: planned.constraint.map(Into::into),
             limits: planned.timed.map(Into::into),
-            uncertainty: planned.uncertainty.take().map(|u| uncertainty_wire(u, n)),
+            uncertainty: planned
+                .uncertainty
+                .take()
+                .map(|u| uncertainty_wire(u, n, m)),
             decomposition: plan.path.decomposition().map(DecompositionWire::from),
             warnings: plan
                 .warnings
@@ -221,6 +258,10 @@ impl FeatureAnswer {
             points: tr.points,
             velocities: tr.velocities,
             depth_ratios: tr.depth_ratios,
+            line_count: tr.line_count,
+            lines: tr.lines,
+            line_velocities: tr.line_velocities,
+            line_depth_ratios: tr.line_depth_ratios,
         };
         Ok(full)
     }
@@ -234,7 +275,7 @@ impl FeatureAnswer {
     /// into the rest, each by [`encode::write_item`].
     fn whole(self, syntax: Syntax) -> Result<Response, ApiError> {
         let mut full = self.response()?;
-        let n = self.planned.plan.point_count();
+        let n = self.planned.plan.point_count() + 2 * self.planned.plan.line_count();
         let expected = self.planned.times.len() * (n * FEATURE_SAMPLE_BYTES + FEATURE_CAMERA_BYTES);
         if syntax == Syntax::Json {
             let mut bytes = Vec::with_capacity(2048 + expected);
@@ -272,9 +313,12 @@ fn view_at<'b>(
     SampleView {
         t,
         time_s: planned.duration.map(|d| t * d),
-        points: &buffers.points,
-        velocities: &buffers.velocities,
-        depth_ratios: &buffers.depth_ratios,
+        points: buffers.points(),
+        velocities: buffers.velocities(),
+        depth_ratios: buffers.depth_ratios(),
+        lines: &buffers.lines,
+        line_velocities: &buffers.line_velocities,
+        line_depth_ratios: &buffers.line_depth_ratios,
     }
 }
 
@@ -290,7 +334,7 @@ impl Answer for FeatureAnswer {
         let mut template = Vec::with_capacity(1024);
         let head = encode::write(syntax, &mut template, &self.head);
         finite_or(!head.non_finite, "points")?;
-        let mut buffers = SampleBuffers::with_capacity(self.planned.plan.point_count());
+        let mut buffers = SampleBuffers::with_capacity(self.planned.plan.tracked_count());
         let len = self.planned.times.len();
         let keys = ["samples", "camera"];
         let spliced = Spliced::new(syntax, template, &keys, len, move |key, k, out| {
@@ -308,11 +352,13 @@ impl Answer for FeatureAnswer {
             return Ok(answer::table(render::features_csv(&self.response()?)));
         }
         self.planned.check()?;
-        let header = render::features_csv_header(self.planned.duration.is_some());
-        let mut buffers = SampleBuffers::with_capacity(self.planned.plan.point_count());
+        let lines = self.planned.plan.line_count() > 0;
+        let header = render::features_csv_header(self.planned.duration.is_some(), lines);
+        let mut buffers = SampleBuffers::with_capacity(self.planned.plan.tracked_count());
         let rows = Rows::new(header, self.planned.times.len(), move |k, out| {
             let view = view_at(&self.planned, self.planned.times.at(k), &mut buffers);
-            render::features_csv_rows(out, &view, &self.head.beta, &self.head.inliers);
+            let head = &self.head;
+            render::features_csv_rows(out, &view, &head.beta, &head.inliers, &head.line_inliers);
         });
         Ok(answer::streamed_table(rows))
     }
@@ -321,7 +367,7 @@ impl Answer for FeatureAnswer {
         self.planned
             .times
             .len()
-            .saturating_mul(self.planned.plan.point_count())
+            .saturating_mul(self.planned.plan.point_count() + self.planned.plan.line_count())
     }
 
     /// The image plane; under `keep_in_view`, the margin, and the optimal path under an
@@ -330,6 +376,11 @@ impl Answer for FeatureAnswer {
         let overlay = render::InViewOverlay {
             margin_px: self.planned.margin_px,
             optimal: self.planned.optimal_points()?,
+            segments: if self.planned.plan.line_count() > 0 {
+                self.planned.trajectories()?.line_points
+            } else {
+                Vec::new()
+            },
         };
         Ok(render::trajectories_svg(
             &self.response()?,
@@ -376,7 +427,7 @@ pub async fn post_feature_trajectories(
     let large = req
         .timing
         .count()
-        .saturating_mul(req.initial.len())
+        .saturating_mul(req.initial.len() + 2 * req.lines.len())
         .saturating_mul(FEATURE_SAMPLE_BYTES)
         > LARGE_ANSWER_BYTES;
     let (bytes, field) = cost::features(&req, repr, large);

@@ -10,13 +10,20 @@ use super::types::{FeatureSamples, FeatureTrajectoriesResponse, SampleView};
 use crate::api::encode::unsigned_zero;
 use crate::api::picture::*;
 
-/// The header of the features' table: t, [time_s], point, x, y, vx, vy, beta, inlier.
-pub fn features_csv_header(timed: bool) -> String {
-    if timed {
-        "t,time_s,point,x,y,vx,vy,beta,inlier\n".into()
+/// The header of the features' table: t, [time_s], point, x, y, vx, vy, beta, inlier,
+/// and with lines: line, rho, theta, rho_dot, theta_dot (a row per point, then per line,
+/// each leaving the other's columns empty).
+pub fn features_csv_header(timed: bool, lines: bool) -> String {
+    let mut h = String::from(if timed {
+        "t,time_s,point,x,y,vx,vy,beta,inlier"
     } else {
-        "t,point,x,y,vx,vy,beta,inlier\n".into()
+        "t,point,x,y,vx,vy,beta,inlier"
+    });
+    if lines {
+        h.push_str(",line,rho,theta,rho_dot,theta_dot");
     }
+    h.push('\n');
+    h
 }
 
 /// The rows of one sample of the features' table, a row per point.
@@ -25,20 +32,37 @@ pub fn features_csv_rows(
     sample: &SampleView<'_>,
     beta: &[f64],
     inliers: &[bool],
+    line_inliers: &[bool],
 ) {
-    let rows = sample.points.iter().zip(sample.velocities).enumerate();
-    for (i, (p, v)) in rows {
-        let [x, y] = p.map(unsigned_zero);
-        let [vx, vy] = v.map(unsigned_zero);
+    let with_lines = !line_inliers.is_empty();
+    let start = |out: &mut String| {
         let _ = write!(out, "{}", sample.t);
         if let Some(ts) = sample.time_s {
             let _ = write!(out, ",{ts}");
         }
-        let _ = writeln!(
+    };
+    let rows = sample.points.iter().zip(sample.velocities).enumerate();
+    for (i, (p, v)) in rows {
+        let [x, y] = p.map(unsigned_zero);
+        let [vx, vy] = v.map(unsigned_zero);
+        start(out);
+        let _ = write!(
             out,
             ",{i},{x},{y},{vx},{vy},{},{}",
             unsigned_zero(beta[i]),
             inliers[i]
+        );
+        out.push_str(if with_lines { ",,,,,\n" } else { "\n" });
+    }
+    let rows = sample.lines.iter().zip(sample.line_velocities).enumerate();
+    for (j, (l, v)) in rows {
+        let [rho, theta] = l.map(unsigned_zero);
+        let [d_rho, d_theta] = v.map(unsigned_zero);
+        start(out);
+        let _ = writeln!(
+            out,
+            ",,,,,,,{},{j},{rho},{theta},{d_rho},{d_theta}",
+            line_inliers[j]
         );
     }
 }
@@ -46,10 +70,17 @@ pub fn features_csv_rows(
 /// One row per sample and point ([`features_csv_header`], [`features_csv_rows`]).
 pub fn features_csv(body: &FeatureTrajectoriesResponse) -> String {
     let s = &body.samples;
-    let mut out = features_csv_header(s.duration_s.is_some());
-    out.reserve(s.points.len() * 96);
+    let mut out = features_csv_header(s.duration_s.is_some(), s.line_count > 0);
+    out.reserve((s.points.len() + s.lines.len()) * 96);
     for k in 0..s.times.len() {
-        features_csv_rows(&mut out, &s.view(k), &body.beta, &body.inliers);
+        let view = s.view(k);
+        features_csv_rows(
+            &mut out,
+            &view,
+            &body.beta,
+            &body.inliers,
+            &body.line_inliers,
+        );
     }
     out
 }
@@ -63,6 +94,9 @@ pub struct InViewOverlay {
     pub margin_px: Option<f64>,
     /// Row-major like the answer's samples.
     pub optimal: Option<Vec<[f64; 2]>>,
+    /// The image of each line's two desired points, per sample and line: the segments
+    /// drawn along the path.
+    pub segments: Vec<[[f64; 2]; 2]>,
 }
 
 pub fn trajectories_svg(
@@ -73,6 +107,7 @@ pub fn trajectories_svg(
     let s = &body.samples;
     let (n, samples) = (s.point_count, s.times.len());
     let mut extent: Vec<[f64; 2]> = s.points.clone();
+    extent.extend(overlay.segments.iter().flatten());
     if let Some([w, h]) = image_size {
         extent.extend([[0.0, 0.0], [w, h]]);
     }
@@ -97,11 +132,18 @@ pub fn trajectories_svg(
     for i in 0..n {
         doc = point_paths(doc, &panel, s, i, image_size, overlay.optimal.as_deref());
     }
+    for j in 0..s.line_count {
+        doc = line_segments(doc, &panel, &overlay.segments, s.line_count, samples, j);
+    }
     let items = trajectory_legend(image_size, overlay);
     let info_y = 200.0 + 18.0 * (items.len() as f64 - 5.0).max(0.0);
     doc = doc.add(legend(735.0, 80.0, &items));
     let info = [
-        format!("{n} points, {samples} samples"),
+        if s.line_count > 0 {
+            format!("{n} points, {} lines, {samples} samples", s.line_count)
+        } else {
+            format!("{n} points, {samples} samples")
+        },
         format!("motion: {:?}", body.motion).to_lowercase(),
     ];
     for (j, line) in info.iter().enumerate() {
@@ -204,6 +246,49 @@ fn point_paths(
     doc
 }
 
+/// Line `j` as its desired segment at six times along the path: faint in between, the
+/// start dashed, the goal bold.
+fn line_segments(
+    mut doc: Document,
+    panel: &Panel,
+    segments: &[[[f64; 2]; 2]],
+    lines: usize,
+    samples: usize,
+    j: usize,
+) -> Document {
+    if samples == 0 || segments.len() < samples * lines {
+        return doc;
+    }
+    let colour = COLOURS[(j + 3) % COLOURS.len()];
+    let last = samples - 1;
+    let mut shown: Vec<usize> = (0..6).map(|s| s * last / 5).collect();
+    shown.dedup();
+    for k in shown {
+        let [p, q] = segments[k * lines + j];
+        let ((x1, y1), (x2, y2)) = (panel.map(p[0], p[1]), panel.map(q[0], q[1]));
+        let (class, width, opacity, dash) = match k {
+            0 => ("line-initial", 2.0, 1.0, Some("5 3")),
+            k if k == last => ("line-desired", 3.0, 1.0, None),
+            _ => ("line-along", 1.0, 0.35, None),
+        };
+        let mut segment = svg::node::element::Line::new()
+            .set("class", class)
+            .set("data-line", j)
+            .set("x1", x1)
+            .set("y1", y1)
+            .set("x2", x2)
+            .set("y2", y2)
+            .set("stroke", colour)
+            .set("stroke-width", width)
+            .set("stroke-opacity", opacity);
+        if let Some(d) = dash {
+            segment = segment.set("stroke-dasharray", d);
+        }
+        doc = doc.add(segment);
+    }
+    doc
+}
+
 /// The stretches of point `i`'s trajectory outside an image of `[w, h]`, if any.
 fn outside_path(panel: &Panel, s: &FeatureSamples, i: usize, [w, h]: [f64; 2]) -> Option<Path> {
     let n = s.point_count;
@@ -246,6 +331,10 @@ fn trajectory_legend(
         ),
         ("trajectory s*(t)", line_mark("#333", 1.5, None)),
     ];
+    if !overlay.segments.is_empty() {
+        items.push(("line at start", line_mark("#333", 2.0, Some("5 3"))));
+        items.push(("line at goal", line_mark("#333", 3.0, None)));
+    }
     if image_size.is_some() {
         items.push(("image border", line_mark("black", 2.0, Some("6 3"))));
         items.push((

@@ -69,8 +69,13 @@ pub struct RobustWire {
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({"points": [{"initial": [98.384115, 85.092257], "desired": [160.0, 120.0]}, {"initial": [227.023638, 144.151223], "desired": [320.0, 120.0]}, {"initial": [340.134584, 196.080951], "desired": [480.0, 120.0]}, {"initial": [12.312654, 270.056258], "desired": [160.0, 360.0]}, {"initial": [145.527932, 316.899173], "desired": [320.0, 360.0]}, {"initial": [262.769645, 358.125252], "desired": [480.0, 360.0]}], "k": [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]], "normal_hint": [0, 0, 1], "samples": 3, "image_size": [640, 480]}))]
 pub struct FeatureTrajectoriesRequest {
-    /// Matched points (at least 4).
+    /// Matched points: at least 4, or with `lines` at least 4 features in all.
+    #[serde(default)]
     pub points: Vec<PointPair>,
+    /// Matched lines, each by two distinct points on it in each image (docs/MATH.md,
+    /// "Lines"): the points need not correspond between the images.
+    #[serde(default)]
+    pub lines: Vec<LinePair>,
     /// G0; estimated from the points when absent.
     pub g0: Option<Matrix3>,
     /// Epipole in the initial image (homogeneous).
@@ -124,6 +129,19 @@ pub struct FeatureTrajectoriesRequest {
     pub uncertainty: bool,
 }
 
+/// A matched line: two distinct points on it in each image (the ends of a detected
+/// segment, say), which need not correspond between the images.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LinePair {
+    /// Two points of the line in the initial image.
+    #[schema(min_items = 2, max_items = 2)]
+    pub initial: [Point2; 2],
+    /// Two points of the line in the desired image: the ones that travel.
+    #[schema(min_items = 2, max_items = 2)]
+    pub desired: [Point2; 2],
+}
+
 /// One sample of the feature trajectories (schema; serialized from flat storage).
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct FeatureSampleWire {
@@ -138,12 +156,29 @@ pub struct FeatureSampleWire {
     /// Zᵢ(t)/Z*ᵢ per point: the depth of each point relative to its depth in the desired
     /// view, known without a model (an image-based controller's interaction matrix needs it).
     pub depth_ratios: Vec<f64>,
+    /// (ρ, θ) per line, x cos θ + y sin θ = ρ (px, rad; ViSP's convention): θ continuous
+    /// in t, ρ ≥ 0 at t = 0. Absent without lines.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lines: Vec<Point2>,
+    /// (ρ̇, θ̇) per line (per second when `duration_s` is given).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub line_velocities: Vec<Point2>,
+    /// Zᵢ(t)/Z*ᵢ of the two desired points of each line.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub line_depth_ratios: Vec<Point2>,
 }
 
-/// A point leaving the image.
+/// A point or a line leaving the image (a line when one of its two points does).
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct ExitWire {
-    pub point: usize,
+    /// The point's index, for a point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub point: Option<usize>,
+    /// The line's index, for a line.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub line: Option<usize>,
     /// First sample time at which it is outside.
     pub t: f64,
 }
@@ -196,6 +231,10 @@ pub struct UncertaintyWire {
     pub noise_px: f64,
     /// Per sample, per point: the 2 × 2 covariance of sᵢ*(t) as [σxx, σxy, σyy] (px²).
     pub covariances: Vec<Vec<[f64; 3]>>,
+    /// Per sample, per line: the 2 × 2 covariance of (ρ, θ) as [σρρ, σρθ, σθθ] (px²,
+    /// px·rad, rad²). Absent without lines.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub line_covariances: Vec<Vec<[f64; 3]>>,
     /// Per sample, with a decomposition: the 1σ of the rotation vector (rad) and of b/d*.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
@@ -261,6 +300,16 @@ pub struct FeatureTrajectoriesResponse {
     pub beta: Vec<f64>,
     pub residual_px: Vec<f64>,
     pub inliers: Vec<bool>,
+    /// β of the two desired points of each line (0 on the reference plane).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub line_beta: Vec<[f64; 2]>,
+    /// Per line, the largest distance of its points to the transferred line at t = 0
+    /// (px); 0 for a line off the plane, whose β makes it exact.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub line_residual_px: Vec<f64>,
+    /// Per line, whether it is an inlier (only a plane's lines can be judged).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub line_inliers: Vec<bool>,
     #[schema(value_type = Vec<FeatureSampleWire>)]
     pub samples: FeatureSamples,
     /// The camera pose at every sample, when there is a decomposition (K given).
@@ -298,6 +347,10 @@ pub struct FeatureSamples {
     pub points: Vec<[f64; 2]>,
     pub velocities: Vec<[f64; 2]>,
     pub depth_ratios: Vec<f64>,
+    pub line_count: usize,
+    pub lines: Vec<[f64; 2]>,
+    pub line_velocities: Vec<[f64; 2]>,
+    pub line_depth_ratios: Vec<[f64; 2]>,
 }
 
 /// One sample of [`FeatureSamples`] as it is written: a [`FeatureSampleWire`] that
@@ -310,6 +363,12 @@ pub struct SampleView<'a> {
     pub points: &'a [[f64; 2]],
     pub velocities: &'a [[f64; 2]],
     pub depth_ratios: &'a [f64],
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    pub lines: &'a [[f64; 2]],
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    pub line_velocities: &'a [[f64; 2]],
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    pub line_depth_ratios: &'a [[f64; 2]],
 }
 
 impl Serialize for FeatureSamples {
@@ -326,31 +385,47 @@ impl Serialize for FeatureSamples {
 impl FeatureSamples {
     /// Sample `k` as it is written.
     pub fn view(&self, k: usize) -> SampleView<'_> {
-        let (n, t) = (self.point_count, self.times[k]);
+        let (n, m, t) = (self.point_count, self.line_count, self.times[k]);
         SampleView {
             t,
             time_s: self.duration_s.map(|d| t * d),
             points: &self.points[k * n..(k + 1) * n],
             velocities: &self.velocities[k * n..(k + 1) * n],
             depth_ratios: &self.depth_ratios[k * n..(k + 1) * n],
+            lines: &self.lines[k * m..(k + 1) * m],
+            line_velocities: &self.line_velocities[k * m..(k + 1) * m],
+            line_depth_ratios: &self.line_depth_ratios[k * m..(k + 1) * m],
         }
     }
 }
 
 impl WriteCbor for SampleView<'_> {
     fn write_cbor(&self, w: &mut CborItems<'_>) {
-        w.times(4, self.t, self.time_s);
-        for (key, points) in [("points", self.points), ("velocities", self.velocities)] {
+        let lines = [
+            ("lines", self.lines),
+            ("line_velocities", self.line_velocities),
+            ("line_depth_ratios", self.line_depth_ratios),
+        ];
+        let with_lines = !self.lines.is_empty();
+        w.times(if with_lines { 7 } else { 4 }, self.t, self.time_s);
+        let pairs = |w: &mut CborItems<'_>, key: &str, points: &[[f64; 2]]| {
             w.key(key);
             w.array(points.len() as u64);
             for p in points {
                 w.floats(p);
             }
-        }
+        };
+        pairs(w, "points", self.points);
+        pairs(w, "velocities", self.velocities);
         w.key("depth_ratios");
         w.array(self.depth_ratios.len() as u64);
         for &d in self.depth_ratios {
             w.f64(d);
+        }
+        if with_lines {
+            for (key, values) in lines {
+                pairs(w, key, values);
+            }
         }
     }
 }
@@ -381,6 +456,19 @@ mod tests {
                     points: &points,
                     velocities: &points,
                     depth_ratios: &depths,
+                    lines: &points,
+                    line_velocities: &points,
+                    line_depth_ratios: &points,
+                });
+                same_bytes(&SampleView {
+                    t: 0.5,
+                    time_s,
+                    points: &points,
+                    velocities: &points,
+                    depth_ratios: &depths,
+                    lines: &[],
+                    line_velocities: &[],
+                    line_depth_ratios: &[],
                 });
             }
         }
