@@ -118,8 +118,8 @@ fn bench_pipeline(c: &mut Criterion) {
     group.finish();
 }
 
-/// Lines against points (issue: 20 points + 20 lines within 2 × 40 points): a planar
-/// target, each line by two of its points in each image, 101 samples.
+/// Lines against points (20 points + 20 lines within 2 × 40 points): a planar target,
+/// each line by two of its points in each image, 101 samples, the two cases alternated.
 fn bench_lines(c: &mut Criterion) {
     use servopath::geometry::estimation::lines::LineMatch;
     let mut group = c.benchmark_group("points and lines, 101 samples");
@@ -159,14 +159,24 @@ fn bench_lines(c: &mut Criterion) {
         deadline: Deadline::NONE,
     };
     let lines: &'static [LineMatch] = Box::leak(lines.into_boxed_slice());
-    for (name, inp) in [
-        ("40 points", input(40, &[])),
-        ("20 points + 20 lines", input(20, lines)),
-    ] {
-        group.bench_function(name, |b| {
-            b.iter(|| {
-                let plan = features::plan(black_box(&inp)).unwrap();
-                plan.trajectories(&times, None, None).unwrap()
+    let cases = [input(40, &[]), input(20, lines)];
+    let run = |inp: &FeatureInput<'_>| {
+        let plan = features::plan(black_box(inp)).unwrap();
+        black_box(plan.trajectories(&times, None, None).unwrap());
+    };
+    // Each case timed with the other run between its iterations: both see the same
+    // machine at the same moments, so their ratio holds on a shared, noisy host.
+    for (i, name) in ["40 points", "20 points + 20 lines"].iter().enumerate() {
+        group.bench_function(*name, |b| {
+            b.iter_custom(|iters| {
+                let mut timed = std::time::Duration::ZERO;
+                for _ in 0..iters {
+                    let start = std::time::Instant::now();
+                    run(&cases[i]);
+                    timed += start.elapsed();
+                    run(&cases[1 - i]);
+                }
+                timed
             })
         });
     }

@@ -82,7 +82,8 @@ pub fn line_through(p: &Point, q: &Point) -> Vec3 {
 
 /// A homogeneous line scaled to a unit normal (a² + b² = 1), unchanged when it has none.
 pub fn unit_normal(l: Vec3) -> Vec3 {
-    let n = l.x.hypot(l.y);
+    // Pixel-scale lines: the squares stay far from overflow, and sqrt is cheaper.
+    let n = (l.x * l.x + l.y * l.y).sqrt();
     if n > 0.0 {
         l / n
     } else {
@@ -224,12 +225,7 @@ pub fn estimate_homography_with_lines(
 
 /// The Levenberg–Marquardt refinement of [`estimate_homography_with_lines`], from `g`
 /// (kept when the refinement fails).
-pub fn refine_with_lines(
-    g: &Mat3,
-    desired: &[Point],
-    initial: &[Point],
-    lines: &[LineMatch],
-) -> Mat3 {
+fn refine_with_lines(g: &Mat3, desired: &[Point], initial: &[Point], lines: &[LineMatch]) -> Mat3 {
     let g = *g;
     let nd = Normalization::of(desired.iter().chain(lines.iter().flat_map(|l| &l.desired)));
     let ni = Normalization::of(initial.iter().chain(lines.iter().flat_map(|l| &l.initial)));

@@ -92,15 +92,23 @@ impl PlannedLine {
         if !(n > 0.0 && n.is_finite()) {
             return None;
         }
-        let s = self.sign;
-        // The turn of s (a, b) from (cos θ0, sin θ0), in (−π, π]: one atan2.
+        // One division for all the rates: 1/n and 1/n².
+        let (inv_n, s) = (1.0 / n, self.sign);
+        let inv_nn = inv_n * inv_n;
+        // The turn of s (a, b) from (cos θ0, sin θ0), in (−π, π].
         let (c0, s0) = self.direction0;
-        let turned = (s * (c0 * b - s0 * a)).atan2(s * (c0 * a + s0 * b));
+        let (across, along) = (s * (c0 * b - s0 * a), s * (c0 * a + s0 * b));
+        // Within a quarter turn (nearly always) atan of the ratio is atan2, and cheaper.
+        let turned = if along > 0.0 {
+            (across / along).atan()
+        } else {
+            across.atan2(along)
+        };
         let theta = self.theta0 + turned;
-        let rho = -s * c / n;
-        let dn = (a * da + b * db) / n;
-        let d_theta = (a * db - b * da) / nn;
-        let d_rho = -s * (dc * n - c * dn) / nn;
+        let rho = -s * c * inv_n;
+        let dn = (a * da + b * db) * inv_n;
+        let d_theta = (a * db - b * da) * inv_nn;
+        let d_rho = -s * (dc * n - c * dn) * inv_nn;
         Some(([rho, theta], [d_rho, d_theta]))
     }
 }

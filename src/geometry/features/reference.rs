@@ -6,7 +6,7 @@ use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::coplanarity::{self, PlaneEvidence};
 use crate::geometry::estimation::epipolar::{determined, refine_essential, F_ITERATIONS};
 use crate::geometry::estimation::lines::{
-    estimate_homography_with_lines, line_error, refine_with_lines, robust_features, LineMatch,
+    estimate_homography_with_lines, line_error, robust_features, LineMatch,
 };
 use crate::geometry::estimation::robust::{kept, CHI2_2};
 use crate::geometry::estimation::{
@@ -318,14 +318,7 @@ pub(super) fn reference_with_lines(
             _ => vec![true; lines.len()],
         };
         if reference.plane == Plane::Coplanar && !lines.is_empty() {
-            // From the points' homography, which is near: the lines refine it.
-            let kept_lines = kept_lines(lines, &line_inliers);
-            let g = refine_with_lines(
-                reference.g0.matrix(),
-                &kept(input.desired, &estimated),
-                &kept(input.initial, &estimated),
-                &kept_lines,
-            );
+            let g = homography_of(input, &estimated, &line_inliers)?;
             reference.g0 = InitialCollineation::new(g)?;
         }
         return Ok(WithLines {

@@ -148,11 +148,13 @@ impl FeaturePlan {
         out.point_count = self.point_count;
         self.sample_points(t, per, out)?;
         // Each line is the join of its two points (docs/MATH.md, "Lines").
-        for (j, line) in self.lines.iter().enumerate() {
-            let (a, b) = (self.point_count + 2 * j, self.point_count + 2 * j + 1);
-            let (p, q) = (out.points[a], out.points[b]);
-            let (vp, vq) = (out.velocities[a], out.velocities[b]);
-            let Some((polar, rate)) = line.polar(p, q, vp, vq) else {
+        let n = self.point_count;
+        let ends = out.points[n..]
+            .chunks_exact(2)
+            .zip(out.velocities[n..].chunks_exact(2))
+            .zip(out.depth_ratios[n..].chunks_exact(2));
+        for (j, (line, ((p, v), z))) in self.lines.iter().zip(ends).enumerate() {
+            let Some((polar, rate)) = line.polar(p[0], p[1], v[0], v[1]) else {
                 return Err(GeometryError::degenerate(
                     format!("lines[{j}]"),
                     format!("its two points meet at t = {t:?}: the line is undefined there"),
@@ -160,8 +162,7 @@ impl FeaturePlan {
             };
             out.lines.push(polar);
             out.line_velocities.push(rate);
-            out.line_depth_ratios
-                .push([out.depth_ratios[a], out.depth_ratios[b]]);
+            out.line_depth_ratios.push([z[0], z[1]]);
         }
         Ok(())
     }
