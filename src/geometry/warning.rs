@@ -14,6 +14,9 @@ pub enum Warning {
     /// The points do not determine the fundamental matrix, so no epipole is taken from
     /// it: the homography of the points is the plane (β = 0).
     EpipoleUndetermined(Undetermined),
+    /// No decomposition puts every reference point in front of the desired camera; the
+    /// one planned puts all but these few (noise on points seen nearly edge-on).
+    PointsBehindPlane { points: usize },
 }
 
 /// Why the points do not determine F.
@@ -43,6 +46,12 @@ impl fmt::Display for Warning {
                 f,
                 "{candidates} physically valid decompositions and nothing outside G0 to choose \
                  between them; give `normal_hint` or an epipole"
+            ),
+            Self::PointsBehindPlane { points } => write!(
+                f,
+                "no decomposition of G0 puts every reference point in front of the desired \
+                 camera: the one planned puts all but {points} (a point seen nearly edge-on to \
+                 the plane, moved by noise, or a mismatch: try `robust`)"
             ),
             Self::EpipoleUndetermined(why) => {
                 f.write_str(match why {

@@ -528,6 +528,20 @@ fn few_point_targets_off_their_plane_are_found_non_coplanar() {
     }
 }
 
+/// The uncertainty of a 5-, 7-, 8- and 9-point planar target at the tracker's σ
+/// (`noise_px`): the 95 % ellipses hold the truth 93–97 times in 100 at every n.
+#[test]
+fn the_predicted_covariance_of_five_to_nine_points_covers_the_truth() {
+    for (points, seed) in [(5, 2051), (7, 2052), (8, 2053), (9, 2054)] {
+        let (coverage, coplanar) = coverage(seed, points, 300, Some(0.5));
+        assert!(coplanar, "n = {points}");
+        assert!(
+            (0.93..=0.97).contains(&coverage),
+            "n = {points}: coverage {coverage}"
+        );
+    }
+}
+
 /// The uncertainty of a 6-point planar target at the tracker's σ (`noise_px`): the 95 %
 /// ellipses hold the truth 93–97 times in 100.
 #[test]
@@ -535,4 +549,40 @@ fn the_predicted_covariance_of_six_points_covers_the_truth() {
     let (coverage, coplanar) = coverage(2041, 6, 400, Some(0.5));
     assert!(coplanar);
     assert!((0.93..=0.97).contains(&coverage), "coverage {coverage}");
+}
+
+/// A 7-point planar target at σ = 0.5 px whose noise leaves no decomposition with every
+/// point in front (a small translation: the normal is barely in the data): planned, with
+/// the warning that says so, near the truth — not refused. The draws of the coverage test
+/// at n = 7 (seed 2052) hold such a case.
+#[test]
+fn a_plane_whose_noise_puts_a_point_behind_every_decomposition_is_planned() {
+    let mut rng = Rng::new(2052);
+    let scene = Scene::visible(&mut rng, Class::General);
+    let xs = scene.points(&mut rng, 7, 0);
+    let k = Intrinsics::new(scene.k, "k").unwrap();
+    let mut found = 0;
+    for _ in 0..300 {
+        let (initial, desired) = noisy(&scene, &xs, 0.5, &mut rng);
+        let mut inp = input(&k, scene.normal, &initial, &desired, None);
+        inp.noise_px = Some(0.5);
+        let p = features::plan(&inp).unwrap();
+        let behind = p
+            .path
+            .warnings()
+            .iter()
+            .any(|w| matches!(w, Warning::PointsBehindPlane { .. }));
+        if !behind {
+            continue;
+        }
+        found += 1;
+        let times = servopath::geometry::Times::from_list(vec![0.5]).unwrap();
+        let tr = p.trajectories(&times, None, None).unwrap();
+        for (j, x) in xs.iter().enumerate() {
+            let [u, v] = scene.project(x, 0.5);
+            let got = tr.sample_points(0)[j];
+            assert!((got[0] - u).hypot(got[1] - v) < 5.0, "point {j}: {got:?}");
+        }
+    }
+    assert!(found >= 1, "no such draw");
 }

@@ -617,6 +617,11 @@ impl CollineationPath {
                 candidates: decomposition.candidates.len(),
             });
         }
+        if decomposition.behind > 0 {
+            path.warnings.push(Warning::PointsBehindPlane {
+                points: decomposition.behind,
+            });
+        }
         path.decomposition = Some(decomposition);
         Ok(path)
     }

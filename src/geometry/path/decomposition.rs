@@ -61,6 +61,9 @@ pub struct Decomposition {
     /// True when more than one candidate remains and nothing outside H settles it
     /// (or the outside information fits two candidates equally well).
     pub ambiguous: bool,
+    /// Reference points the candidates kept put behind the desired camera (0 but under
+    /// noise, which the majority outvotes).
+    pub behind: usize,
 }
 
 impl Decomposition {
@@ -173,7 +176,8 @@ const TIE: f64 = 1e-6;
 const EPIPOLE_GAP: f64 = 0.01;
 
 /// Decompose, drop the candidates that put the reference points behind the desired
-/// camera (n*ᵀ K̂⁻¹ x*ᵢ > 0, docs/MATH.md item 4) and select: the epipole when it tells
+/// camera (n*ᵀ K̂⁻¹ x*ᵢ > 0, docs/MATH.md item 4; where none puts all in front, those
+/// that put the most, when that is most of them, counted in `behind`) and select: the epipole when it tells
 /// the candidates apart, then the normal hint, then the normal closest to the optical axis.
 pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
     let all = all_solutions(h)?;
@@ -183,9 +187,25 @@ pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
     } else {
         evidence.rays
     };
+    // Every point in front where a candidate has them so. Else noise decides (a normal
+    // the data barely show, as under a small translation, or a point seen nearly
+    // edge-on): the candidates that put the most in front, when that is most of them.
+    let in_front = |c: &Candidate| rays.iter().filter(|m| c.normal.dot(m) > 0.0).count();
+    let most = all
+        .iter()
+        .filter(|c| c.translation != Vec3::zeros())
+        .map(in_front)
+        .max()
+        .unwrap_or(rays.len());
+    let needed = if 2 * most > rays.len() {
+        most
+    } else {
+        rays.len()
+    };
+    let behind = rays.len() - needed;
     let candidates: Candidates = all
         .into_iter()
-        .filter(|c| c.translation == Vec3::zeros() || rays.iter().all(|m| c.normal.dot(m) > 0.0))
+        .filter(|c| c.translation == Vec3::zeros() || in_front(c) == needed)
         .collect();
     if candidates.is_empty() {
         return Err(GeometryError::degenerate(
@@ -200,6 +220,7 @@ pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
             selected: 0,
             reason: SelectionReason::Unique,
             ambiguous: false,
+            behind,
         });
     }
     let hint = evidence
@@ -256,5 +277,6 @@ pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
         selected,
         reason,
         ambiguous,
+        behind,
     })
 }
