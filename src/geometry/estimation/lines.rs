@@ -120,9 +120,33 @@ fn residuals_with(g: &Mat3, g_inv: &Mat3, line: &LineMatch) -> [f64; 4] {
 
 /// The largest of a line's four residuals under G (px).
 pub fn line_error(g: &Mat3, line: &LineMatch) -> f64 {
-    line_residuals(g, line)
-        .iter()
-        .fold(0.0, |m: f64, r| m.max(r.abs()))
+    largest(&line_residuals(g, line))
+}
+
+/// [`line_error`] of every line, G inverted once: infinite for each when G is singular.
+pub fn line_errors<'a>(g: &Mat3, lines: &'a [LineMatch]) -> impl Iterator<Item = f64> + 'a {
+    let (g, g_inv) = (*g, g.try_inverse());
+    lines.iter().map(move |line| match &g_inv {
+        Some(g_inv) => largest(&residuals_with(&g, g_inv, line)),
+        None => f64::INFINITY,
+    })
+}
+
+fn largest(residuals: &[f64; 4]) -> f64 {
+    residuals.iter().fold(0.0, |m: f64, r| m.max(r.abs()))
+}
+
+/// Hartley's normalization of each image over all its points, the lines' included: the
+/// coordinates both the DLT and its refinement work in.
+fn normalizations(
+    desired: &[Point],
+    initial: &[Point],
+    lines: &[LineMatch],
+) -> (Normalization, Normalization) {
+    (
+        Normalization::of(desired.iter().chain(lines.iter().flat_map(|l| &l.desired))),
+        Normalization::of(initial.iter().chain(lines.iter().flat_map(|l| &l.initial))),
+    )
 }
 
 /// Normalized DLT of the homography of points and lines together, ≥ 4 features: per
@@ -136,8 +160,7 @@ pub fn features_dlt(desired: &[Point], initial: &[Point], lines: &[LineMatch]) -
             format!("at least 4 features (points and lines) are needed, got {features}"),
         ));
     }
-    let nd = Normalization::of(desired.iter().chain(lines.iter().flat_map(|l| &l.desired)));
-    let ni = Normalization::of(initial.iter().chain(lines.iter().flat_map(|l| &l.initial)));
+    let (nd, ni) = normalizations(desired, initial, lines);
     let mut ata = Mat9::zeros();
     for (d, i) in desired.iter().zip(initial) {
         let (x, y) = (nd.apply(d), ni.apply(i));
@@ -227,8 +250,7 @@ pub fn estimate_homography_with_lines(
 /// (kept when the refinement fails).
 fn refine_with_lines(g: &Mat3, desired: &[Point], initial: &[Point], lines: &[LineMatch]) -> Mat3 {
     let g = *g;
-    let nd = Normalization::of(desired.iter().chain(lines.iter().flat_map(|l| &l.desired)));
-    let ni = Normalization::of(initial.iter().chain(lines.iter().flat_map(|l| &l.initial)));
+    let (nd, ni) = normalizations(desired, initial, lines);
     let h = ni.t * g * nd.t_inv;
     let h = h / h.norm();
     let pixels = |h: &Mat3| ni.t_inv * h * nd.t;
@@ -300,9 +322,7 @@ pub fn robust_features(
             .iter()
             .zip(initial)
             .map(|(d, i)| transfer_error(g, d, i));
-        points
-            .chain(lines.iter().map(|l| line_error(g, l)))
-            .collect()
+        points.chain(line_errors(g, lines)).collect()
     };
     let score = |e: &[f64]| -> f64 {
         e.iter()

@@ -2,6 +2,7 @@
 //! travel as points do, hᵢ(t) = G(t) x*ᵢ + βᵢ e(t), with βᵢ such that the initial
 //! transfer lies on the initial line; the line at t is their join, given as (ρ, θ).
 
+use crate::geometry::estimation::dehomogenize;
 use crate::geometry::estimation::lines::{line_error, LineMatch};
 use crate::geometry::linalg::{Mat3, Vec3};
 
@@ -37,14 +38,13 @@ pub(super) fn beta_on_initial_line(g0: &Mat3, epipole: Option<&Vec3>, l0: &Vec3,
 }
 
 impl PlannedLine {
-    /// The plan of a line under G0 and e0 (none for a plane or a rotation), whose ends
-    /// start at `start` (the image of the two desired points at t = 0).
+    /// The plan of a line under G0 and e0 (none for a plane or a rotation); `None` when
+    /// its two points map to infinity or to one point at t = 0.
     pub(super) fn new(
         g0: &Mat3,
         epipole: Option<&Vec3>,
         line: &LineMatch,
         inlier: bool,
-        start: impl Fn(&Vec3, f64) -> Option<[f64; 2]>,
     ) -> Option<Self> {
         let l0 = line.initial_line();
         let xs = line.desired().map(|p| Vec3::new(p.x, p.y, 1.0));
@@ -53,6 +53,11 @@ impl PlannedLine {
             0.0
         } else {
             line_error(g0, line)
+        };
+        // Where the two points start: G0 x* + β e0.
+        let start = |x: &Vec3, b: f64| {
+            let h = g0 * x + epipole.map_or(Vec3::zeros(), |e| e * b);
+            dehomogenize(&h).map(|p| [p.x, p.y])
         };
         let [p, q] = [start(&xs[0], beta[0])?, start(&xs[1], beta[1])?];
         let l = join(p, q);

@@ -9,7 +9,6 @@ use super::plan::FeaturePlan;
 use super::reference::reference_plane;
 use super::reference::{reference_with_lines, WithLines};
 use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::estimation::dehomogenize;
 use crate::geometry::estimation::lines::LineMatch;
 use crate::geometry::estimation::robust;
 use crate::geometry::estimation::{InlierThreshold, RobustReport};
@@ -46,7 +45,7 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
     };
     input.deadline.check()?;
     // The points, then the two desired points of each line: all travel as points do.
-    let mut desired_h: PointArray<Vec3> = input
+    let desired_h: PointArray<Vec3> = input
         .desired
         .iter()
         .chain(input.lines.iter().flat_map(|l| l.desired()))
@@ -68,7 +67,6 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         &line_inliers,
     )?;
     beta.extend(lines.iter().flat_map(|l| l.beta));
-    desired_h.shrink_to_fit();
     Ok(FeaturePlan {
         path,
         g0_source: reference.g0_source,
@@ -96,16 +94,12 @@ fn plan_lines(
     lines: &[LineMatch],
     inliers: &[bool],
 ) -> Result<Vec<PlannedLine>> {
-    let start = |x: &Vec3, b: f64| {
-        let h = g0 * x + epipole.map_or(Vec3::zeros(), |e| e * b);
-        dehomogenize(&h).map(|p| [p.x, p.y])
-    };
     lines
         .iter()
         .zip(inliers)
         .enumerate()
         .map(|(j, (line, &inlier))| {
-            PlannedLine::new(g0, epipole, line, inlier, start).ok_or_else(|| {
+            PlannedLine::new(g0, epipole, line, inlier).ok_or_else(|| {
                 GeometryError::degenerate(
                     format!("lines[{j}]"),
                     "its points map to one point or to infinity at t = 0: G0 does not fit the line",

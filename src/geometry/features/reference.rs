@@ -6,7 +6,7 @@ use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::coplanarity::{self, PlaneEvidence};
 use crate::geometry::estimation::epipolar::{determined, refine_essential, F_ITERATIONS};
 use crate::geometry::estimation::lines::{
-    estimate_homography_with_lines, line_error, robust_features, LineMatch,
+    estimate_homography_with_lines, line_errors, robust_features, LineMatch,
 };
 use crate::geometry::estimation::robust::{kept, CHI2_2};
 use crate::geometry::estimation::{
@@ -311,9 +311,8 @@ pub(super) fn reference_with_lines(
         let judged = reference.plane == Plane::Coplanar
             || (reference.plane == Plane::Given && reference.epipole.is_none());
         let line_inliers: Vec<bool> = match robust.as_ref().map(|r| r.threshold_px) {
-            Some(t) if judged => lines
-                .iter()
-                .map(|l| line_error(reference.g0.matrix(), l) <= t)
+            Some(t) if judged => line_errors(reference.g0.matrix(), lines)
+                .map(|e| e <= t)
                 .collect(),
             _ => vec![true; lines.len()],
         };
@@ -349,7 +348,7 @@ pub(super) fn reference_with_lines(
                     (0..n)
                         .map(|j| transfer_error(&g, &input.desired[j], &input.initial[j]) <= t)
                         .collect(),
-                    lines.iter().map(|l| line_error(&g, l) <= t).collect(),
+                    line_errors(&g, lines).map(|e| e <= t).collect(),
                 ),
                 None => robust_features(input.desired, input.initial, lines, t, input.deadline)?,
             };

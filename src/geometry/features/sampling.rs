@@ -356,23 +356,20 @@ impl FeaturePlan {
             sink(&buffers);
         }
         Ok(image_size.map(|_| {
-            let first = self.point_count;
-            let mut seen = vec![false; self.lines.len()];
-            let exits: Vec<(Feature, f64)> = exits
+            let (points, ends) = exits.split_at(self.point_count);
+            let points = points
                 .iter()
                 .enumerate()
-                .filter_map(|(i, e)| {
-                    let t = (*e)?;
-                    if i < first {
-                        return Some((Feature::Point(i), t));
-                    }
-                    // A line leaves when the first of its points does.
-                    let j = (i - first) / 2;
-                    let e2 = exits[first + 2 * j + (1 - (i - first) % 2)];
-                    let earliest = e2.map_or(t, |u| u.min(t));
-                    (!std::mem::replace(&mut seen[j], true)).then_some((Feature::Line(j), earliest))
-                })
-                .collect();
+                .filter_map(|(i, e)| e.map(|t| (Feature::Point(i), t)));
+            // A line leaves when the first of its two points does.
+            let lines = ends.chunks_exact(2).enumerate().filter_map(|(j, pair)| {
+                let t = match (pair[0], pair[1]) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, b) => a.or(b),
+                };
+                t.map(|t| (Feature::Line(j), t))
+            });
+            let exits: Vec<(Feature, f64)> = points.chain(lines).collect();
             Visibility {
                 inside: exits.is_empty(),
                 min_margin_px: margin,

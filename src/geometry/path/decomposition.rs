@@ -177,8 +177,9 @@ const EPIPOLE_GAP: f64 = 0.01;
 
 /// Decompose, drop the candidates that put the reference points behind the desired
 /// camera (n*ᵀ K̂⁻¹ x*ᵢ > 0, docs/MATH.md item 4; where none puts all in front, those
-/// that put the most, when that is most of them, counted in `behind`) and select: the epipole when it tells
-/// the candidates apart, then the normal hint, then the normal closest to the optical axis.
+/// that put the most, when that is most of them, counted in `behind`) and select: the
+/// epipole when it tells the candidates apart, then the normal hint, then the normal
+/// closest to the optical axis.
 pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
     let all = all_solutions(h)?;
     let axis = [Vec3::new(0.0, 0.0, 1.0)];
