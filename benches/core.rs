@@ -5,6 +5,9 @@
 #[allow(dead_code)]
 mod scene;
 
+#[path = "../bench/lines_fixture.rs"]
+mod lines_fixture;
+
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -121,48 +124,12 @@ fn bench_pipeline(c: &mut Criterion) {
 /// Lines against points (20 points + 20 lines within 2 × 40 points): a planar target,
 /// each line by two of its points in each image, 101 samples, the two cases alternated.
 fn bench_lines(c: &mut Criterion) {
-    use servopath::geometry::estimation::lines::LineMatch;
     let mut group = c.benchmark_group("points and lines, 101 samples");
-    let scene = general_scene();
-    let k = Intrinsics::new(scene.k, "k").unwrap();
-    let times = Times::evenly(101).unwrap();
-    let xs = scene.points(&mut Rng::new(40), 80, 0);
-    let (initial, desired) = matches(&scene, &xs);
-    let px = |x: &scene::V3, t: f64| Vector2::from(scene.project(x, t));
-    let lines: Vec<LineMatch> = xs[40..]
-        .chunks(2)
-        .map(|p| {
-            let at = |s: f64| p[0] + (p[1] - p[0]) * s;
-            LineMatch::new(
-                [px(&at(0.2), 0.0), px(&at(0.85), 0.0)],
-                [px(&p[0], 1.0), px(&p[1], 1.0)],
-                0,
-            )
-            .unwrap()
-        })
-        .collect();
-    let input = |n: usize, lines: &'static [LineMatch]| FeatureInput {
-        initial: &initial[..n],
-        desired: &desired[..n],
-        lines,
-        g0: None,
-        epipole: None,
-        k: Some(&k),
-        motion: MotionRequest::Auto,
-        normal_hint: Some(scene.normal),
-        tolerance: 1e-6,
-        plane_points: None,
-        robust: None,
-        coplanar_tolerance_px: None,
-        noise_px: None,
-        held_inliers: None,
-        deadline: Deadline::NONE,
-    };
-    let lines: &'static [LineMatch] = Box::leak(lines.into_boxed_slice());
-    let cases = [input(40, &[]), input(20, lines)];
+    let fixture = lines_fixture::Fixture::new();
+    let (cases, times) = (fixture.cases(), &fixture.times);
     let run = |inp: &FeatureInput<'_>| {
         let plan = features::plan(black_box(inp)).unwrap();
-        black_box(plan.trajectories(&times, None, None).unwrap());
+        black_box(plan.trajectories(times, None, None).unwrap());
     };
     // Each case timed with the other run between its iterations: both see the same
     // machine at the same moments, so their ratio holds on a shared, noisy host.
