@@ -17,6 +17,9 @@ pub enum Warning {
     /// No decomposition puts every reference point in front of the desired camera; the
     /// one planned puts all but these few (noise on points seen nearly edge-on).
     PointsBehindPlane { points: usize },
+    /// Five matches with K: several relative poses fit them exactly with every point in
+    /// front of both cameras, and the data cannot say which is the camera's.
+    AmbiguousRelativePose { poses: usize },
 }
 
 /// Why the points do not determine F.
@@ -52,6 +55,12 @@ impl fmt::Display for Warning {
                 "no decomposition of G0 puts every reference point in front of the desired \
                  camera: the one planned puts all but {points} (a point seen nearly edge-on to \
                  the plane, moved by noise, or a mismatch: try `robust`)"
+            ),
+            Self::AmbiguousRelativePose { poses } => write!(
+                f,
+                "{poses} relative poses fit the 5 matches exactly with every point in front of \
+                 both cameras; the one planned may not be the camera's: add a sixth match, or \
+                 give `epipole`"
             ),
             Self::EpipoleUndetermined(why) => {
                 f.write_str(match why {

@@ -540,3 +540,42 @@ fn duplicates_under_robust_are_merged_or_judged() {
         }
     }
 }
+
+#[test]
+fn five_to_seven_points_off_the_plane_with_k_are_planned_without_an_epipole() {
+    use servopath::geometry::Warning;
+    let mut rng = Rng::new(29);
+    for n in [5, 6, 7] {
+        let (mut exact, mut ambiguous, mut planar) = (0, 0, 0usize);
+        for _ in 0..SCENES {
+            let (scene, xs, initial, desired, k) = case(&mut rng, Class::General, 0, n);
+            // Exact data: the tracker's noise is nil, so any parallax says "not a plane".
+            let mut inp = input(&initial, &desired, Some(&k));
+            inp.noise_px = Some(1e-3);
+            let plan = features::plan(&inp).unwrap();
+            if !matches!(plan.plane, Plane::Virtual(_)) {
+                planar += 1;
+                continue;
+            }
+            assert_eq!(plan.epipole_source, Some(Source::Estimated));
+            let several = plan
+                .warnings
+                .iter()
+                .any(|w| matches!(w, Warning::AmbiguousRelativePose { .. }));
+            if several {
+                assert_eq!(n, 5, "an ambiguous pose from {n} matches");
+                ambiguous += 1;
+                continue;
+            }
+            check_against_truth(&scene, &xs, &plan, None, 1e-6);
+            exact += 1;
+        }
+        // Near-planar fives often fit two poses (the plane's two decompositions).
+        assert_eq!(planar, 0, "n = {n}: judged planar on exact data");
+        assert_eq!(exact + ambiguous, SCENES);
+        assert!(
+            exact >= if n == 5 { 5 } else { SCENES },
+            "n = {n}: {exact} exact"
+        );
+    }
+}

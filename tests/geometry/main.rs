@@ -6,6 +6,7 @@
 mod support;
 
 mod features;
+mod five_point;
 mod golden;
 mod in_view;
 mod lines;

@@ -9,6 +9,7 @@
 
 pub mod coplanarity;
 pub mod epipolar;
+pub mod five_point;
 pub mod homography;
 pub mod least_squares;
 pub mod linear;

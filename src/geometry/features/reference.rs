@@ -5,6 +5,7 @@ use super::input::{FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX};
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::coplanarity::{self, PlaneEvidence};
 use crate::geometry::estimation::epipolar::{determined, refine_essential, F_ITERATIONS};
+use crate::geometry::estimation::five_point::{calibrated_fundamental, MAX_MATCHES, MIN_MATCHES};
 use crate::geometry::estimation::lines::{
     estimate_homography_with_lines, line_errors, robust_features, LineMatch,
 };
@@ -138,6 +139,13 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
     // F refined on its Sampson errors (pixels, not algebra): the plane test's when it
     // fitted one to these matches, else fitted here.
     let estimate_epipole = |d: &[Point], i: &[Point], evidence: Option<PlaneEvidence>| {
+        // With K and 5–7 matches, the five-point essential matrix (its own refinement).
+        if let (Some(k), MIN_MATCHES..=MAX_MATCHES) = (input.k, d.len()) {
+            let (f, poses) = calibrated_fundamental(d, i, k.matrix(), k.inverse())?;
+            let e = estimation::epipole_of(&f)
+                .ok_or_else(|| GeometryError::degenerate("points", "no epipole from E"))?;
+            return Ok((f, e, poses));
+        }
         let fitted = match evidence.and_then(|e| e.fundamental) {
             Some(fit) => fit,
             None => estimation::fit_fundamental(d, i)?,
@@ -151,16 +159,18 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
         }
         let e = estimation::epipole_of(&f)
             .ok_or_else(|| GeometryError::degenerate("points", "no epipole from F"))?;
-        Ok::<_, GeometryError>((f, e))
+        Ok::<_, GeometryError>((f, e, 1))
     };
+    let calibrated = input.k.is_some();
     let (g0, g0_source, plane) = match input.g0 {
         Some(g) => {
             if !fits_all(&g) && data_epipole.is_none() && d_in.len() >= 8 {
                 // As without G0: points that do not determine F are said, not refused.
-                match fundamental_undetermined(&g, &d_in, &i_in, evidence.as_ref()) {
+                match fundamental_undetermined(&g, &d_in, &i_in, evidence.as_ref(), calibrated) {
                     Some((why, _)) => warnings.push(Warning::EpipoleUndetermined(why)),
                     None => {
-                        let (_, e) = estimate_epipole(&d_in, &i_in, evidence)?;
+                        let (_, e, poses) = estimate_epipole(&d_in, &i_in, evidence)?;
+                        warnings.extend(ambiguous(poses));
                         data_epipole = Some((e, Source::Estimated));
                     }
                 }
@@ -180,7 +190,7 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
                     .is_some()
                     .then_some((Undetermined::NoParallax, h))
             } else if data_epipole.is_none() {
-                fundamental_undetermined(&h, &d_in, &i_in, evidence.as_ref())
+                fundamental_undetermined(&h, &d_in, &i_in, evidence.as_ref(), calibrated)
             } else {
                 None
             };
@@ -194,7 +204,8 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
                 let (e0, fundamental) = match data_epipole {
                     Some((e, _)) => (e, None),
                     None => {
-                        let (f, e) = estimate_epipole(&d_in, &i_in, evidence)?;
+                        let (f, e, poses) = estimate_epipole(&d_in, &i_in, evidence)?;
+                        warnings.extend(ambiguous(poses));
                         data_epipole = Some((e, Source::Estimated));
                         (e, Some(f))
                     }
@@ -240,19 +251,27 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
     })
 }
 
+/// The warning of a five-point pose that is not the only one to fit.
+fn ambiguous(poses: usize) -> Option<Warning> {
+    (poses > 1).then_some(Warning::AmbiguousRelativePose { poses })
+}
+
 /// Why the points, judged not coplanar, still do not determine F, if they do not, with
-/// the homography to plan with: fewer than 8 of them, every point but the worst-fitting
-/// one passing the test of the plane (only one point off it: a plane and a point leave a
-/// family of F), or an 8-point system without a single null direction.
+/// the homography to plan with: fewer than 8 of them (5 with K, `calibrated`), every
+/// point but the worst-fitting one passing the test of the plane (only one point off
+/// it: a plane and a point leave a family of F), or an 8-point system without a single
+/// null direction.
 pub(super) fn fundamental_undetermined(
     h: &Mat3,
     desired: &[Point],
     initial: &[Point],
     evidence: Option<&PlaneEvidence>,
+    calibrated: bool,
 ) -> Option<(Undetermined, Mat3)> {
-    // Judged off the plane, but too few for F: the plane, said (a planar target is not
-    // refused for its noise).
-    if desired.len() < 8 {
+    // Judged off the plane, but too few for F (or E): the plane, said (a planar target
+    // is not refused for its noise).
+    let needed = if calibrated { MIN_MATCHES } else { 8 };
+    if desired.len() < needed {
         let matches = desired.len();
         return Some((Undetermined::FewMatches { matches }, *h));
     }

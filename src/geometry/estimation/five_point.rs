@@ -1,0 +1,324 @@
+//! The calibrated relative pose of 5 to 7 matches (docs/MATH.md, "Five points"): the
+//! essential matrices of five matches by Stewénius' Gröbner-basis solver (Stewénius,
+//! Engels & Nistér 2006), the one of all the matches chosen by cheirality and Sampson
+//! error, then refined as [`refine_essential`] refines F.
+
+use nalgebra::{SMatrix, Schur};
+use smallvec::SmallVec;
+
+use super::epipolar::{refine_essential, sampson_residual, F_ITERATIONS};
+use super::linear::Point;
+use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::linalg::{all_finite, Mat3, Vec3};
+
+/// A polynomial in (x, y, z) of degree ≤ 3, by its coefficients in [`MONOMIALS`] order.
+type Poly = [f64; 20];
+
+/// The monomials' exponents: the ten cubics first (they are eliminated), then the basis
+/// of the quotient ring, [x², xy, xz, y², yz, z², x, y, z, 1].
+const MONOMIALS: [[usize; 3]; 20] = [
+    [3, 0, 0],
+    [2, 1, 0],
+    [2, 0, 1],
+    [1, 2, 0],
+    [1, 1, 1],
+    [1, 0, 2],
+    [0, 3, 0],
+    [0, 2, 1],
+    [0, 1, 2],
+    [0, 0, 3],
+    [2, 0, 0],
+    [1, 1, 0],
+    [1, 0, 1],
+    [0, 2, 0],
+    [0, 1, 1],
+    [0, 0, 2],
+    [1, 0, 0],
+    [0, 1, 0],
+    [0, 0, 1],
+    [0, 0, 0],
+];
+
+/// a b, whose degree the callers keep ≤ 3 (terms of higher degree are not kept).
+fn mul(a: &Poly, b: &Poly) -> Poly {
+    let mut out = [0.0; 20];
+    for (i, &ca) in a.iter().enumerate().filter(|(_, c)| **c != 0.0) {
+        for (j, &cb) in b.iter().enumerate().filter(|(_, c)| **c != 0.0) {
+            let (p, q) = (MONOMIALS[i], MONOMIALS[j]);
+            let e = [p[0] + q[0], p[1] + q[1], p[2] + q[2]];
+            let slot = MONOMIALS.iter().position(|m| *m == e);
+            debug_assert!(slot.is_some(), "a product of degree > 3");
+            if let Some(s) = slot {
+                out[s] += ca * cb;
+            }
+        }
+    }
+    out
+}
+
+fn add(a: &Poly, b: &Poly, s: f64) -> Poly {
+    std::array::from_fn(|k| a[k] + s * b[k])
+}
+
+/// Matches with fewer than this many have too few equations for E.
+pub const MIN_MATCHES: usize = 5;
+
+/// From this many on, F has its own 8-point estimate (every five of 7 matches is 21).
+pub const MAX_MATCHES: usize = 7;
+
+/// The essential matrices (x0ᵀ E x* = 0, x = K⁻¹(u, v, 1)) of five matches of rays:
+/// E = xX + yY + zZ + W on the null space of the five equations, with det E = 0 and
+/// 2EEᵀE − tr(EEᵀ)E = 0 — ten cubics, eliminated to an action matrix of x whose real
+/// eigenvectors are the solutions. Up to 10, unit norm.
+pub fn essentials(desired: &[Vec3; 5], initial: &[Vec3; 5]) -> SmallVec<[Mat3; 10]> {
+    let mut found = SmallVec::new();
+    // The five rows x0ᵢ ⊗ x*ᵢ of E (row-major), padded to a square for a full V.
+    let mut q = SMatrix::<f64, 9, 9>::zeros();
+    for (r, (a, b)) in desired.iter().zip(initial).enumerate() {
+        for k in 0..9 {
+            q[(r, k)] = b[k / 3] * a[k % 3];
+        }
+    }
+    let svd = q.svd(false, true);
+    let Some(v_t) = svd.v_t else { return found };
+    let mut order: [usize; 9] = std::array::from_fn(|i| i);
+    order.sort_by(|&a, &b| svd.singular_values[a].total_cmp(&svd.singular_values[b]));
+    let basis: [Mat3; 4] =
+        std::array::from_fn(|k| Mat3::from_fn(|r, c| v_t[(order[k], 3 * r + c)]));
+    // E's entries as polynomials of degree 1: x X + y Y + z Z + W.
+    let e: [[Poly; 3]; 3] = std::array::from_fn(|r| {
+        std::array::from_fn(|c| {
+            let mut p = [0.0; 20];
+            for (k, b) in basis.iter().enumerate() {
+                p[16 + k] = b[(r, c)];
+            }
+            p
+        })
+    });
+    let mut rows: Vec<Poly> = Vec::with_capacity(10);
+    let minor = |a: (usize, usize), b: (usize, usize), c: (usize, usize), d: (usize, usize)| {
+        add(
+            &mul(&e[a.0][a.1], &e[b.0][b.1]),
+            &mul(&e[c.0][c.1], &e[d.0][d.1]),
+            -1.0,
+        )
+    };
+    let det = add(
+        &add(
+            &mul(&e[0][0], &minor((1, 1), (2, 2), (1, 2), (2, 1))),
+            &mul(&e[0][1], &minor((1, 0), (2, 2), (1, 2), (2, 0))),
+            -1.0,
+        ),
+        &mul(&e[0][2], &minor((1, 0), (2, 1), (1, 1), (2, 0))),
+        1.0,
+    );
+    rows.push(det);
+    let eet: [[Poly; 3]; 3] = std::array::from_fn(|i| {
+        std::array::from_fn(|j| {
+            (0..3).fold([0.0; 20], |s, k| add(&s, &mul(&e[i][k], &e[j][k]), 1.0))
+        })
+    });
+    let trace = add(&add(&eet[0][0], &eet[1][1], 1.0), &eet[2][2], 1.0);
+    // (EEᵀ) E − ½ tr(EEᵀ) E, entry (i, j), row-major.
+    rows.extend((0..9).map(|ij| {
+        let (i, j) = (ij / 3, ij % 3);
+        let product = (0..3).fold([0.0; 20], |s, k| add(&s, &mul(&eet[i][k], &e[k][j]), 1.0));
+        add(&product, &mul(&trace, &e[i][j]), -0.5)
+    }));
+    let mut a = SMatrix::<f64, 10, 20>::from_fn(|r, c| rows[r][c]);
+    if !gauss_jordan(&mut a) {
+        return found;
+    }
+    // Multiplication by x on the basis b = [x², xy, xz, y², yz, z², x, y, z, 1]: x b₀..₅
+    // are the cubics x³, x²y, x²z, xy², xyz, xz² (rows 0–5, = −B b); the rest are in b.
+    let mut action = SMatrix::<f64, 10, 10>::zeros();
+    for r in 0..6 {
+        for j in 0..10 {
+            action[(r, j)] = -a[(r, 10 + j)];
+        }
+    }
+    for (r, j) in [(6, 0), (7, 1), (8, 2), (9, 6)] {
+        action[(r, j)] = 1.0;
+    }
+    let Some(schur) = Schur::try_new(action, 1e-14, 1000) else {
+        return found;
+    };
+    for lambda in schur.complex_eigenvalues().iter() {
+        if lambda.im.abs() > 1e-8 * (1.0 + lambda.re.abs()) {
+            continue;
+        }
+        let shifted = action - SMatrix::<f64, 10, 10>::identity() * lambda.re;
+        let svd = shifted.svd(false, true);
+        let Some(v_t) = svd.v_t else { continue };
+        let v = v_t.row(svd.singular_values.imin()).transpose();
+        if v[9].abs() < 1e-12 * v.norm() {
+            continue;
+        }
+        let (x, y, z) = (v[6] / v[9], v[7] / v[9], v[8] / v[9]);
+        let m = basis[0] * x + basis[1] * y + basis[2] * z + basis[3];
+        let n = m.norm();
+        if n > 0.0 && all_finite(&m) && found.len() < 10 {
+            found.push(m / n);
+        }
+    }
+    found
+}
+
+/// Gauss–Jordan elimination of the first 10 columns with partial pivoting, to [I | B];
+/// false where they are singular (a degenerate five).
+fn gauss_jordan(a: &mut SMatrix<f64, 10, 20>) -> bool {
+    let scale = a.amax().max(f64::MIN_POSITIVE);
+    for c in 0..10 {
+        let p = (c..10)
+            .max_by(|&i, &j| a[(i, c)].abs().total_cmp(&a[(j, c)].abs()))
+            .unwrap_or(c);
+        if a[(p, c)].abs() <= 1e-12 * scale {
+            return false;
+        }
+        a.swap_rows(c, p);
+        let pivot = a[(c, c)];
+        for k in 0..20 {
+            a[(c, k)] /= pivot;
+        }
+        for r in (0..10).filter(|&r| r != c) {
+            let f = a[(r, c)];
+            if f != 0.0 {
+                for k in 0..20 {
+                    a[(r, k)] -= f * a[(c, k)];
+                }
+            }
+        }
+    }
+    true
+}
+
+/// The four (R, t) of an essential matrix, E = [t]× R (Hartley & Zisserman §9.6.2).
+fn poses(e: &Mat3) -> Option<[(Mat3, Vec3); 4]> {
+    let svd = e.svd(true, true);
+    let (mut u, mut v_t) = (svd.u?, svd.v_t?);
+    let s = svd.singular_values;
+    let smallest = s.imin();
+    // Put the smallest singular value last.
+    if smallest != 2 {
+        u.swap_columns(smallest, 2);
+        v_t.swap_rows(smallest, 2);
+    }
+    if u.determinant() < 0.0 {
+        u.set_column(2, &(-u.column(2)));
+    }
+    if v_t.determinant() < 0.0 {
+        v_t.set_row(2, &(-v_t.row(2)));
+    }
+    let w = Mat3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    let t: Vec3 = u.column(2).into_owned();
+    let (r1, r2) = (u * w * v_t, u * w.transpose() * v_t);
+    Some([(r1, t), (r1, -t), (r2, t), (r2, -t)])
+}
+
+/// How many matches the pose (X0 = R X* + t) puts in front of both cameras: the depths
+/// λ0, λ* of λ0 x0 = λ* R x* + t, in least squares, both positive.
+fn in_front((r, t): &(Mat3, Vec3), desired: &[Vec3], initial: &[Vec3]) -> usize {
+    desired
+        .iter()
+        .zip(initial)
+        .filter(|(a, b)| {
+            let ra = r * *a;
+            // [b, −Ra] [λ0, λ*]ᵀ = t by the normal equations.
+            let (bb, br, rr) = (b.dot(b), b.dot(&ra), ra.dot(&ra));
+            let (bt, rt) = (b.dot(t), ra.dot(t));
+            let det = bb * rr - br * br;
+            if det.abs() <= 1e-15 * bb * rr {
+                return false;
+            }
+            let l0 = (rr * bt - br * rt) / det;
+            let ls = (br * bt - bb * rt) / det;
+            l0 > 0.0 && ls > 0.0
+        })
+        .count()
+}
+
+/// The calibrated F (K⁻ᵀ E K⁻¹, unit norm) of 5 to 7 matches: every five of them
+/// solved by [`essentials`], the candidate that puts the most matches in front, then
+/// has the least Sampson error over all of them, refined by [`refine_essential`]. With
+/// exactly 5 matches every candidate fits them exactly, and more than one may put them
+/// all in front: the second value says how many did (1 when the pose is determined).
+pub fn calibrated_fundamental(
+    desired: &[Point],
+    initial: &[Point],
+    k: &Mat3,
+    k_inv: &Mat3,
+) -> Result<(Mat3, usize)> {
+    let n = desired.len();
+    if !(MIN_MATCHES..=MAX_MATCHES).contains(&n) {
+        return Err(GeometryError::invalid(
+            "points",
+            format!("the five-point essential matrix takes 5 to {MAX_MATCHES} matches, got {n}"),
+        ));
+    }
+    let ray = |p: &Point| {
+        let r = k_inv * Vec3::new(p.x, p.y, 1.0);
+        r / r.norm()
+    };
+    let a: Vec<Vec3> = desired.iter().map(ray).collect();
+    let b: Vec<Vec3> = initial.iter().map(ray).collect();
+    let mut best: Option<(usize, f64, Mat3)> = None;
+    // With 5 matches: the distinct candidates that put them all in front (up to sign).
+    let mut valid: SmallVec<[Mat3; 10]> = SmallVec::new();
+    for five in combinations(n) {
+        for e in essentials(&five.map(|i| a[i]), &five.map(|i| b[i])) {
+            let f = k_inv.transpose() * e * k_inv;
+            let f = f / f.norm();
+            let cost: f64 = desired
+                .iter()
+                .zip(initial)
+                .map(|(d, i)| sampson_residual(&f, d, i).powi(2))
+                .sum();
+            let front = poses(&e).map_or(0, |p| {
+                p.iter()
+                    .map(|pose| in_front(pose, &a, &b))
+                    .max()
+                    .unwrap_or(0)
+            });
+            let seen = valid
+                .iter()
+                .any(|v| (v - e).norm().min((v + e).norm()) < 1e-6);
+            if n == MIN_MATCHES && front == n && !seen {
+                valid.push(e);
+            }
+            let better = best
+                .as_ref()
+                .is_none_or(|(bf, bc, _)| front > *bf || (front == *bf && cost < *bc));
+            if cost.is_finite() && better {
+                best = Some((front, cost, f));
+            }
+        }
+    }
+    match best {
+        Some((front, _, f)) if 2 * front > n => {
+            let refined = refine_essential(&f, k, k_inv, desired, initial, F_ITERATIONS);
+            Ok((refined.unwrap_or(f), valid.len().max(1)))
+        }
+        _ => Err(GeometryError::degenerate(
+            "points",
+            "no essential matrix of the matches puts them in front of both cameras: check K \
+             and the matches, or give `epipole`",
+        )),
+    }
+}
+
+/// Every 5-subset of 0..n in lexicographic order (n ≤ [`MAX_MATCHES`]: at most 21).
+fn combinations(n: usize) -> Vec<[usize; 5]> {
+    let mut out = Vec::new();
+    for a in 0..n {
+        for b in a + 1..n {
+            for c in b + 1..n {
+                for d in c + 1..n {
+                    for e in d + 1..n {
+                        out.push([a, b, c, d, e]);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
