@@ -39,6 +39,12 @@ def rodrigues(r):
 def scene(rng, coplanar):
     """A scene and its points: (K, n, d, r0, b0, X) with every point in front of every
     camera of the true path and inside both images."""
+    return scene_of(rng, 20, 0) if coplanar else scene_of(rng, 4, 12)
+
+
+def scene_of(rng, on_plane, off_plane, rotation=False):
+    """scene() with `on_plane` points on the plane and `off_plane` off it; a pure
+    rotation (b0 = 0) when asked."""
     while True:
         f = rng.uniform(600, 1000)
         k = np.array([[f, 0, W / 2], [0, f, H / 2], [0, 0, 1.0]])
@@ -49,11 +55,10 @@ def scene(rng, coplanar):
         axis = rng.normal(size=3)
         r0 = axis / np.linalg.norm(axis) * rng.uniform(0.1, 0.8)
         t = rng.normal(size=3)
-        b0 = t / np.linalg.norm(t) * rng.uniform(0.1, 0.4) * d
+        b0 = t / np.linalg.norm(t) * rng.uniform(0.1, 0.4) * d * (0.0 if rotation else 1.0)
         k_inv = np.linalg.inv(k)
         pts = []
-        on_plane = 20 if coplanar else 4
-        for i in range(on_plane if coplanar else 16):
+        for i in range(on_plane + off_plane):
             u = np.array([rng.uniform(0.1, 0.9) * W, rng.uniform(0.1, 0.9) * H, 1.0])
             ray = k_inv @ u
             depth = d / (n @ ray)
@@ -106,6 +111,63 @@ def essential_pipeline(k, desired, initial):
     return project(k, r0.ravel(), t.ravel(), x, 0.5)
 
 
+def views(rng, k, r0, b0, x, sigma):
+    """The two images with Gaussian noise of σ px, the truth at t = 0.5, and the points
+    of a request."""
+    initial = project(k, r0, b0, x, 0.0) + rng.normal(scale=sigma, size=(len(x), 2))
+    desired = project(k, r0, b0, x, 1.0) + rng.normal(scale=sigma, size=(len(x), 2))
+    truth = project(k, r0, b0, x, 0.5)
+    points = [{"initial": a.tolist(), "desired": b.tolist()} for a, b in zip(initial, desired)]
+    return initial, desired, truth, points
+
+
+def homography_peer(url, k, n, desired, initial):
+    """s*(0.5) = G(0.5) x* with G0 = cv2.findHomography(desired, initial, 0) (least
+    squares and Levenberg–Marquardt) planned by /collineation-path; None if refused."""
+    g0, _ = cv2.findHomography(desired, initial, 0)
+    c = post(url, "/collineation-path", {"g0": g0.tolist(), "k": k.tolist(),
+                                         "normal_hint": n.tolist(), "samples": 3})
+    if "refused" in c:
+        return None
+    g = np.array(c["samples"][1]["g"])
+    h = (g @ np.c_[desired, np.ones(len(desired))].T).T
+    return h[:, :2] / h[:, 2:3]
+
+
+def maximum_likelihood(k, desired, initial):
+    """s*(0.5) by the maximum-likelihood two-view estimate: OpenCV's five-point E
+    (RANSAC) with recoverPose and triangulation as the start, then bundle adjustment
+    (scipy least_squares) of the reprojection error in both images over the pose and the
+    points, |t| held at 1; the points moved along the optimal path and projected."""
+    from scipy.optimize import least_squares
+
+    e, _ = cv2.findEssentialMat(desired, initial, k, method=cv2.RANSAC, threshold=3.0)
+    if e is None:
+        return None
+    _, r, t, _ = cv2.recoverPose(e[:3], desired, initial, k)
+    p_desired = k @ np.c_[np.eye(3), np.zeros(3)]
+    x = cv2.triangulatePoints(p_desired, k @ np.c_[r, t], desired.T, initial.T)
+    x = (x[:3] / x[3]).T
+    r0, _ = cv2.Rodrigues(r)
+    n = len(x)
+
+    def residuals(p):
+        rv, tv, xs = p[:3], p[3:6], p[6:].reshape(n, 3)
+        a = (k @ xs.T).T
+        cam = (rodrigues(rv) @ xs.T).T + tv
+        b = (k @ cam.T).T
+        return np.concatenate([
+            (a[:, :2] / a[:, 2:3] - desired).ravel(),
+            (b[:, :2] / b[:, 2:3] - initial).ravel(),
+            [1e3 * (np.linalg.norm(tv) - 1.0)],
+        ])
+
+    fit = least_squares(residuals, np.concatenate([r0.ravel(), t.ravel(), x.ravel()]),
+                        method="lm", max_nfev=2000)
+    p = fit.x
+    return project(k, p[:3], p[3:6], p[6:].reshape(n, 3), 0.5)
+
+
 def stats(errors):
     e = np.sort(np.asarray(errors))
     if e.size == 0:
@@ -122,12 +184,7 @@ def run(url, scenes, seed):
             refused = {"servopath": 0, "opencv": 0}
             for _ in range(scenes):
                 k, n, d, r0, b0, x = scene(rng, coplanar)
-                initial = project(k, r0, b0, x, 0.0) + rng.normal(scale=sigma, size=(len(x), 2))
-                desired = project(k, r0, b0, x, 1.0) + rng.normal(scale=sigma, size=(len(x), 2))
-                truth = project(k, r0, b0, x, 0.5)
-                points = [
-                    {"initial": a.tolist(), "desired": b.tolist()} for a, b in zip(initial, desired)
-                ]
+                initial, desired, truth, points = views(rng, k, r0, b0, x, sigma)
                 body = {"points": points, "k": k.tolist(), "normal_hint": n.tolist(), "samples": 3}
                 if not coplanar:
                     body["plane_points"] = [0, 1, 2]
@@ -138,15 +195,11 @@ def run(url, scenes, seed):
                     got = np.array(a["samples"][1]["points"])
                     ours.extend(np.linalg.norm(got - truth, axis=1))
                 if coplanar:
-                    g0, _ = cv2.findHomography(desired, initial, 0)
-                    c = post(url, "/collineation-path", {"g0": g0.tolist(), "k": k.tolist(),
-                                                         "normal_hint": n.tolist(), "samples": 3})
-                    if "refused" in c:
+                    got = homography_peer(url, k, n, desired, initial)
+                    if got is None:
                         refused["opencv"] += 1
                         continue
-                    g = np.array(c["samples"][1]["g"])
-                    h = (g @ np.c_[desired, np.ones(len(x))].T).T
-                    theirs.extend(np.linalg.norm(h[:, :2] / h[:, 2:3] - truth, axis=1))
+                    theirs.extend(np.linalg.norm(got - truth, axis=1))
                 else:
                     f, _ = cv2.findFundamentalMat(desired, initial, cv2.FM_8POINT)
                     g0, _ = cv2.findHomography(desired[:4], initial[:4], 0)
@@ -167,6 +220,48 @@ def run(url, scenes, seed):
                                                      - truth, axis=1))
             rows.append((coplanar, sigma, stats(ours), stats(theirs), refused,
                          stats(calibrated) if calibrated else None))
+    return rows
+
+
+# The few-point targets: (name, points on the plane, off it, a pure rotation, plane_points).
+FEW = [(f"coplanar {n}", n, 0, False, False) for n in range(5, 10)] + [
+    ("rotation 5+3", 5, 3, True, True),
+    ("3 + 5 off", 3, 5, False, True),
+    ("3 + 6 off", 3, 6, False, True),
+    ("3 + 9 off", 3, 9, False, True),
+]
+
+
+def run_few(url, scenes, seed):
+    """The few-point rows: K and `normal_hint` given, default settings; the peer is
+    OpenCV's findHomography + the same path for coplanar targets and rotations, the
+    maximum-likelihood estimate off the plane."""
+    rows = []
+    for name, on_plane, off_plane, rotation, plane_points in FEW:
+        for sigma in (0.5, 1.0):
+            rng = np.random.default_rng(seed)
+            ours, theirs = [], []
+            refused = {"servopath": 0, "peer": 0}
+            for _ in range(scenes):
+                k, n, d, r0, b0, x = scene_of(rng, on_plane, off_plane, rotation)
+                initial, desired, truth, points = views(rng, k, r0, b0, x, sigma)
+                body = {"points": points, "k": k.tolist(), "normal_hint": n.tolist(), "samples": 3}
+                if plane_points:
+                    body["plane_points"] = [0, 1, 2]
+                a = post(url, "/feature-trajectories", body)
+                if "refused" in a:
+                    refused["servopath"] += 1
+                else:
+                    ours.extend(np.linalg.norm(np.array(a["samples"][1]["points"]) - truth, axis=1))
+                if off_plane == 0 or rotation:
+                    got = homography_peer(url, k, n, desired, initial)
+                else:
+                    got = maximum_likelihood(k, desired, initial)
+                if got is None:
+                    refused["peer"] += 1
+                    continue
+                theirs.extend(np.linalg.norm(got - truth, axis=1))
+            rows.append((name, sigma, stats(ours), stats(theirs), refused))
     return rows
 
 
@@ -260,6 +355,15 @@ def main():
         ratio = " ".join(f"{a / b:.2f}" for a, b in zip(with_lines, alone))
         print(f"{length:<13}{sigma:>6}  {fmt(alone):>26}  {fmt(with_lines):>26}  {ratio:<11} "
               f"{refused}")
+
+    print("few points (K and normal_hint given); peer: OpenCV findHomography + the same "
+          "path (coplanar, rotation), maximum likelihood (off the plane):")
+    print(f"{'target':<13}{'σ px':>6}  {'servopath':>26}  {'peer':>26}  ratios      refused")
+    for name, sigma, ours, theirs, refused in run_few(args.url, args.scenes, args.seed):
+        ratio = " ".join(f"{a / b:.2f}" for a, b in zip(ours, theirs))
+        print(f"{name:<13}{sigma:>6}  {fmt(ours):>26}  {fmt(theirs):>26}  {ratio:<11} {refused}")
+    print("targets: no refusals; coplanar, rotation ≤ 1.05 / 1.1 / 1.5 × the peer; off the "
+          "plane ≤ 1.2 / 1.25 / 2 ×")
 
 
 if __name__ == "__main__":

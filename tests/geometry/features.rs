@@ -579,3 +579,43 @@ fn five_to_seven_points_off_the_plane_with_k_are_planned_without_an_epipole() {
         );
     }
 }
+
+/// A virtual plane through three points that passes between the two camera centres:
+/// det G0 then has the other sign than G0's scale, and the plane's normal is not the
+/// target's (`normal_hint`). Exact data, K known: planned to the truth.
+#[test]
+fn a_virtual_plane_between_the_cameras_is_planned_to_the_truth() {
+    let mut rng = Rng::new(31);
+    let mut planned = 0;
+    for _ in 0..200 {
+        if planned == 10 {
+            break;
+        }
+        let (scene, xs, initial, desired, k) = case(&mut rng, Class::General, 0, 12);
+        // The initial camera's centre in the desired frame: X0 = R0 X* + b0 = 0.
+        let c0 = -(scene.rotation_at(0.0).transpose() * scene.b0);
+        let side = |m: &V3, a: &V3, c: &V3| m.dot(&(c - a)).signum();
+        let mut between = None;
+        'search: for a in 0..12 {
+            for b in a + 1..12 {
+                for c in b + 1..12 {
+                    let m = (xs[b] - xs[a]).cross(&(xs[c] - xs[a]));
+                    if side(&m, &xs[a], &V3::zeros()) != side(&m, &xs[a], &c0) {
+                        between = Some([a, b, c]);
+                        break 'search;
+                    }
+                }
+            }
+        }
+        let Some(three) = between else { continue };
+        planned += 1;
+        let mut inp = input(&initial, &desired, Some(&k));
+        inp.plane_points = Some(three);
+        inp.noise_px = Some(1e-3);
+        inp.normal_hint = Some(scene.normal);
+        let plan = features::plan(&inp).unwrap();
+        assert_eq!(plan.plane, Plane::Virtual(three));
+        check_against_truth(&scene, &xs, &plan, None, 1e-6);
+    }
+    assert!(planned >= 5, "only {planned} scenes with such a plane");
+}

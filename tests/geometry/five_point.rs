@@ -64,7 +64,7 @@ fn five_to_seven_exact_matches_give_the_true_calibrated_fundamental_matrix() {
             let xs = scene.points(&mut rng, 0, n);
             let (initial, desired) = matches(&scene, &xs);
             let (f, ambiguous) =
-                calibrated_fundamental(&desired, &initial, &scene.k, &scene.k_inv()).unwrap();
+                calibrated_fundamental(&desired, &initial, &scene.k, &scene.k_inv(), None).unwrap();
             let k_inv = scene.k_inv();
             let truth = k_inv.transpose() * true_essential(&scene) * k_inv;
             let d = sign_free(&f, &(truth / truth.norm()));

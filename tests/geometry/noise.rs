@@ -5,7 +5,7 @@ use crate::support::scene::{Class, Rng, Scene, V3};
 use nalgebra::Vector2;
 use servopath::geometry::estimation::coplanarity::PlaneTest;
 use servopath::geometry::features::{self, FeatureInput, Plane};
-use servopath::geometry::{Deadline, Intrinsics, MotionRequest, Undetermined, Warning};
+use servopath::geometry::{Deadline, Intrinsics, MotionRequest, Times, Undetermined, Warning};
 
 /// The projections of `xs` in both images, with Gaussian noise of `sigma` px.
 fn noisy(
@@ -139,8 +139,9 @@ fn a_virtual_plane_asked_of_coplanar_points_gets_the_homography_and_a_warning() 
 }
 
 /// A plane and one point off it leave a family of fundamental matrices: the test finds
-/// the parallax, and the plan says that F is not determined instead of taking an epipole
-/// from it; the point off the plane is the one with the largest residual.
+/// the parallax, and without K the plan says that F is not determined instead of taking
+/// an epipole from it; the point off the plane is the one with the largest residual.
+/// With K they determine E: the point gets its β and follows its true path.
 #[test]
 fn one_point_off_the_plane_does_not_determine_f() {
     let mut rng = Rng::new(2005);
@@ -162,7 +163,23 @@ fn one_point_off_the_plane_does_not_determine_f() {
         }
         planned += 1;
         let (initial, desired) = noisy(&scene, &xs, 0.5, &mut rng);
-        let p = plan(&scene, &initial, &desired, None).unwrap();
+        let calibrated = plan(&scene, &initial, &desired, None).unwrap();
+        assert!(matches!(calibrated.plane, Plane::Virtual(_)));
+        let [u, v] = scene.project(&xs[15], 0.5);
+        let s = calibrated
+            .trajectories(&Times::evenly(3).unwrap(), None, None)
+            .unwrap();
+        let off = s.sample_points(1)[15];
+        assert!(
+            (off[0] - u).hypot(off[1] - v) < 0.25 * truth_parallax,
+            "with K the point off the plane follows its path: {off:?} against {u}, {v}"
+        );
+        // Without K (and so a path that needs none: the motion taken as a translation).
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let mut uncalibrated = input(&k, scene.normal, &initial, &desired, None);
+        uncalibrated.k = None;
+        uncalibrated.motion = MotionRequest::Translation;
+        let p = features::plan(&uncalibrated).unwrap();
         assert_eq!(p.plane, Plane::Coplanar, "{:?}", p.plane_evidence);
         assert!(
             p.warnings
@@ -432,8 +449,8 @@ fn a_pure_rotation_with_plane_points_is_planned_at_every_n() {
     }
 }
 
-/// With `g0` given, a plane and one point off it leave F undetermined too: the given
-/// homography is planned with the warning, not refused.
+/// With `g0` given, a plane and one point off it leave F undetermined too (without K):
+/// the given homography is planned with the warning, not refused.
 #[test]
 fn a_given_g0_with_one_point_off_the_plane_is_planned_with_a_warning() {
     let mut rng = Rng::new(2013);
@@ -453,6 +470,8 @@ fn a_given_g0_with_one_point_off_the_plane_is_planned_with_a_warning() {
         let k = Intrinsics::new(scene.k, "k").unwrap();
         let mut given = input(&k, scene.normal, &initial, &desired, None);
         given.g0 = Some(scene.collineation_at(0.0));
+        given.k = None;
+        given.motion = MotionRequest::Translation;
         let p = features::plan(&given).unwrap();
         assert_eq!(p.plane, Plane::Given);
         assert!(

@@ -1,7 +1,7 @@
-//! The calibrated relative pose of 5 to 7 matches (docs/MATH.md, "Five points"): the
-//! essential matrices of five matches by Stewénius' Gröbner-basis solver (Stewénius,
-//! Engels & Nistér 2006), the one of all the matches chosen by cheirality and Sampson
-//! error, then refined as [`refine_essential`] refines F.
+//! The calibrated relative pose of ≥ 5 matches (docs/MATH.md, "Estimating from matched
+//! points"): the essential matrices of five matches by Stewénius' Gröbner-basis solver
+//! (Stewénius, Engels & Nistér 2006), the one of all the matches chosen by cheirality
+//! and Sampson error, then refined as [`refine_essential`] refines F.
 
 use nalgebra::{SMatrix, Schur};
 use smallvec::SmallVec;
@@ -62,9 +62,6 @@ fn add(a: &Poly, b: &Poly, s: f64) -> Poly {
 
 /// Matches with fewer than this many have too few equations for E.
 pub const MIN_MATCHES: usize = 5;
-
-/// From this many on, F has its own 8-point estimate (every five of 7 matches is 21).
-pub const MAX_MATCHES: usize = 7;
 
 /// The essential matrices (x0ᵀ E x* = 0, x = K⁻¹(u, v, 1)) of five matches of rays:
 /// E = xX + yY + zZ + W on the null space of the five equations, with det E = 0 and
@@ -237,22 +234,25 @@ fn in_front((r, t): &(Mat3, Vec3), desired: &[Vec3], initial: &[Vec3]) -> usize 
         .count()
 }
 
-/// The calibrated F (K⁻ᵀ E K⁻¹, unit norm) of 5 to 7 matches: every five of them
-/// solved by [`essentials`], the candidate that puts the most matches in front, then
-/// has the least Sampson error over all of them, refined by [`refine_essential`]. With
-/// exactly 5 matches every candidate fits them exactly, and more than one may put them
-/// all in front: the second value says how many did (1 when the pose is determined).
+/// The calibrated F (K⁻ᵀ E K⁻¹, unit norm) of ≥ 5 matches: fives of them solved by
+/// [`essentials`] (every five up to 8 matches, else [`MAX_FIVES`] drawn), the candidate
+/// that puts the most matches in front, then has the least Sampson error over all of
+/// them, refined by [`refine_essential`]; `start` (the 8-point F, with ≥ 8 matches) is
+/// refined too, and the better of the two kept. With exactly 5 matches every candidate
+/// fits them exactly, and more than one may put them all in front: the second value
+/// says how many did (1 when the pose is determined).
 pub fn calibrated_fundamental(
     desired: &[Point],
     initial: &[Point],
     k: &Mat3,
     k_inv: &Mat3,
+    start: Option<&Mat3>,
 ) -> Result<(Mat3, usize)> {
     let n = desired.len();
-    if !(MIN_MATCHES..=MAX_MATCHES).contains(&n) {
+    if n < MIN_MATCHES {
         return Err(GeometryError::invalid(
             "points",
-            format!("the five-point essential matrix takes 5 to {MAX_MATCHES} matches, got {n}"),
+            format!("the five-point essential matrix takes at least 5 matches, got {n}"),
         ));
     }
     let ray = |p: &Point| {
@@ -261,43 +261,55 @@ pub fn calibrated_fundamental(
     };
     let a: Vec<Vec3> = desired.iter().map(ray).collect();
     let b: Vec<Vec3> = initial.iter().map(ray).collect();
-    let mut best: Option<(usize, f64, Mat3)> = None;
+    // (points in front, Sampson cost) of a pixel F, the larger the better.
+    let score = |f: &Mat3| {
+        let cost: f64 = desired
+            .iter()
+            .zip(initial)
+            .map(|(d, i)| sampson_residual(f, d, i).powi(2))
+            .sum();
+        let e = k.transpose() * f * k;
+        let front = poses(&e).map_or(0, |p| {
+            p.iter()
+                .map(|pose| in_front(pose, &a, &b))
+                .max()
+                .unwrap_or(0)
+        });
+        (front, if cost.is_finite() { cost } else { f64::MAX })
+    };
+    let better = |x: (usize, f64), y: (usize, f64)| x.0 > y.0 || (x.0 == y.0 && x.1 < y.1);
+    let mut best: Option<((usize, f64), Mat3)> = None;
     // With 5 matches: the distinct candidates that put them all in front (up to sign).
     let mut valid: SmallVec<[Mat3; 10]> = SmallVec::new();
-    for five in combinations(n) {
+    for five in fives(n) {
         for e in essentials(&five.map(|i| a[i]), &five.map(|i| b[i])) {
             let f = k_inv.transpose() * e * k_inv;
             let f = f / f.norm();
-            let cost: f64 = desired
-                .iter()
-                .zip(initial)
-                .map(|(d, i)| sampson_residual(&f, d, i).powi(2))
-                .sum();
-            let front = poses(&e).map_or(0, |p| {
-                p.iter()
-                    .map(|pose| in_front(pose, &a, &b))
-                    .max()
-                    .unwrap_or(0)
-            });
+            let s = score(&f);
             let seen = valid
                 .iter()
                 .any(|v| (v - e).norm().min((v + e).norm()) < 1e-6);
-            if n == MIN_MATCHES && front == n && !seen {
+            if n == MIN_MATCHES && s.0 == n && !seen {
                 valid.push(e);
             }
-            let better = best
-                .as_ref()
-                .is_none_or(|(bf, bc, _)| front > *bf || (front == *bf && cost < *bc));
-            if cost.is_finite() && better {
-                best = Some((front, cost, f));
+            if best.as_ref().is_none_or(|(b, _)| better(s, *b)) {
+                best = Some((s, f));
             }
         }
     }
-    match best {
-        Some((front, _, f)) if 2 * front > n => {
-            let refined = refine_essential(&f, k, k_inv, desired, initial, F_ITERATIONS);
-            Ok((refined.unwrap_or(f), valid.len().max(1)))
+    let refine = |f: &Mat3| {
+        let r = refine_essential(f, k, k_inv, desired, initial, F_ITERATIONS).unwrap_or(*f);
+        (score(&r), r)
+    };
+    let mut found = best.map(|(_, f)| refine(&f));
+    if let Some(start) = start {
+        let other = refine(start);
+        if found.as_ref().is_none_or(|(s, _)| better(other.0, *s)) {
+            found = Some(other);
         }
+    }
+    match found {
+        Some(((front, _), f)) if 2 * front > n => Ok((f, valid.len().max(1))),
         _ => Err(GeometryError::degenerate(
             "points",
             "no essential matrix of the matches puts them in front of both cameras: check K \
@@ -306,7 +318,41 @@ pub fn calibrated_fundamental(
     }
 }
 
-/// Every 5-subset of 0..n in lexicographic order (n ≤ [`MAX_MATCHES`]: at most 21).
+/// Fives tried at most: every five of 8 matches.
+pub const MAX_FIVES: usize = 56;
+
+/// The fives of 0..n tried: every one in lexicographic order while there are at most
+/// [`MAX_FIVES`], else that many drawn (seeded by n, so a request's answer repeats).
+fn fives(n: usize) -> Vec<[usize; 5]> {
+    let all = combinations(n);
+    if all.len() <= MAX_FIVES {
+        return all;
+    }
+    let mut state = 0x9e37_79b9_7f4a_7c15_u64 ^ n as u64;
+    let mut next = move |bound: usize| {
+        // xorshift64*: cheap, and enough to spread the draws.
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 33) as usize % bound
+    };
+    (0..MAX_FIVES)
+        .map(|_| {
+            let mut five = [0usize; 5];
+            let mut k = 0;
+            while k < 5 {
+                let i = next(n);
+                if !five[..k].contains(&i) {
+                    five[k] = i;
+                    k += 1;
+                }
+            }
+            five
+        })
+        .collect()
+}
+
+/// Every 5-subset of 0..n in lexicographic order, none past [`MAX_FIVES`] + 1.
 fn combinations(n: usize) -> Vec<[usize; 5]> {
     let mut out = Vec::new();
     for a in 0..n {
@@ -314,6 +360,9 @@ fn combinations(n: usize) -> Vec<[usize; 5]> {
             for c in b + 1..n {
                 for d in c + 1..n {
                     for e in d + 1..n {
+                        if out.len() > MAX_FIVES {
+                            return out;
+                        }
                         out.push([a, b, c, d, e]);
                     }
                 }

@@ -25,8 +25,14 @@ pub(super) fn plan_path(
             .filter_map(|(x, &kept)| kept.then_some(*x))
             .collect(),
     };
+    // `normal_hint` is the target's plane: a virtual plane through three points has
+    // another normal, and the data's epipole decides alone.
+    let normal = match reference.plane {
+        Plane::Virtual(_) if reference.epipole.is_some() => None,
+        _ => input.normal_hint,
+    };
     let hints = SelectionHints {
-        normal: input.normal_hint,
+        normal,
         epipole: reference.epipole.map(|(e, _)| e),
         desired_points: &on_plane,
     };

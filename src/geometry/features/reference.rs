@@ -4,8 +4,8 @@
 use super::input::{FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX};
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::coplanarity::{self, PlaneEvidence};
-use crate::geometry::estimation::epipolar::{determined, refine_essential, F_ITERATIONS};
-use crate::geometry::estimation::five_point::{calibrated_fundamental, MAX_MATCHES, MIN_MATCHES};
+use crate::geometry::estimation::epipolar::determined;
+use crate::geometry::estimation::five_point::{calibrated_fundamental, MIN_MATCHES};
 use crate::geometry::estimation::lines::{
     estimate_homography_with_lines, line_errors, robust_features, LineMatch,
 };
@@ -139,27 +139,24 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
     // F refined on its Sampson errors (pixels, not algebra): the plane test's when it
     // fitted one to these matches, else fitted here.
     let estimate_epipole = |d: &[Point], i: &[Point], evidence: Option<PlaneEvidence>| {
-        // With K and 5–7 matches, the five-point essential matrix (its own refinement).
-        if let (Some(k), MIN_MATCHES..=MAX_MATCHES) = (input.k, d.len()) {
-            let (f, poses) = calibrated_fundamental(d, i, k.matrix(), k.inverse())?;
-            let e = estimation::epipole_of(&f)
-                .ok_or_else(|| GeometryError::degenerate("points", "no epipole from E"))?;
-            return Ok((f, e, poses));
-        }
-        let fitted = match evidence.and_then(|e| e.fundamental) {
-            Some(fit) => fit,
-            None => estimation::fit_fundamental(d, i)?,
+        // The 8-point F (≥ 8 matches); with K, a calibrated camera's (5 degrees of
+        // freedom), from the better of it and the five-point essential matrices.
+        let fitted = match (evidence.and_then(|e| e.fundamental), d.len()) {
+            (Some(fit), _) => Some(fit),
+            (None, 8..) => Some(estimation::fit_fundamental(d, i)?),
+            (None, _) => None,
         };
-        let mut f = determined(fitted)?;
-        // With K the epipolar geometry is a calibrated camera's, 5 degrees of freedom.
-        if let Some(k) = input.k {
-            if let Some(e) = refine_essential(&f, k.matrix(), k.inverse(), d, i, F_ITERATIONS) {
-                f = e;
+        let (f, poses) = match (input.k, fitted) {
+            (Some(k), fitted) => {
+                let start = fitted.and_then(|f| determined(f).ok());
+                calibrated_fundamental(d, i, k.matrix(), k.inverse(), start.as_ref())?
             }
-        }
+            (None, Some(fitted)) => (determined(fitted)?, 1),
+            (None, None) => (determined(estimation::fit_fundamental(d, i)?)?, 1),
+        };
         let e = estimation::epipole_of(&f)
             .ok_or_else(|| GeometryError::degenerate("points", "no epipole from F"))?;
-        Ok::<_, GeometryError>((f, e, 1))
+        Ok::<_, GeometryError>((f, e, poses))
     };
     let calibrated = input.k.is_some();
     let (g0, g0_source, plane) = match input.g0 {
@@ -275,7 +272,10 @@ pub(super) fn fundamental_undetermined(
         let matches = desired.len();
         return Some((Undetermined::FewMatches { matches }, *h));
     }
-    if evidence.is_some() && desired.len() > coplanarity::MIN_POINTS {
+    // A plane and one point leave a family of F, not of E: with K the pose is determined
+    // (the plane's homography already gives it, up to the two decompositions the point
+    // tells apart).
+    if !calibrated && evidence.is_some() && desired.len() > coplanarity::MIN_POINTS {
         let worst = (0..desired.len()).max_by(|&a, &b| {
             let e = |j: usize| homography_sampson_squared(h, &desired[j], &initial[j]);
             e(a).total_cmp(&e(b))

@@ -303,6 +303,21 @@ pub fn eq19_roots(g0: &Mat3) -> Roots {
     cubic_roots(2.0, -g0.trace(), 0.0, g0.determinant())
 }
 
+/// The sign of G0's scale: h = K⁻¹G0K is s (R + t nᵀ/d), and a point of the plane has
+/// (R + t nᵀ/d) x* = (Z0/Z*) x0 with Z0/Z* > 0, so the plane's points `rays` (K⁻¹x*)
+/// give the sign of s by the third coordinate of h x*. That is det h's sign when both
+/// cameras lie on one side of the plane, as they do of a real one; a virtual plane
+/// through three points may pass between them, and then only the points tell.
+fn scale_sign(h: &Mat3, rays: &[Vec3]) -> f64 {
+    let positive = rays.iter().filter(|r| (h * *r).z > 0.0).count();
+    let negative = rays.iter().filter(|r| (h * *r).z < 0.0).count();
+    match positive.cmp(&negative) {
+        std::cmp::Ordering::Greater => 1.0,
+        std::cmp::Ordering::Less => -1.0,
+        std::cmp::Ordering::Equal => h.determinant().signum(),
+    }
+}
+
 /// α0 for a pure translation (Proposition 2, eq. (19) 2α³ − T0α² + D0 = 0): of the
 /// roots, the one for which G0 − αI is closest to rank one (docs/MATH.md item 3). Returns
 /// (α0, σ₂(G0 − α0 I)/σ₁(G0)).
@@ -585,13 +600,13 @@ impl CollineationPath {
         let h = k.inverse() * g0.matrix() * k.matrix();
         let mut s = h.singular_values();
         s.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
-        let scale = g0.matrix().determinant().signum() * s[1];
-        let hn = h / scale;
         let rays: PointArray<Vec3> = hints
             .desired_points
             .iter()
             .map(|x| k.inverse() * x)
             .collect();
+        let scale = scale_sign(&h, &rays) * s[1];
+        let hn = h / scale;
         let evidence = Evidence {
             rays: &rays,
             normal_hint: hints.normal,
