@@ -15,6 +15,7 @@ use nalgebra::Vector2;
 use scene::{matches, Class, Rng, Scene};
 use servopath::api::encode::Syntax;
 use servopath::geometry::estimation::epipolar::determined;
+use servopath::geometry::estimation::five_point::calibrated_fundamental;
 use servopath::geometry::estimation::{estimate_homography, fundamental_linear};
 use servopath::geometry::features::{self, FeatureInput};
 use servopath::geometry::{
@@ -74,13 +75,24 @@ fn bench_estimation(c: &mut Criterion) {
         });
     }
     group.finish();
-    let (_, initial, desired) = points(100, 100);
+    let (scene, initial, desired) = points(100, 100);
     c.bench_function("fundamental matrix, 8-point, 100 points", |b| {
         b.iter(|| {
             determined(fundamental_linear(black_box(&desired), black_box(&initial)).unwrap())
                 .unwrap()
         })
     });
+    // With K: the five-point essential matrices of 56 fives, scored on every match, and
+    // the refinement (the 8-point start left out).
+    let mut group = c.benchmark_group("calibrated F, five-point");
+    let k_inv = scene.k_inv();
+    for n in [6, 16, 100] {
+        let (d, i) = (&desired[..n], &initial[..n]);
+        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter(|| calibrated_fundamental(black_box(d), black_box(i), &scene.k, &k_inv, None))
+        });
+    }
+    group.finish();
 }
 
 fn bench_pipeline(c: &mut Criterion) {

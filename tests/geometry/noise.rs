@@ -605,3 +605,40 @@ fn a_plane_whose_noise_puts_a_point_behind_every_decomposition_is_planned() {
     }
     assert!(found >= 1, "no such draw");
 }
+
+/// With K the plane test is against E (5 degrees of freedom, n − 5 for the noise): 3
+/// points on a plane and 9 off it by 10–30 % of their depth, σ = 1 px, are found off
+/// the plane more often than by F's test (n − 8 for the noise), and planar 12-point
+/// targets stay coplanar.
+#[test]
+fn with_k_the_plane_test_is_against_the_essential_matrix() {
+    use servopath::geometry::estimation::coplanarity::plane_evidence;
+    use servopath::geometry::estimation::estimate_homography;
+    let mut rng = Rng::new(2029);
+    let (mut calibrated, mut uncalibrated, mut planar) = (0, 0, 0);
+    for _ in 0..100 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = off_plane(&scene, &mut rng, 3, 9);
+        let (initial, desired) = noisy(&scene, &xs, 1.0, &mut rng);
+        let p = plan(&scene, &initial, &desired, Some([0, 1, 2])).unwrap();
+        let e = p.plane_evidence.unwrap();
+        assert_eq!(e.test, PlaneTest::FisherCalibrated);
+        calibrated += usize::from(!e.coplanar);
+        let h = estimate_homography(&desired, &initial).unwrap();
+        let f_test = plane_evidence(&h, &desired, &initial).unwrap();
+        uncalibrated += usize::from(!f_test.coplanar);
+        let xs = scene.points(&mut rng, 12, 0);
+        let (initial, desired) = noisy(&scene, &xs, 1.0, &mut rng);
+        let p = plan(&scene, &initial, &desired, None).unwrap();
+        planar += usize::from(p.plane_evidence.unwrap().coplanar);
+    }
+    eprintln!("off the plane: {calibrated} with E, {uncalibrated} with F; planar {planar}");
+    assert!(
+        calibrated >= 95 && calibrated > uncalibrated,
+        "{calibrated} / {uncalibrated}"
+    );
+    assert!(
+        planar >= 98,
+        "planar targets found coplanar: {planar} of 100"
+    );
+}

@@ -18,11 +18,16 @@
 //! level σ instead (the caller's, or [`DEFAULT_NOISE_PX`]): under "coplanar" RSS_H / σ²
 //! follows χ²(2n − 8), and the target is coplanar unless it exceeds the 1 − α quantile
 //! ([`plane_evidence_with_noise`], from 5 matches on).
+//!
+//! With K the epipolar model is the calibrated one, E with 5 degrees of freedom, which
+//! planar points determine too: T = [(RSS_H − RSS_E)/(n − 3)] / [RSS_E/(n − 5)] follows
+//! F(n − 3, n − 5) ([`plane_evidence_calibrated`]).
 
 use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor};
 
+use crate::geometry::estimation::five_point::calibrated_fundamental;
 use crate::geometry::estimation::{
-    fit_fundamental, homography_sampson_squared, sampson_distance, Point,
+    fit_fundamental, homography_sampson_squared, sampson_distance, Point, DEGENERATE,
 };
 use crate::geometry::linalg::Mat3;
 
@@ -48,6 +53,8 @@ pub const MIN_POINTS_WITH_NOISE: usize = 5;
 pub enum PlaneTest {
     /// Fisher's F of H against F, the noise estimated from the matches (≥ 10 of them).
     Fisher,
+    /// The same against the calibrated F of K (E: 5 degrees of freedom).
+    FisherCalibrated,
     /// χ² of H's errors at the caller's noise level.
     ChiSquareGiven,
     /// χ² of H's errors at [`DEFAULT_NOISE_PX`].
@@ -90,6 +97,47 @@ fn homography_errors(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<(
 /// The test on the matches `desired[i] ↔ initial[i]` with the homography `h` fitted to all
 /// of them; `None` with fewer than [`MIN_POINTS`] matches or no fundamental matrix at all.
 pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<PlaneEvidence> {
+    let fit = || fit_fundamental(desired, initial).ok();
+    fisher(h, desired, initial, fit, [1.0, 8.0, 7.0], PlaneTest::Fisher)
+}
+
+/// The test with K (≥ [`MIN_POINTS`] matches): H against the calibrated F of
+/// [`calibrated_fundamental`] (5 degrees of freedom, determined by planar points too), so
+/// T = [(RSS_H − RSS_E)/(n − 3)] / [RSS_E/(n − 5)] against F(n − 3, n − 5): three more
+/// degrees of freedom for the noise than F's test, where 10–15 matches have few. `None`
+/// where no essential matrix fits.
+pub fn plane_evidence_calibrated(
+    h: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    k: &Mat3,
+    k_inv: &Mat3,
+) -> Option<PlaneEvidence> {
+    let fit = || {
+        // The 8-point F as one start (none where planar points leave it undetermined).
+        let start = fit_fundamental(desired, initial)
+            .ok()
+            .filter(|(_, c)| *c >= DEGENERATE)
+            .map(|(f, _)| f);
+        let (f, _) = calibrated_fundamental(desired, initial, k, k_inv, start.as_ref()).ok()?;
+        Some((f, 1.0))
+    };
+    let test = PlaneTest::FisherCalibrated;
+    fisher(h, desired, initial, fit, [3.0, 5.0, 5.0], test)
+}
+
+/// Fisher's test of H against the epipolar model `fit` gives (F or E, with its 8-point
+/// conditioning): T = [(RSS_H − RSS_F)/(n − a)] / [RSS_F/(n − b)] against F(n − a, n − b),
+/// and σ̂ from the model chosen, H's 2n − 8 degrees of freedom or the epipolar n − c;
+/// `[a, b, c]` = `dof`.
+fn fisher(
+    h: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    fit: impl FnOnce() -> Option<(Mat3, f64)>,
+    [a, b, c]: [f64; 3],
+    test: PlaneTest,
+) -> Option<PlaneEvidence> {
     let n = desired.len();
     if n < MIN_POINTS {
         return None;
@@ -101,7 +149,7 @@ pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<
     let fundamental = if homography_rms_px <= EXACT_PX {
         None
     } else {
-        Some(fit_fundamental(desired, initial).ok()?)
+        Some(fit()?)
     };
     let rss_f = match fundamental {
         None => rss_h,
@@ -120,17 +168,16 @@ pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<
     let statistic = if homography_rms_px <= EXACT_PX {
         0.0
     } else {
-        (((rss_h - rss_f) / (nf - 1.0)) / (rss_f / (nf - 8.0))).min(f64::MAX)
+        (((rss_h - rss_f) / (nf - a)) / (rss_f / (nf - b))).min(f64::MAX)
     };
-    let critical = FisherSnedecor::new(nf - 1.0, nf - 8.0)
+    let critical = FisherSnedecor::new(nf - a, nf - b)
         .ok()?
         .inverse_cdf(1.0 - SIGNIFICANCE);
     Some(PlaneEvidence {
-        // σ̂ from the model chosen: H's 2n − 8 degrees of freedom, or F's n − 7.
         noise_px: if statistic <= critical {
             (rss_h / (2.0 * nf - 8.0)).sqrt()
         } else {
-            (rss_f / (nf - 7.0)).sqrt()
+            (rss_f / (nf - c)).sqrt()
         },
         homography_rms_px,
         fundamental_rms_px: Some((rss_f / nf).sqrt()),
@@ -138,7 +185,7 @@ pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<
         critical,
         coplanar: statistic <= critical,
         fundamental,
-        test: PlaneTest::Fisher,
+        test,
     })
 }
 

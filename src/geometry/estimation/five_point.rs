@@ -39,21 +39,40 @@ const MONOMIALS: [[usize; 3]; 20] = [
     [0, 0, 0],
 ];
 
-/// a b, whose degree the callers keep ≤ 3 (terms of higher degree are not kept).
-fn mul(a: &Poly, b: &Poly) -> Poly {
-    let mut out = [0.0; 20];
-    for (i, &ca) in a.iter().enumerate().filter(|(_, c)| **c != 0.0) {
-        for (j, &cb) in b.iter().enumerate().filter(|(_, c)| **c != 0.0) {
+/// PRODUCT[i][j]: where the product of monomials i and j sits, or 20 past degree 3.
+const PRODUCT: [[usize; 20]; 20] = {
+    let mut table = [[20; 20]; 20];
+    let mut i = 0;
+    while i < 20 {
+        let mut j = 0;
+        while j < 20 {
             let (p, q) = (MONOMIALS[i], MONOMIALS[j]);
             let e = [p[0] + q[0], p[1] + q[1], p[2] + q[2]];
-            let slot = MONOMIALS.iter().position(|m| *m == e);
-            debug_assert!(slot.is_some(), "a product of degree > 3");
-            if let Some(s) = slot {
-                out[s] += ca * cb;
+            let mut k = 0;
+            while k < 20 {
+                let m = MONOMIALS[k];
+                if m[0] == e[0] && m[1] == e[1] && m[2] == e[2] {
+                    table[i][j] = k;
+                }
+                k += 1;
             }
+            j += 1;
+        }
+        i += 1;
+    }
+    table
+};
+
+/// a b, whose degree the callers keep ≤ 3 (terms of higher degree are not kept).
+fn mul(a: &Poly, b: &Poly) -> Poly {
+    let mut out = [0.0; 21];
+    for (i, &ca) in a.iter().enumerate().filter(|(_, c)| **c != 0.0) {
+        for (j, &cb) in b.iter().enumerate().filter(|(_, c)| **c != 0.0) {
+            out[PRODUCT[i][j]] += ca * cb;
         }
     }
-    out
+    debug_assert!(out[20] == 0.0, "a product of degree > 3");
+    std::array::from_fn(|k| out[k])
 }
 
 fn add(a: &Poly, b: &Poly, s: f64) -> Poly {
@@ -144,14 +163,20 @@ pub fn essentials(desired: &[Vec3; 5], initial: &[Vec3; 5]) -> SmallVec<[Mat3; 1
         if lambda.im.abs() > 1e-8 * (1.0 + lambda.re.abs()) {
             continue;
         }
+        // The eigenvector with b₉ = 1: (M − λI) v = 0 in least squares over b₀…b₈.
         let shifted = action - SMatrix::<f64, 10, 10>::identity() * lambda.re;
-        let svd = shifted.svd(false, true);
-        let Some(v_t) = svd.v_t else { continue };
-        let v = v_t.row(svd.singular_values.imin()).transpose();
-        if v[9].abs() < 1e-12 * v.norm() {
+        let lhs = shifted.fixed_columns::<9>(0);
+        let rhs = -shifted.column(9);
+        // Rows 0–8 are independent where the solution is simple; LU of them.
+        let square: SMatrix<f64, 9, 9> = lhs.fixed_rows::<9>(0).into_owned();
+        let Some(v) = square.lu().solve(&rhs.fixed_rows::<9>(0).into_owned()) else {
+            continue;
+        };
+        // The tenth row, v₆ = λ (x b₉ = x), checks it.
+        if (v[6] - lambda.re).abs() > 1e-6 * (1.0 + lambda.re.abs()) {
             continue;
         }
-        let (x, y, z) = (v[6] / v[9], v[7] / v[9], v[8] / v[9]);
+        let (x, y, z) = (v[6], v[7], v[8]);
         let m = basis[0] * x + basis[1] * y + basis[2] * z + basis[3];
         let n = m.norm();
         if n > 0.0 && all_finite(&m) && found.len() < 10 {

@@ -3,7 +3,7 @@
 
 use super::input::{FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX};
 use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::estimation::coplanarity::{self, PlaneEvidence};
+use crate::geometry::estimation::coplanarity::{self, PlaneEvidence, PlaneTest};
 use crate::geometry::estimation::epipolar::determined;
 use crate::geometry::estimation::five_point::{calibrated_fundamental, MIN_MATCHES};
 use crate::geometry::estimation::lines::{
@@ -114,7 +114,17 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
                     Some(sigma) => {
                         coplanarity::plane_evidence_with_noise(g, &d_in, &i_in, sigma, true)
                     }
-                    None => coplanarity::plane_evidence(g, &d_in, &i_in).or_else(|| {
+                    None => match input.k {
+                        Some(k) => coplanarity::plane_evidence_calibrated(
+                            g,
+                            &d_in,
+                            &i_in,
+                            k.matrix(),
+                            k.inverse(),
+                        ),
+                        None => coplanarity::plane_evidence(g, &d_in, &i_in),
+                    }
+                    .or_else(|| {
                         coplanarity::plane_evidence_with_noise(
                             g,
                             &d_in,
@@ -146,7 +156,10 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
             (None, 8..) => Some(estimation::fit_fundamental(d, i)?),
             (None, _) => None,
         };
+        let calibrated_test = evidence.is_some_and(|e| e.test == PlaneTest::FisherCalibrated);
         let (f, poses) = match (input.k, fitted) {
+            // The calibrated test's F is this one already.
+            (Some(_), Some((f, _))) if calibrated_test => (f, 1),
             (Some(k), fitted) => {
                 let start = fitted.and_then(|f| determined(f).ok());
                 calibrated_fundamental(d, i, k.matrix(), k.inverse(), start.as_ref())?

@@ -112,6 +112,7 @@ impl From<PlaneEvidence> for PlaneEvidenceWire {
         Self {
             test: match e.test {
                 PlaneTest::Fisher => PlaneTestWire::Fisher,
+                PlaneTest::FisherCalibrated => PlaneTestWire::FisherCalibrated,
                 PlaneTest::ChiSquareGiven => PlaneTestWire::ChiSquare,
                 PlaneTest::ChiSquareDefault => PlaneTestWire::ChiSquareDefault,
             },
