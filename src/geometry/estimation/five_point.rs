@@ -63,16 +63,25 @@ const PRODUCT: [[usize; 20]; 20] = {
     table
 };
 
-/// a b, whose degree the callers keep ≤ 3 (terms of higher degree are not kept).
-fn mul(a: &Poly, b: &Poly) -> Poly {
+/// A polynomial of degree 1, by its coefficients of (x, y, z, 1).
+type Linear = [f64; 4];
+
+/// a l for a of degree ≤ 2 (its coefficients from slot 10 on) and l linear: every
+/// product in the constraints is of this form.
+fn times_linear(a: &Poly, l: &Linear) -> Poly {
     let mut out = [0.0; 21];
-    for (i, &ca) in a.iter().enumerate().filter(|(_, c)| **c != 0.0) {
-        for (j, &cb) in b.iter().enumerate().filter(|(_, c)| **c != 0.0) {
-            out[PRODUCT[i][j]] += ca * cb;
+    for (i, &ca) in a.iter().enumerate().skip(10) {
+        for (j, &cl) in l.iter().enumerate() {
+            out[PRODUCT[i][16 + j]] += ca * cl;
         }
     }
     debug_assert!(out[20] == 0.0, "a product of degree > 3");
     std::array::from_fn(|k| out[k])
+}
+
+/// A linear polynomial as a [`Poly`].
+fn widened(l: &Linear) -> Poly {
+    std::array::from_fn(|k| if k >= 16 { l[k - 16] } else { 0.0 })
 }
 
 fn add(a: &Poly, b: &Poly, s: f64) -> Poly {
@@ -102,44 +111,40 @@ pub fn essentials(desired: &[Vec3; 5], initial: &[Vec3; 5]) -> SmallVec<[Mat3; 1
     let basis: [Mat3; 4] =
         std::array::from_fn(|k| Mat3::from_fn(|r, c| v_t[(order[k], 3 * r + c)]));
     // E's entries as polynomials of degree 1: x X + y Y + z Z + W.
-    let e: [[Poly; 3]; 3] = std::array::from_fn(|r| {
-        std::array::from_fn(|c| {
-            let mut p = [0.0; 20];
-            for (k, b) in basis.iter().enumerate() {
-                p[16 + k] = b[(r, c)];
-            }
-            p
-        })
-    });
+    let e: [[Linear; 3]; 3] =
+        std::array::from_fn(|r| std::array::from_fn(|c| basis.map(|b| b[(r, c)])));
+    let product = |a: &Linear, b: &Linear| times_linear(&widened(a), b);
     let mut rows: Vec<Poly> = Vec::with_capacity(10);
     let minor = |a: (usize, usize), b: (usize, usize), c: (usize, usize), d: (usize, usize)| {
         add(
-            &mul(&e[a.0][a.1], &e[b.0][b.1]),
-            &mul(&e[c.0][c.1], &e[d.0][d.1]),
+            &product(&e[a.0][a.1], &e[b.0][b.1]),
+            &product(&e[c.0][c.1], &e[d.0][d.1]),
             -1.0,
         )
     };
     let det = add(
         &add(
-            &mul(&e[0][0], &minor((1, 1), (2, 2), (1, 2), (2, 1))),
-            &mul(&e[0][1], &minor((1, 0), (2, 2), (1, 2), (2, 0))),
+            &times_linear(&minor((1, 1), (2, 2), (1, 2), (2, 1)), &e[0][0]),
+            &times_linear(&minor((1, 0), (2, 2), (1, 2), (2, 0)), &e[0][1]),
             -1.0,
         ),
-        &mul(&e[0][2], &minor((1, 0), (2, 1), (1, 1), (2, 0))),
+        &times_linear(&minor((1, 0), (2, 1), (1, 1), (2, 0)), &e[0][2]),
         1.0,
     );
     rows.push(det);
     let eet: [[Poly; 3]; 3] = std::array::from_fn(|i| {
         std::array::from_fn(|j| {
-            (0..3).fold([0.0; 20], |s, k| add(&s, &mul(&e[i][k], &e[j][k]), 1.0))
+            (0..3).fold([0.0; 20], |s, k| add(&s, &product(&e[i][k], &e[j][k]), 1.0))
         })
     });
     let trace = add(&add(&eet[0][0], &eet[1][1], 1.0), &eet[2][2], 1.0);
     // (EEᵀ) E − ½ tr(EEᵀ) E, entry (i, j), row-major.
     rows.extend((0..9).map(|ij| {
         let (i, j) = (ij / 3, ij % 3);
-        let product = (0..3).fold([0.0; 20], |s, k| add(&s, &mul(&eet[i][k], &e[k][j]), 1.0));
-        add(&product, &mul(&trace, &e[i][j]), -0.5)
+        let sum = (0..3).fold([0.0; 20], |s, k| {
+            add(&s, &times_linear(&eet[i][k], &e[k][j]), 1.0)
+        });
+        add(&sum, &times_linear(&trace, &e[i][j]), -0.5)
     }));
     let mut a = SMatrix::<f64, 10, 20>::from_fn(|r, c| rows[r][c]);
     if !gauss_jordan(&mut a) {
@@ -260,7 +265,8 @@ fn in_front((r, t): &(Mat3, Vec3), desired: &[Vec3], initial: &[Vec3]) -> usize 
 }
 
 /// The calibrated F (K⁻ᵀ E K⁻¹, unit norm) of ≥ 5 matches: fives of them solved by
-/// [`essentials`] (every five up to 8 matches, else [`MAX_FIVES`] drawn), the candidate
+/// [`essentials`] (every five up to 8 matches, else [`MAX_FIVES`] drawn; with `start`,
+/// [`FIVES_WITH_START`]), the candidate
 /// that puts the most matches in front, then has the least Sampson error over all of
 /// them, refined by [`refine_essential`]; `start` (the 8-point F, with ≥ 8 matches) is
 /// refined too, and the better of the two kept. With exactly 5 matches every candidate
@@ -306,7 +312,13 @@ pub fn calibrated_fundamental(
     let mut best: Option<((usize, f64), Mat3)> = None;
     // With 5 matches: the distinct candidates that put them all in front (up to sign).
     let mut valid: SmallVec<[Mat3; 10]> = SmallVec::new();
-    for five in fives(n) {
+    // With the 8-point start a few fives are a second opinion; without it, they are all.
+    let budget = if start.is_some() {
+        FIVES_WITH_START
+    } else {
+        MAX_FIVES
+    };
+    for five in fives(n, budget) {
         for e in essentials(&five.map(|i| a[i]), &five.map(|i| b[i])) {
             let f = k_inv.transpose() * e * k_inv;
             let f = f / f.norm();
@@ -346,11 +358,14 @@ pub fn calibrated_fundamental(
 /// Fives tried at most: every five of 8 matches.
 pub const MAX_FIVES: usize = 56;
 
+/// Fives tried beside the 8-point start (≥ 8 matches).
+pub const FIVES_WITH_START: usize = 6;
+
 /// The fives of 0..n tried: every one in lexicographic order while there are at most
-/// [`MAX_FIVES`], else that many drawn (seeded by n, so a request's answer repeats).
-fn fives(n: usize) -> Vec<[usize; 5]> {
-    let all = combinations(n);
-    if all.len() <= MAX_FIVES {
+/// `budget`, else that many drawn (seeded by n, so a request's answer repeats).
+fn fives(n: usize, budget: usize) -> Vec<[usize; 5]> {
+    let all = combinations(n, budget);
+    if all.len() <= budget {
         return all;
     }
     let mut state = 0x9e37_79b9_7f4a_7c15_u64 ^ n as u64;
@@ -361,7 +376,7 @@ fn fives(n: usize) -> Vec<[usize; 5]> {
         state ^= state >> 27;
         (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 33) as usize % bound
     };
-    (0..MAX_FIVES)
+    (0..budget)
         .map(|_| {
             let mut five = [0usize; 5];
             let mut k = 0;
@@ -377,15 +392,15 @@ fn fives(n: usize) -> Vec<[usize; 5]> {
         .collect()
 }
 
-/// Every 5-subset of 0..n in lexicographic order, none past [`MAX_FIVES`] + 1.
-fn combinations(n: usize) -> Vec<[usize; 5]> {
+/// Every 5-subset of 0..n in lexicographic order, none past `budget` + 1.
+fn combinations(n: usize, budget: usize) -> Vec<[usize; 5]> {
     let mut out = Vec::new();
     for a in 0..n {
         for b in a + 1..n {
             for c in b + 1..n {
                 for d in c + 1..n {
                     for e in d + 1..n {
-                        if out.len() > MAX_FIVES {
+                        if out.len() > budget {
                             return out;
                         }
                         out.push([a, b, c, d, e]);
