@@ -642,3 +642,67 @@ fn with_k_the_plane_test_is_against_the_essential_matrix() {
         "planar targets found coplanar: {planar} of 100"
     );
 }
+
+/// Points of the scene's plane folded about a line through their centroid: those beyond
+/// it turn by `angle` onto a second face (the faces meet at π − angle).
+fn two_faces(scene: &Scene, rng: &mut Rng, n: usize, angle: f64) -> Vec<V3> {
+    let xs = scene.points(rng, n, 0);
+    let c = xs.iter().fold(V3::zeros(), |s, x| s + x) / n as f64;
+    let u = scene.normal.cross(&V3::new(0.3, 1.0, 0.0)).normalize();
+    let w = scene.normal.cross(&u);
+    let turn = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(u), angle);
+    xs.iter()
+        .map(|x| {
+            if (x - c).dot(&w) > 0.0 {
+                c + turn * (x - c)
+            } else {
+                *x
+            }
+        })
+        .collect()
+}
+
+/// `robust: {}` keeps the matches off the plane that F holds with it (plane and
+/// parallax): 10 points on a plane and 10 off it, exact, keep all 20; a target of two
+/// faces at 110°, one holding most of the points, keeps both faces and flags its four
+/// mismatches.
+#[test]
+fn the_robust_loop_keeps_parallax_and_a_second_face() {
+    use servopath::geometry::features::InlierThreshold;
+    let mut rng = Rng::new(2031);
+    let mut scenes = 0;
+    let (mut kept, mut good, mut flagged) = (0usize, 0usize, 0usize);
+    let mut exact_all = 0;
+    while scenes < 30 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = off_plane(&scene, &mut rng, 10, 10);
+        let faces = two_faces(&scene, &mut rng, 40, 70f64.to_radians());
+        if !in_view(&scene, &xs) || !in_view(&scene, &faces) {
+            continue;
+        }
+        scenes += 1;
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        // Parallax, exact: every match kept.
+        let (initial, desired) = noisy(&scene, &xs, 0.0, &mut rng);
+        let mut inp = input(&k, scene.normal, &initial, &desired, None);
+        inp.robust = Some(InlierThreshold::Pixels(1.0));
+        let p = features::plan(&inp).unwrap();
+        exact_all += usize::from(p.inliers.iter().all(|&m| m));
+        // Two faces, σ = 0.5 given as `noise_px`, the last four mismatched. (Estimated,
+        // σ̂ is 2–9 times too large on two faces: the homography's errors hold the
+        // second face's parallax, and F's are taken for a plane's overfit.)
+        let (mut initial, desired) = noisy(&scene, &faces, 0.5, &mut rng);
+        mismatch_last_four(&scene, &faces, &mut initial, &mut rng);
+        let mut inp = input(&k, scene.normal, &initial, &desired, None);
+        inp.robust = Some(InlierThreshold::FromNoise);
+        inp.noise_px = Some(0.5);
+        let p = features::plan(&inp).unwrap();
+        kept += p.inliers[..36].iter().filter(|&&m| m).count();
+        flagged += p.inliers[36..].iter().filter(|&&m| !m).count();
+        good += 36;
+    }
+    eprintln!("parallax kept whole {exact_all} of 30; two faces: {kept} of {good} kept, {flagged} of 120 mismatches flagged");
+    assert_eq!(exact_all, 30);
+    assert!(kept as f64 >= 0.95 * good as f64, "{kept} of {good}");
+    assert!(flagged >= 110, "{flagged} of 120");
+}

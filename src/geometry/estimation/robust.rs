@@ -8,7 +8,8 @@ use super::homography::{estimate_homography, homography_dlt, homography_sampson_
 use super::linear::{transfer_error, Point};
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::linalg::Mat3;
+use crate::geometry::linalg::{Mat3, Vec3};
+use crate::geometry::path::rotation::skew;
 
 /// A small deterministic generator for sampling (SplitMix64).
 #[derive(Debug, Clone)]
@@ -402,6 +403,22 @@ pub fn robust_inliers(
         tau_h,
     );
     let h_count = h_mask.iter().filter(|m| **m).count();
+    // The plane holds most matches but 8 or more lie off it: those that one F holds
+    // with the plane are a second face, or parallax (F-MSAC below runs only when the
+    // plane holds fewer than half).
+    if h_count * 2 >= n && n - h_count >= 8 {
+        if let Some(mask) = plane_and_parallax(desired, initial, &h_mask, tau_f, deadline) {
+            // Support beyond the plane and the pair that made F (which F always holds):
+            // at least MIN_PARALLAX_INLIERS, and half of the others off the plane.
+            let count = mask.iter().filter(|m| **m).count();
+            let (extra, others) = (count.saturating_sub(h_count + 2), n - h_count - 2);
+            if extra >= MIN_PARALLAX_INLIERS && 2 * extra >= others {
+                report.threshold_px = tau_f;
+                return Ok((mask, report));
+            }
+        }
+        deadline.check()?;
+    }
     if h_count * 2 >= n || n < 8 {
         return Ok((h_mask, report));
     }
@@ -415,6 +432,66 @@ pub fn robust_inliers(
         });
     Ok((mask, report))
 }
+
+/// Matches beyond the plane's and the pair's that F must hold for the robust loop to keep
+/// them (with the pair, the 8 an F needs): a mismatch falls within an epipolar band by
+/// chance far more often than within a homography's disc.
+const MIN_PARALLAX_INLIERS: usize = 6;
+
+/// Plane and parallax (the degeneracy DEGENSAC repairs): F = [e0]× H of the plane's
+/// homography, e0 where the parallax lines (H x*) × x0 of two matches off the plane meet,
+/// by MSAC over pairs of them; the mask of F refitted on all the matches, at `tau` on
+/// the Sampson distance. A target of two faces, one holding most matches, keeps both.
+fn plane_and_parallax(
+    desired: &[Point],
+    initial: &[Point],
+    h_mask: &[bool],
+    tau: f64,
+    deadline: Deadline,
+) -> Option<Vec<bool>> {
+    let h = estimate_homography(&kept(desired, h_mask), &kept(initial, h_mask)).ok()?;
+    let off: Vec<usize> = (0..desired.len()).filter(|&j| !h_mask[j]).collect();
+    let homogeneous = |p: &Point| Vec3::new(p.x, p.y, 1.0);
+    let parallax = |j: usize| (h * homogeneous(&desired[j])).cross(&homogeneous(&initial[j]));
+    let fit = |s: &[usize]| {
+        let e = parallax(off[s[0]]).cross(&parallax(off[s[1]]));
+        let f = skew(&e) * h;
+        let norm = f.norm();
+        (norm > 0.0 && norm.is_finite()).then(|| f / norm)
+    };
+    let residual = |f: &Mat3, j: usize| sampson_distance(f, &desired[off[j]], &initial[off[j]]);
+    let found = msac(
+        off.len(),
+        2,
+        PARALLAX_ITERATIONS,
+        tau,
+        fit,
+        residual,
+        deadline,
+    )?;
+    let mut mask = h_mask.to_vec();
+    for (j, &keep) in off.iter().zip(&found) {
+        mask[*j] = keep;
+    }
+    Some(refit_f_mask(mask, desired, initial, tau))
+}
+
+/// An F mask refitted ([`refit_mask`]) at `tau` on the Sampson distance.
+fn refit_f_mask(mask: Vec<bool>, desired: &[Point], initial: &[Point], tau: f64) -> Vec<bool> {
+    let f_residual = |f: &Mat3, j: usize| sampson_distance(f, &desired[j], &initial[j]);
+    refit_mask(
+        mask,
+        desired,
+        initial,
+        |d, i| fit_fundamental(d, i).and_then(determined).ok(),
+        f_residual,
+        tau,
+    )
+}
+
+/// Pairs tried by [`plane_and_parallax`] at most (a third of the matches off the plane
+/// being parallax needs 59 at 99.9 %).
+const PARALLAX_ITERATIONS: usize = 200;
 
 /// F-MSAC's mask at threshold `tau` on the Sampson distance, refitted ([`refit_mask`]).
 fn f_inliers(
@@ -438,14 +515,7 @@ fn f_inliers(
         f_residual,
         deadline,
     )?;
-    Some(refit_mask(
-        mask,
-        desired,
-        initial,
-        |d, i| fit_fundamental(d, i).and_then(determined).ok(),
-        f_residual,
-        tau,
-    ))
+    Some(refit_f_mask(mask, desired, initial, tau))
 }
 
 /// MSAC's mask is that of its best minimal sample, whose model carries the noise of 4
