@@ -7,7 +7,7 @@
 use nalgebra::Vector2;
 use servopath::geometry::estimation::lines::LineMatch;
 use servopath::geometry::features::FeatureInput;
-use servopath::geometry::{Deadline, Intrinsics, MotionRequest, Times};
+use servopath::geometry::{Intrinsics, Times};
 
 use crate::scene::{matches, Class, Rng, Scene, V3};
 
@@ -52,21 +52,10 @@ impl Fixture {
 
     fn input<'a>(&'a self, n: usize, lines: &'a [LineMatch]) -> FeatureInput<'a> {
         FeatureInput {
-            initial: &self.initial[..n],
-            desired: &self.desired[..n],
             lines,
-            g0: None,
-            epipole: None,
             k: Some(&self.k),
-            motion: MotionRequest::Auto,
             normal_hint: Some(self.normal),
-            tolerance: 1e-6,
-            plane_points: None,
-            robust: None,
-            coplanar_tolerance_px: None,
-            noise_px: None,
-            held_inliers: None,
-            deadline: Deadline::NONE,
+            ..FeatureInput::of_matches(&self.initial[..n], &self.desired[..n])
         }
     }
 }

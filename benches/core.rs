@@ -102,21 +102,9 @@ fn bench_pipeline(c: &mut Criterion) {
         let k = Intrinsics::new(scene.k, "k").unwrap();
         let times = Times::evenly(samples).unwrap();
         let input = FeatureInput {
-            initial: &initial,
-            desired: &desired,
-            lines: &[],
-            g0: None,
-            epipole: None,
             k: Some(&k),
-            motion: MotionRequest::Auto,
             normal_hint: Some(scene.normal),
-            tolerance: 1e-6,
-            plane_points: None,
-            robust: None,
-            coplanar_tolerance_px: None,
-            noise_px: None,
-            held_inliers: None,
-            deadline: Deadline::NONE,
+            ..FeatureInput::of_matches(&initial, &desired)
         };
         group.throughput(Throughput::Elements((n * samples) as u64));
         group.bench_with_input(
@@ -315,21 +303,10 @@ fn bench_in_view(c: &mut Criterion) {
         let (initial, desired) = matches(scene, xs);
         let k = Intrinsics::new(scene.k, "k").unwrap();
         let plan = features::plan(&FeatureInput {
-            initial: &initial,
-            desired: &desired,
-            lines: &[],
-            g0: None,
-            epipole: None,
             k: Some(&k),
             motion: MotionRequest::General,
             normal_hint: Some(scene.normal),
-            tolerance: 1e-6,
-            plane_points: None,
-            robust: None,
-            coplanar_tolerance_px: None,
-            noise_px: None,
-            held_inliers: None,
-            deadline: Deadline::NONE,
+            ..FeatureInput::of_matches(&initial, &desired)
         })
         .unwrap();
         (plan, k, [scene.width, scene.height])

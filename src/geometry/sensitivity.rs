@@ -455,21 +455,12 @@ pub fn run(req: &ValidateRequest, bounds: &Bounds, deadline: Deadline) -> Result
                 ));
             }
             Probe::Points(Box::new(FeatureInput {
-                initial,
-                desired,
-                lines: &[],
                 g0,
-                epipole: None,
-                k: None,
                 motion: req.motion,
                 normal_hint,
                 tolerance,
-                plane_points: None,
-                robust: None,
-                coplanar_tolerance_px: None,
-                noise_px: None,
-                held_inliers: None,
                 deadline,
+                ..FeatureInput::of_matches(initial, desired)
             }))
         }
     };

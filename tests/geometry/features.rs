@@ -3,7 +3,7 @@
 use crate::support::scene::{matches, plane_through, Class, Rng, Scene, V3};
 use nalgebra::Vector2;
 use servopath::geometry::features::{self, FeatureInput, InlierThreshold, Plane, Source};
-use servopath::geometry::{Deadline, Intrinsics, Motion, MotionRequest, Times, INLINE_POINTS};
+use servopath::geometry::{Intrinsics, Motion, Times, INLINE_POINTS};
 
 const SCENES: usize = 30;
 
@@ -13,21 +13,8 @@ fn input<'a>(
     k: Option<&'a Intrinsics>,
 ) -> FeatureInput<'a> {
     FeatureInput {
-        initial,
-        desired,
-        lines: &[],
-        g0: None,
-        epipole: None,
         k,
-        motion: MotionRequest::Auto,
-        normal_hint: None,
-        tolerance: 1e-6,
-        plane_points: None,
-        robust: None,
-        coplanar_tolerance_px: None,
-        noise_px: None,
-        held_inliers: None,
-        deadline: Deadline::NONE,
+        ..FeatureInput::of_matches(initial, desired)
     }
 }
 

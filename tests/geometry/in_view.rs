@@ -12,21 +12,10 @@ const MARGIN: f64 = 10.0;
 fn plan_of(scene: &Scene, xs: &[V3], k: &Intrinsics) -> Result<FeaturePlan, GeometryError> {
     let (initial, desired) = matches(scene, xs);
     features::plan(&FeatureInput {
-        initial: &initial,
-        desired: &desired,
-        lines: &[],
-        g0: None,
-        epipole: None,
         k: Some(k),
         motion: MotionRequest::General,
         normal_hint: Some(scene.normal),
-        tolerance: 1e-6,
-        plane_points: None,
-        robust: None,
-        coplanar_tolerance_px: None,
-        noise_px: None,
-        held_inliers: None,
-        deadline: Deadline::NONE,
+        ..FeatureInput::of_matches(&initial, &desired)
     })
 }
 

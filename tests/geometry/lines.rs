@@ -50,21 +50,9 @@ fn input<'a>(
     k: &'a Intrinsics,
 ) -> FeatureInput<'a> {
     FeatureInput {
-        initial,
-        desired,
         lines,
-        g0: None,
-        epipole: None,
         k: Some(k),
-        motion: MotionRequest::Auto,
-        normal_hint: None,
-        tolerance: 1e-6,
-        plane_points: None,
-        robust: None,
-        coplanar_tolerance_px: None,
-        noise_px: None,
-        held_inliers: None,
-        deadline: Deadline::NONE,
+        ..FeatureInput::of_matches(initial, desired)
     }
 }
 

@@ -5,7 +5,7 @@ use crate::support::scene::{Class, Rng, Scene, V3};
 use nalgebra::Vector2;
 use servopath::geometry::estimation::coplanarity::PlaneTest;
 use servopath::geometry::features::{self, FeatureInput, Plane};
-use servopath::geometry::{Deadline, Intrinsics, MotionRequest, Times, Undetermined, Warning};
+use servopath::geometry::{Intrinsics, MotionRequest, Times, Undetermined, Warning};
 
 /// The projections of `xs` in both images, with Gaussian noise of `sigma` px.
 fn noisy(
@@ -36,21 +36,10 @@ fn input<'a>(
     plane_points: Option<[usize; 3]>,
 ) -> FeatureInput<'a> {
     FeatureInput {
-        initial,
-        desired,
-        lines: &[],
-        g0: None,
-        epipole: None,
         k: Some(k),
-        motion: MotionRequest::Auto,
         normal_hint: Some(normal),
-        tolerance: 1e-6,
         plane_points,
-        robust: None,
-        coplanar_tolerance_px: None,
-        noise_px: None,
-        held_inliers: None,
-        deadline: Deadline::NONE,
+        ..FeatureInput::of_matches(initial, desired)
     }
 }
 

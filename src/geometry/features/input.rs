@@ -7,7 +7,7 @@ use crate::geometry::estimation::Point;
 use crate::geometry::estimation::{InlierThreshold, RobustReport};
 use crate::geometry::intrinsics::Intrinsics;
 use crate::geometry::linalg::{Mat3, Vec3};
-use crate::geometry::path::collineation::MotionRequest;
+use crate::geometry::path::collineation::{MotionRequest, DEFAULT_TOLERANCE};
 
 /// Pixel tolerance under which a homography "fits every point" (coplanar target) when the
 /// data are too few for the test (fewer than [`coplanarity::MIN_POINTS`](crate::geometry::estimation::coplanarity::MIN_POINTS)).
@@ -88,6 +88,31 @@ pub struct FeatureInput<'a> {
     pub held_inliers: Option<(&'a [bool], Option<RobustReport>)>,
     /// When the robust loops and the stages give up ([`GeometryError::DeadlinePassed`]).
     pub deadline: Deadline,
+}
+
+impl<'a> FeatureInput<'a> {
+    /// The matches alone, everything else as a request that gives only `points` has it:
+    /// no lines, G0, epipole or K, `motion` auto, the default tolerance, no robust
+    /// estimation, no deadline. Set the rest with struct update syntax.
+    pub fn of_matches(initial: &'a [Point], desired: &'a [Point]) -> Self {
+        Self {
+            initial,
+            desired,
+            lines: &[],
+            g0: None,
+            epipole: None,
+            k: None,
+            motion: MotionRequest::Auto,
+            normal_hint: None,
+            tolerance: DEFAULT_TOLERANCE,
+            plane_points: None,
+            robust: None,
+            coplanar_tolerance_px: None,
+            noise_px: None,
+            held_inliers: None,
+            deadline: Deadline::NONE,
+        }
+    }
 }
 
 /// Validate an image size.

@@ -215,7 +215,6 @@ mod tests {
 
     use crate::geometry::intrinsics::Intrinsics;
     use crate::geometry::linalg::{Mat3, Vec3};
-    use crate::geometry::path::collineation::MotionRequest;
     use crate::geometry::times::Times;
 
     /// 40 matches of a non-planar scene, 4 of them wrong.
@@ -262,21 +261,10 @@ mod tests {
         deadline: Deadline,
     ) -> FeatureInput<'a> {
         FeatureInput {
-            initial,
-            desired,
-            lines: &[],
-            g0: None,
-            epipole: None,
             k: Some(k),
-            motion: MotionRequest::Auto,
-            normal_hint: None,
-            tolerance: 1e-6,
-            plane_points: None,
             robust: Some(InlierThreshold::FromNoise),
-            coplanar_tolerance_px: None,
-            noise_px: None,
-            held_inliers: None,
             deadline,
+            ..FeatureInput::of_matches(initial, desired)
         }
     }
 
