@@ -170,22 +170,7 @@ pub fn refine_essential(
     initial: &[Point],
     iterations: usize,
 ) -> Option<Mat3> {
-    let svd = (k.transpose() * f * k).svd(true, true);
-    let (u, v_t) = (svd.u?, svd.v_t?);
-    // The smallest singular value last: then U's third column is t.
-    let s = svd.singular_values;
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| s[b].total_cmp(&s[a]));
-    let mut u = Mat3::from_columns(&order.map(|o| u.column(o)));
-    let mut v_t = Mat3::from_rows(&order.map(|o| v_t.row(o)));
-    if u.determinant() < 0.0 {
-        u.set_column(2, &(-u.column(2)));
-    }
-    if v_t.determinant() < 0.0 {
-        v_t.set_row(2, &(-v_t.row(2)));
-    }
-    let w = Mat3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
-    let start: (Mat3, Vec3) = (u * w * v_t, u.column(2).into_owned());
+    let [start, ..] = essential_poses(&(k.transpose() * f * k))?;
     let fundamental = |(r, t): &(Mat3, Vec3)| k_inv.transpose() * skew(t) * r * k_inv;
     let sampson = sampson_residuals(desired, initial);
     // A step: R ← exp([ω]) R, t ← (t + δ₁ b₁ + δ₂ b₂)/‖…‖ with b₁, b₂ ⟂ t.
@@ -207,6 +192,30 @@ pub fn refine_essential(
     });
     let f = fundamental(&pose);
     (cost.is_finite() && all_finite(&f)).then(|| f / f.norm())
+}
+
+/// The four (R, t) of an essential matrix, E = [t]× R (Hartley & Zisserman §9.6.2):
+/// (U W Vᵀ, ±u₃) and (U Wᵀ Vᵀ, ±u₃), with the singular values in decreasing order and
+/// U, V made rotations. `None` when E has no SVD.
+pub(super) fn essential_poses(e: &Mat3) -> Option<[(Mat3, Vec3); 4]> {
+    let svd = e.svd(true, true);
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    // The smallest singular value last: then U's third column is t.
+    let s = svd.singular_values;
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| s[b].total_cmp(&s[a]));
+    let mut u = Mat3::from_columns(&order.map(|o| u.column(o)));
+    let mut v_t = Mat3::from_rows(&order.map(|o| v_t.row(o)));
+    if u.determinant() < 0.0 {
+        u.set_column(2, &(-u.column(2)));
+    }
+    if v_t.determinant() < 0.0 {
+        v_t.set_row(2, &(-v_t.row(2)));
+    }
+    let w = Mat3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    let t: Vec3 = u.column(2).into_owned();
+    let (r1, r2) = (u * w * v_t, u * w.transpose() * v_t);
+    Some([(r1, t), (r1, -t), (r2, t), (r2, -t)])
 }
 
 /// A match moved onto the epipolar geometry of F (x0ᵀ F x* = 0) by the smallest step in

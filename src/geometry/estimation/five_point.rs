@@ -6,7 +6,7 @@
 use nalgebra::{SMatrix, Schur};
 use smallvec::SmallVec;
 
-use super::epipolar::{refine_essential, sampson_residual, F_ITERATIONS};
+use super::epipolar::{essential_poses, refine_essential, sampson_residual, F_ITERATIONS};
 use super::linear::Point;
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::linalg::{all_finite, Mat3, Vec3};
@@ -219,29 +219,6 @@ fn gauss_jordan(a: &mut SMatrix<f64, 10, 20>) -> bool {
     true
 }
 
-/// The four (R, t) of an essential matrix, E = [t]× R (Hartley & Zisserman §9.6.2).
-fn poses(e: &Mat3) -> Option<[(Mat3, Vec3); 4]> {
-    let svd = e.svd(true, true);
-    let (mut u, mut v_t) = (svd.u?, svd.v_t?);
-    let s = svd.singular_values;
-    let smallest = s.imin();
-    // Put the smallest singular value last.
-    if smallest != 2 {
-        u.swap_columns(smallest, 2);
-        v_t.swap_rows(smallest, 2);
-    }
-    if u.determinant() < 0.0 {
-        u.set_column(2, &(-u.column(2)));
-    }
-    if v_t.determinant() < 0.0 {
-        v_t.set_row(2, &(-v_t.row(2)));
-    }
-    let w = Mat3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
-    let t: Vec3 = u.column(2).into_owned();
-    let (r1, r2) = (u * w * v_t, u * w.transpose() * v_t);
-    Some([(r1, t), (r1, -t), (r2, t), (r2, -t)])
-}
-
 /// How many matches the pose (X0 = R X* + t) puts in front of both cameras: the depths
 /// λ0, λ* of λ0 x0 = λ* R x* + t, in least squares, both positive.
 fn in_front((r, t): &(Mat3, Vec3), desired: &[Vec3], initial: &[Vec3]) -> usize {
@@ -300,7 +277,7 @@ pub fn calibrated_fundamental(
             .map(|(d, i)| sampson_residual(f, d, i).powi(2))
             .sum();
         let e = k.transpose() * f * k;
-        let front = poses(&e).map_or(0, |p| {
+        let front = essential_poses(&e).map_or(0, |p| {
             p.iter()
                 .map(|pose| in_front(pose, &a, &b))
                 .max()
