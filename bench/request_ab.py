@@ -3,7 +3,9 @@
 commit before it), alternating batches of 10 requests, 20 rounds, medians; noisy scenes
 of bench/noise.py (σ = 0.5 px, K and normal_hint given, 101 samples).
 
-    python3 bench/request_ab.py http://127.0.0.1:18192 http://127.0.0.1:18190
+    taskset -c 0 OLD/servopath --bind 127.0.0.1:18192 &
+    taskset -c 0 NEW/servopath --bind 127.0.0.1:18190 &
+    cd bench && taskset -c 1 python3 request_ab.py http://127.0.0.1:18192 http://127.0.0.1:18190
 
 Python's client costs about a millisecond a request, the same for both: compare the
 ratio, not the times.
