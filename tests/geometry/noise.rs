@@ -695,3 +695,44 @@ fn the_robust_loop_keeps_parallax_and_a_second_face() {
     assert!(kept as f64 >= 0.95 * good as f64, "{kept} of {good}");
     assert!(flagged >= 110, "{flagged} of 120");
 }
+
+/// What a detector gives: 200 matches whose noise differs from match to match (σᵢ
+/// log-uniform in 0.1–1.5 px, as SIFT's grows with the keypoint's scale), with K. The
+/// paired test decides from 40 matches on: a plane is coplanar in 30 of 30 scenes, and
+/// 150 matches on the plane + 50 off it by 10–30 % of their depth are off it in 30 of 30.
+#[test]
+fn the_paired_test_lets_every_match_have_its_own_noise() {
+    let mut rng = Rng::new(2026);
+    let (mut flat, mut off, mut scenes) = (0, 0, 0);
+    while scenes < 30 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let planar = scene.points(&mut rng, 200, 0);
+        let parallax = off_plane(&scene, &mut rng, 150, 50);
+        if !in_view(&scene, &planar) || !in_view(&scene, &parallax) {
+            continue;
+        }
+        scenes += 1;
+        for (xs, coplanar, count) in [(&planar, true, &mut flat), (&parallax, false, &mut off)] {
+            let sigmas: Vec<f64> = (0..xs.len())
+                .map(|_| 0.1 * 15f64.powf(rng.unit()))
+                .collect();
+            let mut image = |t: f64| -> Vec<Vector2<f64>> {
+                xs.iter()
+                    .zip(&sigmas)
+                    .map(|(x, s)| {
+                        let [u, v] = scene.project(x, t);
+                        Vector2::new(u + s * rng.gauss(), v + s * rng.gauss())
+                    })
+                    .collect()
+            };
+            let (initial, desired) = (image(0.0), image(1.0));
+            let p = plan(&scene, &initial, &desired, None).unwrap();
+            let e = p.plane_evidence.expect("plane evidence");
+            assert_eq!(e.test, PlaneTest::PairedCalibrated);
+            *count += usize::from(e.coplanar == coplanar);
+        }
+    }
+    eprintln!("coplanar found coplanar {flat} of 30, off the plane found off {off} of 30");
+    assert_eq!(flat, 30);
+    assert_eq!(off, 30);
+}

@@ -33,6 +33,11 @@ use crate::geometry::linalg::Mat3;
 
 /// The test's level: a coplanar target is called non-coplanar in 1 of 1,000 noisy draws.
 pub const SIGNIFICANCE: f64 = 0.001;
+/// Matches from which the paired test decides: enough for the mean of the per-match
+/// differences to be normal whatever their distribution.
+pub const PAIRED_MIN_POINTS: usize = 40;
+/// The standard normal's 1 − [`SIGNIFICANCE`] quantile, the paired test's critical value.
+const PAIRED_CRITICAL: f64 = 3.090_232;
 /// Matches the test needs (n − 8 ≥ 2 degrees of freedom for the noise).
 pub const MIN_POINTS: usize = 10;
 /// An RMS Sampson error of the homography below this is an exact fit, whatever F does.
@@ -55,6 +60,11 @@ pub enum PlaneTest {
     Fisher,
     /// The same against the calibrated F of K (E: 5 degrees of freedom).
     FisherCalibrated,
+    /// From [`PAIRED_MIN_POINTS`] matches: the paired test of H against F, which lets the
+    /// noise differ from match to match and have heavy tails.
+    Paired,
+    /// The same against the calibrated F of K.
+    PairedCalibrated,
     /// χ² of H's errors at the caller's noise level.
     ChiSquareGiven,
     /// χ² of H's errors at [`DEFAULT_NOISE_PX`].
@@ -98,7 +108,17 @@ fn homography_errors(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<(
 /// of them; `None` with fewer than [`MIN_POINTS`] matches or no fundamental matrix at all.
 pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<PlaneEvidence> {
     let fit = || fit_fundamental(desired, initial).ok();
-    fisher(h, desired, initial, fit, [1.0, 8.0, 7.0], PlaneTest::Fisher)
+    let test = paired_or(desired.len(), PlaneTest::Paired, PlaneTest::Fisher);
+    fisher(h, desired, initial, fit, [1.0, 8.0, 7.0], test)
+}
+
+/// The paired test from [`PAIRED_MIN_POINTS`] matches on, Fisher's below.
+fn paired_or(n: usize, paired: PlaneTest, fisher: PlaneTest) -> PlaneTest {
+    if n >= PAIRED_MIN_POINTS {
+        paired
+    } else {
+        fisher
+    }
 }
 
 /// The test with K (≥ [`MIN_POINTS`] matches): H against the calibrated F of
@@ -122,7 +142,11 @@ pub fn plane_evidence_calibrated(
         let (f, _) = calibrated_fundamental(desired, initial, k, k_inv, start.as_ref()).ok()?;
         Some((f, 1.0))
     };
-    let test = PlaneTest::FisherCalibrated;
+    let test = paired_or(
+        desired.len(),
+        PlaneTest::PairedCalibrated,
+        PlaneTest::FisherCalibrated,
+    );
     fisher(h, desired, initial, fit, [3.0, 5.0, 5.0], test)
 }
 
@@ -151,28 +175,43 @@ fn fisher(
     } else {
         Some(fit()?)
     };
-    let rss_f = match fundamental {
-        None => rss_h,
+    let r2_f: Vec<f64> = match fundamental {
+        None => Vec::new(),
         Some((f, _)) => desired
             .iter()
             .zip(initial)
             .map(|(d, i)| sampson_distance(&f, d, i).powi(2))
-            .sum::<f64>()
-            .min(rss_h),
+            .collect(),
+    };
+    let rss_f = if r2_f.is_empty() {
+        rss_h
+    } else {
+        r2_f.iter().sum::<f64>().min(rss_h)
     };
     if !rss_f.is_finite() {
         return None;
     }
+    let paired = matches!(test, PlaneTest::Paired | PlaneTest::PairedCalibrated);
+    let critical = if paired {
+        PAIRED_CRITICAL
+    } else {
+        FisherSnedecor::new(nf - a, nf - b)
+            .ok()?
+            .inverse_cdf(1.0 - SIGNIFICANCE)
+    };
     // F fitting exactly while H does not is parallax without noise: T is as large as a
     // number gets (answers carry no infinity).
     let statistic = if homography_rms_px <= EXACT_PX {
         0.0
+    } else if paired {
+        let r2_h = desired
+            .iter()
+            .zip(initial)
+            .map(|(d, i)| homography_sampson_squared(h, d, i));
+        paired_statistic(r2_h, &r2_f, (2.0 * nf - 8.0) / (nf - c))
     } else {
         (((rss_h - rss_f) / (nf - a)) / (rss_f / (nf - b))).min(f64::MAX)
     };
-    let critical = FisherSnedecor::new(nf - a, nf - b)
-        .ok()?
-        .inverse_cdf(1.0 - SIGNIFICANCE);
     Some(PlaneEvidence {
         noise_px: if statistic <= critical {
             (rss_h / (2.0 * nf - 8.0)).sqrt()
@@ -187,6 +226,26 @@ fn fisher(
         fundamental,
         test,
     })
+}
+
+/// The paired test's statistic (docs/MATH.md, "Plane or not"): under "coplanar" each
+/// match's dᵢ = r²_H,ᵢ − w r²_F,ᵢ has mean 0 whatever its own noise (w the ratio of the
+/// two models' degrees of freedom), so z = Σ dᵢ / (√n s_d) is a standard normal for many
+/// matches, s_d their standard deviation as the data show it: no σ shared by every match,
+/// no Gaussian tail assumed. Parallax makes z large.
+fn paired_statistic(r2_h: impl Iterator<Item = f64>, r2_f: &[f64], w: f64) -> f64 {
+    let d: Vec<f64> = r2_h.zip(r2_f).map(|(h, f)| h - w * f).collect();
+    let n = d.len() as f64;
+    let mean = d.iter().sum::<f64>() / n;
+    let var = d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    let z = mean / (var / n).sqrt();
+    if z.is_finite() {
+        z.min(f64::MAX)
+    } else if mean > 0.0 {
+        f64::MAX
+    } else {
+        0.0
+    }
 }
 
 /// The test at a known noise level `sigma_px` (`given` by the caller, else the default):

@@ -4,7 +4,7 @@
 
 use nalgebra::SVector;
 
-use super::least_squares::{least_squares, Numeric, Stopping};
+use super::least_squares::{least_squares, Jacobian, Numeric, Stopping};
 use super::linear::{
     add_row, mat_of, normalized_pairs, null_vector, Mat9, Normalization, Point, Vec9, DEGENERATE,
 };
@@ -146,10 +146,39 @@ fn refine_fundamental(f: &Mat3, desired: &[Point], initial: &[Point], iterations
     let to_pixels = |g: &Mat3| ni.t.transpose() * g * nd.t;
     let sampson = sampson_residuals(desired, initial);
     let start = ni.t_inv.transpose() * f * nd.t_inv;
+    // The Sampson error's gradient in F, written out: central differences cost 18
+    // passes over the matches a step, which a detector's hundreds make the bulk.
+    let normal = |g: &Mat3, _: &PointArray<f64>| {
+        let f = to_pixels(g);
+        // Steps stay on the rank-2 matrices: off the normal u₃v₃ᵀ of that manifold at g.
+        let svd = g.svd(true, true);
+        let (u, v_t) = (svd.u?, svd.v_t?);
+        let normal_dir = u.column(2) * v_t.row(2);
+        let normal_dir = Vec9::from_column_slice(normal_dir.transpose().as_slice());
+        let (mut jtj, mut jtr) = (Mat9::zeros(), Vec9::zeros());
+        for (d, i) in desired.iter().zip(initial) {
+            let (x, y) = (Vec3::new(d.x, d.y, 1.0), Vec3::new(i.x, i.y, 1.0));
+            let (fx, fty) = (f * x, f.transpose() * y);
+            let s2 = fx.x * fx.x + fx.y * fx.y + fty.x * fty.x + fty.y * fty.y;
+            if s2.is_nan() || s2 <= 0.0 {
+                continue;
+            }
+            let (e, s) = (y.dot(&fx), s2.sqrt());
+            let (pa, pb) = (Vec3::new(fx.x, fx.y, 0.0), Vec3::new(fty.x, fty.y, 0.0));
+            // ∂r/∂F of r = yᵀFx / ‖(Fx)₁₂, (Fᵀy)₁₂‖, carried to g by F = Tᵢᵀ g T*.
+            let dr = (y * x.transpose() - (pa * x.transpose() + y * pb.transpose()) * (e / s2)) / s;
+            let row = ni.t * dr * nd.t.transpose();
+            let row = Vec9::from_column_slice(row.transpose().as_slice());
+            let row = row - normal_dir * normal_dir.dot(&row);
+            add_row(&mut jtj, &row);
+            jtr += row * (e / s);
+        }
+        Some((jtj, jtr))
+    };
     let (g, _) = least_squares(
         start / start.norm(),
         sampson_stopping(iterations),
-        Numeric::<Mat3, 9>::CentralDifferences(1e-6),
+        Jacobian::Analytic(normal),
         |g, p| rank2(&(g + mat_of(p))),
         |g, out| sampson(&to_pixels(g), out),
     );

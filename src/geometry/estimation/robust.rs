@@ -104,10 +104,10 @@ pub fn lqs<M>(
     best
 }
 
-/// Samples for one all-inlier minimal sample at `confidence` when half the matches are
-/// outliers: 72 of 4 points, 1,177 of 8 at 99 %.
-pub fn lqs_iterations(sample_size: usize, confidence: f64) -> usize {
-    let p_good = 0.5f64.powi(sample_size as i32);
+/// Samples for one all-inlier minimal sample at `confidence` when a share `inliers` of
+/// the matches are inliers: 72 of 4 points, 1,177 of 8 at 99 % when half are.
+pub fn lqs_iterations(sample_size: usize, confidence: f64, inliers: f64) -> usize {
+    let p_good = inliers.powi(sample_size as i32);
     ((1.0 - confidence).ln() / (1.0 - p_good).ln()).ceil() as usize
 }
 
@@ -225,8 +225,28 @@ const OVERFIT_RATIO: f64 = 8.0;
 /// half of the other 8 wrong.
 const LQS_QUANTILE: f64 = 0.3;
 
+/// The factor a derived threshold widens by in one step ([`widened`]).
+const TAIL_STEP: f64 = 3.0;
+
+/// The fewest matches a tail is read from ([`widened`]): below, a few mismatches a few τ
+/// off look like one.
+const MIN_TAIL_MATCHES: usize = 40;
+
+/// Widening steps at most: 9 × the 99.9 % radius at σ̂.
+const MAX_WIDENINGS: usize = 2;
+
 /// The smallest σ̂ a threshold is derived from: exact matches give a σ̂ of rounding.
 const MIN_NOISE_PX: f64 = 0.005;
+
+/// The share of inliers least quantile of squares assumes when nothing says more: half.
+const LQS_INLIERS: f64 = 0.5;
+
+/// The most F's least quantile of squares takes from the homography's inlier share:
+/// 25 8-point samples at 80 %, however many more H holds.
+const MAX_LQS_INLIERS: f64 = 0.8;
+
+/// The most matches least quantile of squares scores each sample on ([`lqs_sigma`]).
+const LQS_POOL: usize = 150;
 
 /// Confidence that least quantile of squares drew one all-inlier sample.
 const LQS_CONFIDENCE: f64 = 0.99;
@@ -246,19 +266,25 @@ fn lqs_sigma<M>(
     fit: impl Fn(&[Point], &[Point]) -> Option<M>,
     refit: impl Fn(&[Point], &[Point]) -> Option<M>,
     error: impl Fn(&M, usize) -> f64,
-    deadline: Deadline,
-) -> Option<f64> {
+    (inliers, deadline): (f64, Deadline),
+) -> Option<(f64, f64)> {
     let n = desired.len();
+    // The scale, not the model, is what LQS gives: a spread pool of the matches shows it
+    // as well as all of them, at a fraction of the cost on a detector's hundreds.
+    let pool: Vec<usize> = (0..n.min(LQS_POOL))
+        .map(|k| k * n / n.min(LQS_POOL))
+        .collect();
     let (m0, first) = lqs(
-        n,
+        pool.len(),
         sample_size,
-        lqs_iterations(sample_size, LQS_CONFIDENCE),
+        lqs_iterations(sample_size, LQS_CONFIDENCE, inliers),
         LQS_QUANTILE,
         |s| {
-            let (d, i) = subset(desired, initial, s);
+            let s: Vec<usize> = s.iter().map(|&k| pool[k]).collect();
+            let (d, i) = subset(desired, initial, &s);
             fit(&d, &i)
         },
-        |m, j| error(m, j).sqrt(),
+        |m, k| error(m, pool[k]).sqrt(),
         deadline,
     )?;
     // The refits below cost O(n) each: none once the deadline has passed.
@@ -277,7 +303,7 @@ fn lqs_sigma<M>(
         .filter(|&&v| v <= bound)
         .fold((0.0f64, 0.0f64), |(s, c), v| (s + v, c + 1.0));
     let sigma = (sum / (per_match * count - params).max(1.0)).sqrt();
-    sigma.is_finite().then_some(sigma)
+    sigma.is_finite().then_some((sigma, count / n as f64))
 }
 
 /// The noise the matches show, robustly (docs/MATH.md, "Outliers"): σ_h of the
@@ -291,7 +317,7 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
     NOISE_FITS.with(|c| c.set(c.get() + 1));
     let n = desired.len();
     let h_error = |g: &Mat3, j: usize| homography_sampson_squared(g, &desired[j], &initial[j]);
-    let sigma_h = lqs_sigma(
+    let (sigma_h, share_h) = lqs_sigma(
         desired,
         initial,
         4,
@@ -300,8 +326,16 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
         |d, i| homography_dlt(d, i).ok(),
         |d, i| estimate_homography(d, i).ok(),
         h_error,
-        deadline,
+        (LQS_INLIERS, deadline),
     )?;
+    // F holds every match the homography holds: at least that share are F's inliers,
+    // which spares most of the 1,177 8-point samples on a detector's hundreds of matches
+    // (on fewer, the best of many samples is what makes σ_f, and they cost little).
+    let share_f = if n >= LQS_POOL {
+        share_h.clamp(LQS_INLIERS, MAX_LQS_INLIERS)
+    } else {
+        LQS_INLIERS
+    };
     let sigma_f = (n > 8 && !deadline.passed())
         .then(|| {
             lqs_sigma(
@@ -313,10 +347,11 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
                 |d, i| fundamental_linear(d, i).and_then(determined).ok(),
                 |d, i| fit_fundamental(d, i).and_then(determined).ok(),
                 |f, j| sampson_distance(f, &desired[j], &initial[j]).powi(2),
-                deadline,
+                (share_f, deadline),
             )
         })
-        .flatten();
+        .flatten()
+        .map(|(sigma, _)| sigma);
     let sigma = sigma_f.map_or(sigma_h, |f| sigma_h.min(OVERFIT_RATIO * f));
     Some(sigma.max(MIN_NOISE_PX))
 }
@@ -324,12 +359,14 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
 /// Robust inlier mask: MSAC on the homography; when it explains fewer than half of the
 /// points and there are ≥ 8, MSAC on the fundamental matrix (Sampson distance). With the
 /// caller's threshold the homography's residual is the transfer error; with one from
-/// σ̂, both models' Sampson errors, against their 99.9 % radii.
+/// σ̂, both models' Sampson errors, against their 99.9 % radii. `plane_points` (indices
+/// into these matches) off the homography's plane make F's support enough to keep.
 pub fn robust_inliers(
     desired: &[Point],
     initial: &[Point],
     threshold: InlierThreshold,
     noise_px: Option<f64>,
+    plane_points: Option<[usize; 3]>,
     deadline: Deadline,
 ) -> Result<(Vec<bool>, RobustReport)> {
     let n = desired.len();
@@ -394,25 +431,33 @@ pub fn robust_inliers(
     let h_mask = h_mask.ok_or_else(|| {
         GeometryError::degenerate("points", "robust estimation found no homography")
     })?;
-    let h_mask = refit_mask(
+    // A derived threshold follows the errors' tail (σ̂ is their core's scale).
+    let tails = |dims| noise_px.is_some().then_some(dims);
+    let (h_mask, tau_h) = refit_mask(
         h_mask,
         desired,
         initial,
         |d, i| estimate_homography(d, i).ok(),
         h_residual,
-        tau_h,
+        (tau_h, tails(2)),
     );
+    report.threshold_px = tau_h;
     let h_count = h_mask.iter().filter(|m| **m).count();
     // The plane holds most matches but 8 or more lie off it: those that one F holds
     // with the plane are a second face, or parallax (F-MSAC below runs only when the
     // plane holds fewer than half).
     if h_count * 2 >= n && n - h_count >= 8 {
-        if let Some(mask) = plane_and_parallax(desired, initial, &h_mask, tau_f, deadline) {
+        let tau = (tau_f, noise_px.is_some());
+        if let Some((mask, tau_f)) = plane_and_parallax(desired, initial, &h_mask, tau, deadline) {
             // Support beyond the plane and the pair that made F (which F always holds):
             // at least MIN_PARALLAX_INLIERS, and half of the others off the plane.
             let count = mask.iter().filter(|m| **m).count();
             let (extra, others) = (count.saturating_sub(h_count + 2), n - h_count - 2);
-            if extra >= MIN_PARALLAX_INLIERS && 2 * extra >= others {
+            // The caller's plane points off the plane found are a second face: F holding
+            // them is evidence enough, however many mismatches lie off both faces.
+            let second_face = plane_points
+                .is_some_and(|p| p.iter().any(|&j| !h_mask[j]) && p.iter().all(|&j| mask[j]));
+            if extra >= MIN_PARALLAX_INLIERS && (2 * extra >= others || second_face) {
                 report.threshold_px = tau_f;
                 return Ok((mask, report));
             }
@@ -422,11 +467,11 @@ pub fn robust_inliers(
     if h_count * 2 >= n || n < 8 {
         return Ok((h_mask, report));
     }
-    let f_mask = f_inliers(desired, initial, tau_f, deadline);
+    let f_mask = f_inliers(desired, initial, (tau_f, noise_px.is_some()), deadline);
     deadline.check()?;
     let mask = f_mask
-        .filter(|m| m.iter().filter(|x| **x).count() > h_count)
-        .map_or(h_mask, |m| {
+        .filter(|(m, _)| m.iter().filter(|x| **x).count() > h_count)
+        .map_or(h_mask, |(m, tau_f)| {
             report.threshold_px = tau_f;
             m
         });
@@ -446,9 +491,9 @@ fn plane_and_parallax(
     desired: &[Point],
     initial: &[Point],
     h_mask: &[bool],
-    tau: f64,
+    (tau, tails): (f64, bool),
     deadline: Deadline,
-) -> Option<Vec<bool>> {
+) -> Option<(Vec<bool>, f64)> {
     let h = estimate_homography(&kept(desired, h_mask), &kept(initial, h_mask)).ok()?;
     let off: Vec<usize> = (0..desired.len()).filter(|&j| !h_mask[j]).collect();
     let homogeneous = |p: &Point| Vec3::new(p.x, p.y, 1.0);
@@ -473,11 +518,17 @@ fn plane_and_parallax(
     for (j, &keep) in off.iter().zip(&found) {
         mask[*j] = keep;
     }
-    Some(refit_f_mask(mask, desired, initial, tau))
+    Some(refit_f_mask(mask, desired, initial, (tau, tails)))
 }
 
-/// An F mask refitted ([`refit_mask`]) at `tau` on the Sampson distance.
-fn refit_f_mask(mask: Vec<bool>, desired: &[Point], initial: &[Point], tau: f64) -> Vec<bool> {
+/// An F mask refitted ([`refit_mask`]) at `tau` on the Sampson distance, widened to the
+/// errors' tail when `tails`; the mask and its threshold.
+fn refit_f_mask(
+    mask: Vec<bool>,
+    desired: &[Point],
+    initial: &[Point],
+    (tau, tails): (f64, bool),
+) -> (Vec<bool>, f64) {
     let f_residual = |f: &Mat3, j: usize| sampson_distance(f, &desired[j], &initial[j]);
     refit_mask(
         mask,
@@ -485,7 +536,7 @@ fn refit_f_mask(mask: Vec<bool>, desired: &[Point], initial: &[Point], tau: f64)
         initial,
         |d, i| fit_fundamental(d, i).and_then(determined).ok(),
         f_residual,
-        tau,
+        (tau, tails.then_some(1)),
     )
 }
 
@@ -493,13 +544,14 @@ fn refit_f_mask(mask: Vec<bool>, desired: &[Point], initial: &[Point], tau: f64)
 /// being parallax needs 59 at 99.9 %).
 const PARALLAX_ITERATIONS: usize = 200;
 
-/// F-MSAC's mask at threshold `tau` on the Sampson distance, refitted ([`refit_mask`]).
+/// F-MSAC's mask at threshold `tau` on the Sampson distance, refitted ([`refit_mask`],
+/// widened when `tails`); the mask and its threshold.
 fn f_inliers(
     desired: &[Point],
     initial: &[Point],
-    tau: f64,
+    (tau, tails): (f64, bool),
     deadline: Deadline,
-) -> Option<Vec<bool>> {
+) -> Option<(Vec<bool>, f64)> {
     let n = desired.len();
     let fit_f = |s: &[usize]| {
         let (d, p) = subset(desired, initial, s);
@@ -515,7 +567,7 @@ fn f_inliers(
         f_residual,
         deadline,
     )?;
-    Some(refit_f_mask(mask, desired, initial, tau))
+    Some(refit_f_mask(mask, desired, initial, (tau, tails)))
 }
 
 /// MSAC's mask is that of its best minimal sample, whose model carries the noise of 4
@@ -527,19 +579,48 @@ fn refit_mask<M>(
     initial: &[Point],
     fit: impl Fn(&[Point], &[Point]) -> Option<M>,
     residual: impl Fn(&M, usize) -> f64,
-    threshold: f64,
-) -> Vec<bool> {
-    for _ in 0..2 {
+    (mut threshold, tails): (f64, Option<i32>),
+) -> (Vec<bool>, f64) {
+    for pass in 0..3 {
         let (d, i) = (kept(desired, &mask), kept(initial, &mask));
         let Some(model) = fit(&d, &i) else { break };
-        let next: Vec<bool> = (0..mask.len())
-            .map(|j| residual(&model, j) <= threshold)
-            .collect();
+        let r: Vec<f64> = (0..mask.len()).map(|j| residual(&model, j)).collect();
+        // Once, after the first refit: as far as the errors' tail reaches.
+        if let (0, Some(dims)) = (pass, tails) {
+            threshold = widened(&r, threshold, dims);
+        }
+        let next: Vec<bool> = r.iter().map(|&v| v <= threshold).collect();
         let count = |m: &[bool]| m.iter().filter(|&&x| x).count();
         if count(&next) < count(&mask) {
             break;
         }
         mask = next;
     }
-    mask
+    (mask, threshold)
+}
+
+/// A threshold derived from σ̂ widened to the tail of the errors (docs/MATH.md,
+/// "Outliers"): σ̂ is the scale of their core, and a detector's spread to several times
+/// it. A step to 3 τ is taken while the annulus (τ, 3 τ] of the residuals `r` holds
+/// clearly more matches than the mismatches' background, read off the next annulus
+/// (3 τ, 9 τ] scaled by area (`dims` 2, a homography's disc) or width (1, F's band),
+/// and its inner half (τ, √3 τ] at least as many as its outer half; from
+/// [`MIN_TAIL_MATCHES`] matches on.
+fn widened(r: &[f64], tau: f64, dims: i32) -> f64 {
+    if r.len() < MIN_TAIL_MATCHES {
+        return tau;
+    }
+    let mut t = tau;
+    for _ in 0..MAX_WIDENINGS {
+        let within = |lo: f64, hi: f64| r.iter().filter(|&&v| v > lo && v <= hi).count() as f64;
+        let mid = TAIL_STEP.sqrt() * t;
+        let (inner, outer) = (within(t, mid), within(mid, TAIL_STEP * t));
+        let far = within(TAIL_STEP * t, TAIL_STEP * TAIL_STEP * t);
+        // A tail falls off from the core outwards; mismatches a few τ off do not.
+        if inner + outer <= 2.0 * far / TAIL_STEP.powi(dims) + 3.0 || inner < outer {
+            break;
+        }
+        t *= TAIL_STEP;
+    }
+    t
 }

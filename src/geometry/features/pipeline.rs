@@ -200,8 +200,19 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<Masks> {
             let copy_of = duplicates(input.initial, input.desired);
             let unique: Vec<usize> = (0..n).filter(|&j| copy_of[j].is_none()).collect();
             let (d, i) = subset(input.desired, input.initial, &unique);
-            let (mask, mut report) =
-                robust_inliers(&d, &i, threshold, input.noise_px, input.deadline)?;
+            // The plane points as indices into the merged matches.
+            let plane_points = input.plane_points.and_then(|p| {
+                let at = |j: usize| unique.binary_search(&copy_of[j].unwrap_or(j)).ok();
+                Some([at(p[0])?, at(p[1])?, at(p[2])?])
+            });
+            let (mask, mut report) = robust_inliers(
+                &d,
+                &i,
+                threshold,
+                input.noise_px,
+                plane_points,
+                input.deadline,
+            )?;
             report.merged = n - unique.len();
             let mut estimated = vec![false; n];
             for (&j, &m) in unique.iter().zip(&mask) {

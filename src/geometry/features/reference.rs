@@ -156,7 +156,12 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
             (None, 8..) => Some(estimation::fit_fundamental(d, i)?),
             (None, _) => None,
         };
-        let calibrated_test = evidence.is_some_and(|e| e.test == PlaneTest::FisherCalibrated);
+        let calibrated_test = evidence.is_some_and(|e| {
+            matches!(
+                e.test,
+                PlaneTest::FisherCalibrated | PlaneTest::PairedCalibrated
+            )
+        });
         let (f, poses) = match (input.k, fitted) {
             // The calibrated test's F is this one already.
             (Some(_), Some((f, _))) if calibrated_test => (f, 1),
