@@ -22,8 +22,8 @@ servopath: `robust: {}`, K and `normal_hint`, with and without `plane_points` (t
 inliers far apart; on the smaller face for two planes). Peers, on the same matches: one
 plane — cv2.findHomography(USAC_MAGSAC) as G0, planned by /collineation-path; two planes
 — cv2.findEssentialMat(USAC_MAGSAC) + cv2.recoverPose, that pose planned by
-/feature-trajectories (G0 = K(R + t nᵀ/d)K⁻¹ of the plane fitted to its triangulated
-inliers, epipole K t). Recall: the share of the true inliers each marks as inliers. Time:
+/feature-trajectories (G0 = K(R + t nᵀ/d)K⁻¹ of the plane that holds most of its
+triangulated inliers, epipole K t). Recall: the share of the true inliers each marks as inliers. Time:
 servopath's whole request (HTTP and JSON included) against OpenCV's estimation alone
 (findHomography, or findEssentialMat + recoverPose), medians over the scenes of one run.
 """
@@ -220,6 +220,29 @@ def homography_peer(url, k, n, desired, initial):
     return h[:, :2] / h[:, 2:3], mask.ravel().astype(bool), elapsed
 
 
+def dominant_plane(x, iterations=200, seed=7):
+    """The plane (n, d), n·X = d > 0, that holds the most of the points `x` within 0.5 %
+    of their median depth (a face of the target: a plane fitted to all of a corner's points
+    can pass near the camera), refitted to them by least squares."""
+    rng = np.random.default_rng(seed)
+    tol = 0.005 * np.median(x[:, 2])
+    best = None
+    for _ in range(iterations):
+        a, b, c = x[rng.choice(len(x), 3, replace=False)]
+        n = np.cross(b - a, c - a)
+        if np.linalg.norm(n) == 0:
+            continue
+        n /= np.linalg.norm(n)
+        held = np.abs(x @ n - n @ a) < tol
+        if best is None or held.sum() > best.sum():
+            best = held
+    centre = x[best].mean(axis=0)
+    n = np.linalg.svd(x[best] - centre)[2][-1]
+    if n @ centre < 0:
+        n = -n
+    return n, n @ centre
+
+
 def essential_peer(url, k, desired, initial):
     """OpenCV's calibrated pose, planned by servopath through a G0 and an epipole of it."""
     start = time.perf_counter()
@@ -232,11 +255,7 @@ def essential_peer(url, k, desired, initial):
     p_desired = k @ np.c_[np.eye(3), np.zeros(3)]
     x = cv2.triangulatePoints(p_desired, k @ np.c_[r, t], desired[inl].T, initial[inl].T)
     x = (x[:3] / x[3]).T
-    centre = x.mean(axis=0)
-    n = np.linalg.svd(x - centre)[2][-1]
-    if n @ centre < 0:
-        n = -n
-    dist = n @ centre
+    n, dist = dominant_plane(x)
     k_inv = np.linalg.inv(k)
     g0 = k @ (r + np.outer(t.ravel(), n) / dist) @ k_inv
     e0 = k @ t.ravel()
@@ -299,6 +318,10 @@ def run(url, scenes, seed, two_planes, log=None, dump=None):
                 out["t_ours"].append(elapsed)
             got = np.array(a["samples"][1]["points"])[inlier]
             out["ours" + key].extend(np.linalg.norm(got - target, axis=1))
+            if log:
+                print(f"scene {s}{key}: worst {np.linalg.norm(got - target, axis=1).max():.3g} px, "
+                      f"plane {a['plane']}, test {a['plane_evidence']['statistic']:.3g}, "
+                      f"robust {a['robust']}", file=log)
             marked = np.array(a["inliers"], dtype=bool)
             out["recall" + key].append((marked & inlier).sum() / inlier.sum())
         if two_planes:
@@ -312,9 +335,8 @@ def run(url, scenes, seed, two_planes, log=None, dump=None):
         out["peer"].extend(np.linalg.norm(got[inlier] - target, axis=1))
         out["recall_peer"].append((mask & inlier).sum() / inlier.sum())
         if log:
-            print(f"scene {s}: {len(desired)} matches, worst ours "
-                  f"{max(np.linalg.norm(np.array(a['samples'][1]['points'])[inlier] - target, axis=1)) if 'samples' in a else math.nan:.3g}, "
-                  f"peer {max(np.linalg.norm(got[inlier] - target, axis=1)):.3g}", file=log)
+            print(f"scene {s}: {len(desired)} matches, faces {sizes}, peer worst "
+                  f"{max(np.linalg.norm(got[inlier] - target, axis=1)):.3g} px", file=log)
     return out
 
 

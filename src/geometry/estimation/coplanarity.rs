@@ -36,8 +36,11 @@ pub const SIGNIFICANCE: f64 = 0.001;
 /// Matches from which the paired test decides: enough for the mean of the per-match
 /// differences to be normal whatever their distribution.
 pub const PAIRED_MIN_POINTS: usize = 40;
-/// The standard normal's 1 − [`SIGNIFICANCE`] quantile, the paired test's critical value.
-const PAIRED_CRITICAL: f64 = 3.090_232;
+/// The paired test's critical value for its z: 6, a level of 1e-9. The signs it counts
+/// are fair coins for isotropic noise; a detector's localization on a foreshortened
+/// texture is not quite isotropic, and real planes gave z up to 4 (bench/sift.py), where
+/// a second face or parallax gives 7–26.
+const PAIRED_CRITICAL: f64 = 6.0;
 /// Matches the test needs (n − 8 ≥ 2 degrees of freedom for the noise).
 pub const MIN_POINTS: usize = 10;
 /// An RMS Sampson error of the homography below this is an exact fit, whatever F does.
@@ -229,20 +232,27 @@ fn fisher(
 }
 
 /// The paired test's statistic (docs/MATH.md, "Plane or not"): under "coplanar" each
-/// match's dᵢ = r²_H,ᵢ − w r²_F,ᵢ has mean 0 whatever its own noise (w the ratio of the
-/// two models' degrees of freedom), so z = Σ dᵢ / (√n s_d) is a standard normal for many
-/// matches, s_d their standard deviation as the data show it: no σ shared by every match,
-/// no Gaussian tail assumed. Parallax makes z large.
+/// match's dᵢ = r²_H,ᵢ − w r²_F,ᵢ (w the ratio of the two models' degrees of freedom) is
+/// the difference of the squares of its error across and along its epipolar line, which
+/// is symmetric about 0 whatever the match's own noise and however heavy its tails. So
+/// the signs of the dᵢ are fair coins, and Wilcoxon's signed-rank statistic, as a
+/// standard normal z, tests them: parallax makes the large dᵢ positive, and z large.
 fn paired_statistic(r2_h: impl Iterator<Item = f64>, r2_f: &[f64], w: f64) -> f64 {
-    let d: Vec<f64> = r2_h.zip(r2_f).map(|(h, f)| h - w * f).collect();
+    let mut d: Vec<f64> = r2_h
+        .zip(r2_f)
+        .map(|(h, f)| h - w * f)
+        .filter(|v| *v != 0.0 && !v.is_nan())
+        .collect();
+    d.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
     let n = d.len() as f64;
-    let mean = d.iter().sum::<f64>() / n;
-    let var = d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    let z = mean / (var / n).sqrt();
+    let signed: f64 = d
+        .iter()
+        .enumerate()
+        .map(|(rank, v)| (rank as f64 + 1.0) * v.signum())
+        .sum();
+    let z = signed / (n * (n + 1.0) * (2.0 * n + 1.0) / 6.0).sqrt();
     if z.is_finite() {
-        z.min(f64::MAX)
-    } else if mean > 0.0 {
-        f64::MAX
+        z
     } else {
         0.0
     }

@@ -21,5 +21,5 @@ pub use epipolar::{epipole_of, fit_fundamental, fundamental_linear, sampson_dist
 pub use homography::{estimate_homography, homography_dlt, homography_sampson_squared};
 pub use linear::{dehomogenize, transfer_error, Normalization, Point, DEGENERATE};
 pub use lines::{estimate_homography_with_lines, LineMatch};
-pub use robust::{InlierThreshold, RobustReport};
+pub use robust::{InlierThreshold, RobustModel, RobustReport};
 pub use virtual_plane::{plane_homography, plane_homography_of_fundamental};

@@ -186,6 +186,20 @@ pub struct RobustReport {
     /// Matches that repeat an earlier one exactly (both positions), merged into it for
     /// the estimation; each is reported as its original is.
     pub merged: usize,
+    /// The model whose mask was taken.
+    pub model: RobustModel,
+}
+
+/// The model robust estimation took the inliers of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobustModel {
+    /// One homography: the matches of a plane.
+    Homography,
+    /// A plane and the matches one F holds with it: a second
+    /// face, or points off the plane.
+    PlaneAndParallax,
+    /// F alone, the plane holding fewer than half of the matches.
+    Fundamental,
 }
 
 /// The points `mask` keeps: `points` itself when it keeps all (the usual case, without
@@ -407,6 +421,7 @@ pub fn robust_inliers(
         threshold_px: tau_h,
         noise_px,
         merged: 0,
+        model: RobustModel::Homography,
     };
     let fit_h = |s: &[usize]| {
         let (d, p) = subset(desired, initial, s);
@@ -433,7 +448,7 @@ pub fn robust_inliers(
     })?;
     // A derived threshold follows the errors' tail (σ̂ is their core's scale).
     let tails = |dims| noise_px.is_some().then_some(dims);
-    let (h_mask, tau_h) = refit_mask(
+    let h_refit = refit_mask(
         h_mask,
         desired,
         initial,
@@ -441,41 +456,78 @@ pub fn robust_inliers(
         h_residual,
         (tau_h, tails(2)),
     );
-    report.threshold_px = tau_h;
+    let h_mask = h_refit.mask.clone();
+    report.threshold_px = h_refit.threshold;
     let h_count = h_mask.iter().filter(|m| **m).count();
     // The plane holds most matches but 8 or more lie off it: those that one F holds
     // with the plane are a second face, or parallax (F-MSAC below runs only when the
     // plane holds fewer than half).
     if h_count * 2 >= n && n - h_count >= 8 {
         let tau = (tau_f, noise_px.is_some());
-        if let Some((mask, tau_f)) = plane_and_parallax(desired, initial, &h_mask, tau, deadline) {
+        if let Some(found) = plane_and_parallax(desired, initial, &h_mask, tau, deadline) {
+            let mask = &found.mask;
             // Support beyond the plane and the pair that made F (which F always holds):
-            // at least MIN_PARALLAX_INLIERS, and half of the others off the plane.
+            // at least MIN_PARALLAX_INLIERS, and half of the others off the plane, or a
+            // quarter and clearly more than mismatches put in F's band by chance.
             let count = mask.iter().filter(|m| **m).count();
             let (extra, others) = (count.saturating_sub(h_count + 2), n - h_count - 2);
             // The caller's plane points off the plane found are a second face: F holding
             // them is evidence enough, however many mismatches lie off both faces.
             let second_face = plane_points
                 .is_some_and(|p| p.iter().any(|&j| !h_mask[j]) && p.iter().all(|&j| mask[j]));
-            if extra >= MIN_PARALLAX_INLIERS && (2 * extra >= others || second_face) {
-                report.threshold_px = tau_f;
-                return Ok((mask, report));
+            let beyond_chance = || {
+                let chance = chance_in_band(desired, initial, &h_mask, mask, found.threshold);
+                4 * extra >= others && extra as f64 > 2.0 * chance + 3.0
+            };
+            if extra >= MIN_PARALLAX_INLIERS
+                && (2 * extra >= others || second_face || beyond_chance())
+            {
+                report.threshold_px = found.threshold;
+                report.model = RobustModel::PlaneAndParallax;
+                return Ok((found.mask, report));
             }
         }
         deadline.check()?;
     }
     if h_count * 2 >= n || n < 8 {
-        return Ok((h_mask, report));
+        return Ok((h_refit.mask, report));
     }
     let f_mask = f_inliers(desired, initial, (tau_f, noise_px.is_some()), deadline);
     deadline.check()?;
-    let mask = f_mask
-        .filter(|(m, _)| m.iter().filter(|x| **x).count() > h_count)
-        .map_or(h_mask, |(m, tau_f)| {
-            report.threshold_px = tau_f;
-            m
-        });
-    Ok((mask, report))
+    match f_mask.filter(|f| f.mask.iter().filter(|x| **x).count() > h_count) {
+        Some(f) => {
+            report.threshold_px = f.threshold;
+            report.model = RobustModel::Fundamental;
+            Ok((f.mask, report))
+        }
+        None => Ok((h_refit.mask, report)),
+    }
+}
+
+/// The matches of the plane that holds the most of them, by MSAC of the homography at
+/// `tau` px of transfer error (refitted); `None` where no sample gave one.
+pub fn dominant_plane(
+    desired: &[Point],
+    initial: &[Point],
+    tau: f64,
+    deadline: Deadline,
+) -> Option<Vec<bool>> {
+    let fit = |s: &[usize]| {
+        let (d, p) = subset(desired, initial, s);
+        homography_dlt(&d, &p).ok()
+    };
+    let residual = |g: &Mat3, j: usize| transfer_error(g, &desired[j], &initial[j]);
+    let mask = msac(
+        desired.len(),
+        4,
+        H_ITERATIONS_WITH_F_FALLBACK,
+        tau,
+        fit,
+        residual,
+        deadline,
+    )?;
+    let refit = |d: &[Point], i: &[Point]| estimate_homography(d, i).ok();
+    Some(refit_mask(mask, desired, initial, refit, residual, (tau, None)).mask)
 }
 
 /// Matches beyond the plane's and the pair's that F must hold for the robust loop to keep
@@ -493,7 +545,7 @@ fn plane_and_parallax(
     h_mask: &[bool],
     (tau, tails): (f64, bool),
     deadline: Deadline,
-) -> Option<(Vec<bool>, f64)> {
+) -> Option<Refit> {
     let h = estimate_homography(&kept(desired, h_mask), &kept(initial, h_mask)).ok()?;
     let off: Vec<usize> = (0..desired.len()).filter(|&j| !h_mask[j]).collect();
     let homogeneous = |p: &Point| Vec3::new(p.x, p.y, 1.0);
@@ -521,14 +573,35 @@ fn plane_and_parallax(
     Some(refit_f_mask(mask, desired, initial, (tau, tails)))
 }
 
+/// How many of the matches off the plane (`h_mask`) the band of half-width `tau` of the F
+/// of `mask` would hold by chance: mismatches spread their epipolar distances evenly
+/// over tens of pixels, so the count of those in (2τ, 10τ] over 8.
+fn chance_in_band(
+    desired: &[Point],
+    initial: &[Point],
+    h_mask: &[bool],
+    mask: &[bool],
+    tau: f64,
+) -> f64 {
+    let Ok(f) = fit_fundamental(&kept(desired, mask), &kept(initial, mask)) else {
+        return f64::INFINITY;
+    };
+    let far = (0..desired.len())
+        .filter(|&j| !h_mask[j] && !mask[j])
+        .map(|j| sampson_distance(&f.0, &desired[j], &initial[j]).abs())
+        .filter(|r| *r > 2.0 * tau && *r <= 10.0 * tau)
+        .count();
+    far as f64 / 8.0
+}
+
 /// An F mask refitted ([`refit_mask`]) at `tau` on the Sampson distance, widened to the
-/// errors' tail when `tails`; the mask and its threshold.
+/// errors' tail when `tails`.
 fn refit_f_mask(
     mask: Vec<bool>,
     desired: &[Point],
     initial: &[Point],
     (tau, tails): (f64, bool),
-) -> (Vec<bool>, f64) {
+) -> Refit {
     let f_residual = |f: &Mat3, j: usize| sampson_distance(f, &desired[j], &initial[j]);
     refit_mask(
         mask,
@@ -545,13 +618,13 @@ fn refit_f_mask(
 const PARALLAX_ITERATIONS: usize = 200;
 
 /// F-MSAC's mask at threshold `tau` on the Sampson distance, refitted ([`refit_mask`],
-/// widened when `tails`); the mask and its threshold.
+/// widened when `tails`).
 fn f_inliers(
     desired: &[Point],
     initial: &[Point],
     (tau, tails): (f64, bool),
     deadline: Deadline,
-) -> Option<(Vec<bool>, f64)> {
+) -> Option<Refit> {
     let n = desired.len();
     let fit_f = |s: &[usize]| {
         let (d, p) = subset(desired, initial, s);
@@ -570,6 +643,12 @@ fn f_inliers(
     Some(refit_f_mask(mask, desired, initial, (tau, tails)))
 }
 
+/// A refitted mask: the matches within `threshold` of the refitted model.
+struct Refit {
+    mask: Vec<bool>,
+    threshold: f64,
+}
+
 /// MSAC's mask is that of its best minimal sample, whose model carries the noise of 4
 /// or 8 matches: the model refitted to the mask's matches, and the mask of that model,
 /// twice, kept while it does not shrink.
@@ -579,8 +658,9 @@ fn refit_mask<M>(
     initial: &[Point],
     fit: impl Fn(&[Point], &[Point]) -> Option<M>,
     residual: impl Fn(&M, usize) -> f64,
-    (mut threshold, tails): (f64, Option<i32>),
-) -> (Vec<bool>, f64) {
+    (start, tails): (f64, Option<i32>),
+) -> Refit {
+    let mut threshold = start;
     for pass in 0..3 {
         let (d, i) = (kept(desired, &mask), kept(initial, &mask));
         let Some(model) = fit(&d, &i) else { break };
@@ -596,7 +676,7 @@ fn refit_mask<M>(
         }
         mask = next;
     }
-    (mask, threshold)
+    Refit { mask, threshold }
 }
 
 /// A threshold derived from σ̂ widened to the tail of the errors (docs/MATH.md,

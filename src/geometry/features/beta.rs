@@ -4,10 +4,13 @@
 use super::input::{FeatureInput, Plane, Source};
 use super::reference::Reference;
 use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::estimation::{dehomogenize, Point};
+use crate::geometry::estimation::{dehomogenize, transfer_error, Point};
 use crate::geometry::linalg::{Mat3, PointArray, Vec3};
 use crate::geometry::path::collineation::Motion;
 use crate::geometry::path::collineation::{CollineationPath, SelectionHints};
+
+/// The transfer error under which a point lies on a given G0's plane (px).
+const ON_GIVEN_PLANE_PX: f64 = 2.0;
 
 /// Stage 4: the collineation path of G0, its decomposition settled by the points on Π
 /// (the three of a virtual plane, else the inliers) and the data's epipole.
@@ -17,14 +20,36 @@ pub(super) fn plan_path(
     inliers: &[bool],
     desired_h: &[Vec3],
 ) -> Result<CollineationPath> {
+    let kept: Vec<usize> = (0..desired_h.len().min(inliers.len()))
+        .filter(|&i| inliers[i])
+        .collect();
+    // The points on Π decide which decompositions have them in front: a virtual plane's
+    // three; with a given G0 and an epipole, the points G0 itself transfers (the others
+    // lie off its plane, which may be virtual); else every inlier.
     let on_plane: PointArray<Vec3> = match reference.plane {
         Plane::Virtual(p) => p.iter().map(|&i| desired_h[i]).collect(),
-        _ => desired_h
+        Plane::Given if reference.epipole.is_some() => kept
             .iter()
-            .zip(inliers)
-            .filter_map(|(x, &kept)| kept.then_some(*x))
+            .filter(|&&i| {
+                let x = desired_h[i];
+                let d = Point::new(x.x / x.z, x.y / x.z);
+                // A line's desired points have no initial match: only the points tell.
+                input.initial.get(i).is_some_and(|x0| {
+                    transfer_error(reference.g0.matrix(), &d, x0) <= ON_GIVEN_PLANE_PX
+                })
+            })
+            .map(|&i| desired_h[i])
             .collect(),
+        _ => kept.iter().map(|&i| desired_h[i]).collect(),
     };
+    // Every inlier with its initial match, for the sign of G0's scale (cheirality).
+    let matched: (PointArray<Vec3>, PointArray<Vec3>) = kept
+        .iter()
+        .filter_map(|&i| {
+            let x0 = input.initial.get(i)?;
+            Some((desired_h[i], Vec3::new(x0.x, x0.y, 1.0)))
+        })
+        .unzip();
     // `normal_hint` is the target's plane: a virtual plane through three points has
     // another normal, and the data's epipole decides alone.
     let normal = match reference.plane {
@@ -35,6 +60,7 @@ pub(super) fn plan_path(
         normal,
         epipole: reference.epipole.map(|(e, _)| e),
         desired_points: &on_plane,
+        matched: (&matched.0, &matched.1),
     };
     CollineationPath::plan(
         &reference.g0,

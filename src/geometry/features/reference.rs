@@ -9,14 +9,20 @@ use crate::geometry::estimation::five_point::{calibrated_fundamental, MIN_MATCHE
 use crate::geometry::estimation::lines::{
     estimate_homography_with_lines, line_errors, robust_features, LineMatch,
 };
-use crate::geometry::estimation::robust::{kept, CHI2_2};
+use crate::geometry::estimation::robust::{dominant_plane, kept, CHI2_2};
 use crate::geometry::estimation::{
     self, estimate_homography, homography_sampson_squared, plane_homography, transfer_error, Point,
 };
-use crate::geometry::estimation::{InlierThreshold, RobustReport};
+use crate::geometry::estimation::{InlierThreshold, RobustModel, RobustReport};
 use crate::geometry::linalg::{Mat3, Vec3};
 use crate::geometry::path::collineation::InitialCollineation;
 use crate::geometry::warning::{Undetermined, Warning};
+
+/// Inliers from which the virtual plane's three points are taken from the dominant plane.
+const FACE_MIN_MATCHES: usize = 40;
+
+/// The transfer error within which a match lies on the dominant plane (px).
+const FACE_PX: f64 = 2.0;
 
 /// Indices of the three points spanning the largest triangle (exact up to 64 points,
 /// by coordinate ascent beyond).
@@ -226,9 +232,27 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
                     }
                 };
                 let idx_in: Vec<usize> = (0..desired.len()).filter(|&i| inliers[i]).collect();
+                // Among many matches the virtual plane's three come from the plane that
+                // holds most of them: a mismatch in F's band, or a point of tails, moved
+                // onto F, would give a plane that may pass near a camera.
+                let face_of = |idx: &[usize]| -> Vec<usize> {
+                    if idx.len() < FACE_MIN_MATCHES {
+                        return idx.to_vec();
+                    }
+                    dominant_plane(&d_in, &i_in, FACE_PX, input.deadline)
+                        .map(|m| {
+                            idx.iter()
+                                .zip(&m)
+                                .filter(|(_, &k)| k)
+                                .map(|(&i, _)| i)
+                                .collect()
+                        })
+                        .filter(|f: &Vec<usize>| f.len() >= idx.len() / 10)
+                        .unwrap_or_else(|| idx.to_vec())
+                };
                 let three = match input.plane_points {
                     Some(p) => p,
-                    None => largest_triangle(desired, &idx_in).ok_or_else(|| {
+                    None => largest_triangle(desired, &face_of(&idx_in)).ok_or_else(|| {
                         GeometryError::degenerate(
                             "points",
                             "all points are collinear in the desired image",
@@ -393,6 +417,7 @@ pub(super) fn reference_with_lines(
                 threshold_px: t,
                 noise_px: None,
                 merged: 0,
+                model: RobustModel::Homography,
             };
             (p, l, Some(report))
         }

@@ -129,6 +129,9 @@ pub struct SelectionHints<'a> {
     pub epipole: Option<Vec3>,
     /// Reference points in the desired image (homogeneous pixels) for the visibility test.
     pub desired_points: &'a [Vec3],
+    /// Matches (desired, initial; homogeneous pixels) on the plane or off it, when known:
+    /// with the epipole they give the sign of G0's scale.
+    pub matched: (&'a [Vec3], &'a [Vec3]),
 }
 
 /// G(t) and Ġ(t) at one time.
@@ -307,10 +310,30 @@ pub fn eq19_roots(g0: &Mat3) -> Roots {
 /// (R + t nᵀ/d) x* = (Z0/Z*) x0 with Z0/Z* > 0, so the plane's points `rays` (K⁻¹x*)
 /// give the sign of s by the third coordinate of h x*. That is det h's sign when both
 /// cameras lie on one side of the plane, as they do of a real one; a virtual plane
-/// through three points may pass between them, and then only the points tell.
-fn scale_sign(h: &Mat3, rays: &[Vec3]) -> f64 {
-    let positive = rays.iter().filter(|r| (h * *r).z > 0.0).count();
-    let negative = rays.iter().filter(|r| (h * *r).z < 0.0).count();
+/// through three points may pass between them, and then only the points tell. With
+/// their matches `initial` (K⁻¹x0) and the epipole `e` (K⁻¹e0), every point tells, on the
+/// plane or off it: λ x0 = s h x* + β e with λ = Z0/Z* > 0, so s is the sign of the λ
+/// that least squares gives for s = 1 (cheirality).
+fn scale_sign(h: &Mat3, rays: &[Vec3], initial: &[Vec3], e: Option<Vec3>) -> f64 {
+    let depth = |j: usize| {
+        let hx = h * rays[j];
+        match (initial.get(j), e) {
+            (Some(a), Some(b)) if initial.len() == rays.len() => {
+                // λ of min ‖λ a − μ b − h x*‖, its sign: the 2 × 2 normal equations.
+                let (aa, ab, bb) = (a.dot(a), a.dot(&b), b.dot(&b));
+                let lambda = bb * a.dot(&hx) - ab * b.dot(&hx);
+                if aa * bb - ab * ab > 1e-12 * aa * bb {
+                    lambda
+                } else {
+                    a.dot(&hx)
+                }
+            }
+            (Some(a), None) if initial.len() == rays.len() => a.dot(&hx),
+            _ => hx.z,
+        }
+    };
+    let positive = (0..rays.len()).filter(|&j| depth(j) > 0.0).count();
+    let negative = (0..rays.len()).filter(|&j| depth(j) < 0.0).count();
     match positive.cmp(&negative) {
         std::cmp::Ordering::Greater => 1.0,
         std::cmp::Ordering::Less => -1.0,
@@ -605,7 +628,16 @@ impl CollineationPath {
             .iter()
             .map(|x| k.inverse() * x)
             .collect();
-        let scale = scale_sign(&h, &rays) * s[1];
+        let normalized =
+            |xs: &[Vec3]| -> PointArray<Vec3> { xs.iter().map(|x| k.inverse() * x).collect() };
+        let e = hints.epipole.map(|e| k.inverse() * e);
+        let sign = if hints.matched.0.is_empty() {
+            scale_sign(&h, &rays, &[], e)
+        } else {
+            let (desired, initial) = (normalized(hints.matched.0), normalized(hints.matched.1));
+            scale_sign(&h, &desired, &initial, e)
+        };
+        let scale = sign * s[1];
         let hn = h / scale;
         let evidence = Evidence {
             rays: &rays,

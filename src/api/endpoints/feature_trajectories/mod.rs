@@ -24,7 +24,7 @@ use crate::geometry::bounds::{finite_or, Bounds};
 use crate::geometry::deadline::Deadline;
 use crate::geometry::estimation::coplanarity::{PlaneEvidence, PlaneTest};
 use crate::geometry::estimation::Point;
-use crate::geometry::estimation::{InlierThreshold, RobustReport};
+use crate::geometry::estimation::{InlierThreshold, RobustModel, RobustReport};
 use crate::geometry::features::request::{self, Constraint, FeatureRequest, PlannedFeatures};
 use crate::geometry::features::uncertainty::Uncertainty;
 use crate::geometry::features::{Feature, Plane, SampleBuffers, Source, Visibility};
@@ -134,6 +134,11 @@ impl From<RobustReport> for RobustWire {
             threshold_px: r.threshold_px,
             noise_px: r.noise_px,
             duplicates_merged: r.merged,
+            model: match r.model {
+                RobustModel::Homography => RobustModelWire::Homography,
+                RobustModel::PlaneAndParallax => RobustModelWire::PlaneAndParallax,
+                RobustModel::Fundamental => RobustModelWire::Fundamental,
+            },
         }
     }
 }

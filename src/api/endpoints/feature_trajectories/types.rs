@@ -62,6 +62,20 @@ pub struct RobustWire {
     /// each still with its own entry in `inliers`, `beta` and the samples, that of its
     /// original. Duplicates with different partners are kept, and judged as any match.
     pub duplicates_merged: usize,
+    /// The model whose inliers were taken: `homography` (a plane), `plane_and_parallax` (a
+    /// plane and the matches one F holds with it: a second face, or points off the
+    /// plane), `fundamental` (F, the plane holding fewer than half). With either of the
+    /// last two the target is not planned as coplanar.
+    pub model: RobustModelWire,
+}
+
+/// The model robust estimation took the inliers of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RobustModelWire {
+    Homography,
+    PlaneAndParallax,
+    Fundamental,
 }
 
 /// POST /feature-trajectories.
