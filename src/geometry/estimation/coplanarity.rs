@@ -33,8 +33,8 @@ use crate::geometry::linalg::Mat3;
 
 /// The test's level: a coplanar target is called non-coplanar in 1 of 1,000 noisy draws.
 pub const SIGNIFICANCE: f64 = 0.001;
-/// Matches from which the paired test decides: enough for the mean of the per-match
-/// differences to be normal whatever their distribution.
+/// Matches from which the paired test decides (with K): enough for its signed-rank sum
+/// to be normal.
 pub const PAIRED_MIN_POINTS: usize = 40;
 /// The paired test's critical value for its z: 6, a level of 1e-9. The signs it counts
 /// are fair coins for isotropic noise; a detector's localization on a foreshortened
@@ -63,10 +63,10 @@ pub enum PlaneTest {
     Fisher,
     /// The same against the calibrated F of K (E: 5 degrees of freedom).
     FisherCalibrated,
-    /// From [`PAIRED_MIN_POINTS`] matches: the paired test of H against F, which lets the
-    /// noise differ from match to match and have heavy tails.
-    Paired,
-    /// The same against the calibrated F of K.
+    /// With K, from [`PAIRED_MIN_POINTS`] matches: the paired test of H against the
+    /// calibrated F, which lets the noise differ from match to match and have heavy
+    /// tails. (Not without K: an uncalibrated F on a plane's matches is free to turn its
+    /// epipolar lines along the errors' longer axis, and the signs are not fair coins.)
     PairedCalibrated,
     /// χ² of H's errors at the caller's noise level.
     ChiSquareGiven,
@@ -111,17 +111,7 @@ fn homography_errors(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<(
 /// of them; `None` with fewer than [`MIN_POINTS`] matches or no fundamental matrix at all.
 pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<PlaneEvidence> {
     let fit = || fit_fundamental(desired, initial).ok();
-    let test = paired_or(desired.len(), PlaneTest::Paired, PlaneTest::Fisher);
-    fisher(h, desired, initial, fit, [1.0, 8.0, 7.0], test)
-}
-
-/// The paired test from [`PAIRED_MIN_POINTS`] matches on, Fisher's below.
-fn paired_or(n: usize, paired: PlaneTest, fisher: PlaneTest) -> PlaneTest {
-    if n >= PAIRED_MIN_POINTS {
-        paired
-    } else {
-        fisher
-    }
+    fisher(h, desired, initial, fit, [1.0, 8.0, 7.0], PlaneTest::Fisher)
 }
 
 /// The test with K (≥ [`MIN_POINTS`] matches): H against the calibrated F of
@@ -145,11 +135,11 @@ pub fn plane_evidence_calibrated(
         let (f, _) = calibrated_fundamental(desired, initial, k, k_inv, start.as_ref()).ok()?;
         Some((f, 1.0))
     };
-    let test = paired_or(
-        desired.len(),
-        PlaneTest::PairedCalibrated,
-        PlaneTest::FisherCalibrated,
-    );
+    let test = if desired.len() >= PAIRED_MIN_POINTS {
+        PlaneTest::PairedCalibrated
+    } else {
+        PlaneTest::FisherCalibrated
+    };
     fisher(h, desired, initial, fit, [3.0, 5.0, 5.0], test)
 }
 
@@ -194,7 +184,7 @@ fn fisher(
     if !rss_f.is_finite() {
         return None;
     }
-    let paired = matches!(test, PlaneTest::Paired | PlaneTest::PairedCalibrated);
+    let paired = test == PlaneTest::PairedCalibrated;
     let critical = if paired {
         PAIRED_CRITICAL
     } else {

@@ -477,7 +477,9 @@ pub fn robust_inliers(
                 .is_some_and(|p| p.iter().any(|&j| !h_mask[j]) && p.iter().all(|&j| mask[j]));
             let beyond_chance = || {
                 let chance = chance_in_band(desired, initial, &h_mask, mask, found.threshold);
-                4 * extra >= others && extra as f64 > 2.0 * chance + 3.0
+                4 * extra >= others
+                    && extra as f64 > 2.0 * chance + 3.0
+                    && second_plane(desired, initial, &h_mask, mask, found.threshold, deadline)
             };
             if extra >= MIN_PARALLAX_INLIERS
                 && (2 * extra >= others || second_face || beyond_chance())
@@ -571,6 +573,24 @@ fn plane_and_parallax(
         mask[*j] = keep;
     }
     Some(refit_f_mask(mask, desired, initial, (tau, tails)))
+}
+
+/// Whether one homography holds at least half of the matches `mask` keeps off the plane
+/// (`h_mask`) within `tau` px: a second face, where mismatches in F's band fit none.
+fn second_plane(
+    desired: &[Point],
+    initial: &[Point],
+    h_mask: &[bool],
+    mask: &[bool],
+    tau: f64,
+    deadline: Deadline,
+) -> bool {
+    let extra: Vec<usize> = (0..desired.len())
+        .filter(|&j| mask[j] && !h_mask[j])
+        .collect();
+    let (d, i) = subset(desired, initial, &extra);
+    dominant_plane(&d, &i, tau, deadline)
+        .is_some_and(|m| 2 * m.iter().filter(|&&x| x).count() >= extra.len())
 }
 
 /// How many of the matches off the plane (`h_mask`) the band of half-width `tau` of the F

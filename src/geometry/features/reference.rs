@@ -18,6 +18,27 @@ use crate::geometry::linalg::{Mat3, Vec3};
 use crate::geometry::path::collineation::InitialCollineation;
 use crate::geometry::warning::{Undetermined, Warning};
 
+/// The homography of a coplanar target: under `robust`, from 40 inliers on, refitted to
+/// those within 2 px (or 6 σ̂) of the plane that holds most of them. The robust loop may
+/// keep matches that F's band holds by chance; the plane test saw a plane, and they are
+/// not on it.
+fn face_homography(
+    input: &FeatureInput<'_>,
+    desired: &[Point],
+    initial: &[Point],
+    h: Mat3,
+    evidence: Option<PlaneEvidence>,
+) -> Mat3 {
+    if input.robust.is_none() || desired.len() < FACE_MIN_MATCHES {
+        return h;
+    }
+    let tau = FACE_PX.max(6.0 * evidence.map_or(0.0, |e| e.noise_px));
+    dominant_plane(desired, initial, tau, input.deadline)
+        .filter(|m| m.iter().filter(|&&x| x).count() * 2 >= desired.len())
+        .and_then(|m| estimate_homography(&kept(desired, &m), &kept(initial, &m)).ok())
+        .unwrap_or(h)
+}
+
 /// Inliers from which the virtual plane's three points are taken from the dominant plane.
 const FACE_MIN_MATCHES: usize = 40;
 
@@ -201,6 +222,11 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
         None => {
             let h = estimate_homography(&d_in, &i_in)?;
             let coplanar = fits_all(&h);
+            let h = if coplanar {
+                face_homography(input, &d_in, &i_in, h, evidence)
+            } else {
+                h
+            };
             // Points that do not determine F (no parallax where a virtual plane is asked
             // for, at any n: a planar target, a pure rotation; too few matches, or too few
             // off the plane; an 8-point system with several null directions): the

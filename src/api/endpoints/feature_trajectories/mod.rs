@@ -113,7 +113,6 @@ impl From<PlaneEvidence> for PlaneEvidenceWire {
             test: match e.test {
                 PlaneTest::Fisher => PlaneTestWire::Fisher,
                 PlaneTest::FisherCalibrated => PlaneTestWire::FisherCalibrated,
-                PlaneTest::Paired => PlaneTestWire::Paired,
                 PlaneTest::PairedCalibrated => PlaneTestWire::PairedCalibrated,
                 PlaneTest::ChiSquareGiven => PlaneTestWire::ChiSquare,
                 PlaneTest::ChiSquareDefault => PlaneTestWire::ChiSquareDefault,

@@ -229,15 +229,14 @@ pub struct PlaneEvidenceWire {
 
 /// The test of plane or not: Fisher's F of the homography against the fundamental matrix
 /// with the noise estimated from the matches (≥ 10; `fisher_calibrated` with `k`, against
-/// the essential matrix; from 40 matches `paired` and `paired_calibrated`, the paired
-/// test that lets each match's noise differ), or χ² of the homography's errors at the caller's `noise_px`
+/// the essential matrix; from 40 matches with `k`, `paired_calibrated`, the paired test
+/// that lets each match's noise differ), or χ² of the homography's errors at the caller's `noise_px`
 /// (`chi_square`) or at 1 px (`chi_square_default`, 5–9 matches).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PlaneTestWire {
     Fisher,
     FisherCalibrated,
-    Paired,
     PairedCalibrated,
     ChiSquare,
     ChiSquareDefault,
