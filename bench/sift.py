@@ -39,6 +39,9 @@ import cv2
 import numpy as np
 import skimage
 
+# The scene conventions and the statistics of the noise benchmark, beside this file.
+from noise import project, rodrigues, stats
+
 W, H = 640, 480
 PHOTOS = ["astronaut.png", "camera.png", "chelsea.png", "coffee.png", "rocket.jpg",
           "motorcycle_left.png", "coins.png", "hubble_deep_field.jpg", "page.png", "retina.jpg"]
@@ -49,19 +52,6 @@ def photo(name):
     g = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
     scale = 900.0 / max(g.shape)
     return cv2.resize(g, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-
-
-def rodrigues(r):
-    m, _ = cv2.Rodrigues(np.asarray(r, dtype=float).reshape(3, 1))
-    return m
-
-
-def project(k, r0, b0, x, t):
-    """x (desired frame) seen from the camera of the optimal path at t (as bench/noise.py)."""
-    q = 3 * t * t - 2 * t ** 3
-    cam = (rodrigues((1 - q) * r0) @ x.T).T + (1 - q) * b0
-    p = (k @ cam.T).T
-    return p[:, :2] / p[:, 2:3]
 
 
 class Face:
@@ -267,13 +257,6 @@ def essential_peer(url, k, desired, initial):
     if "refused" in c:
         return None, None, elapsed
     return np.array(c["samples"][1]["points"]), inl, elapsed
-
-
-def stats(errors):
-    e = np.sort(np.asarray(errors))
-    if e.size == 0:
-        return (math.nan, math.nan, math.nan)
-    return (float(np.median(e)), float(np.percentile(e, 95)), float(e[-1]))
 
 
 def run(url, scenes, seed, two_planes, log=None, dump=None):

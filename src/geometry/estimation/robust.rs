@@ -447,24 +447,24 @@ pub fn robust_inliers(
         GeometryError::degenerate("points", "robust estimation found no homography")
     })?;
     // A derived threshold follows the errors' tail (σ̂ is their core's scale).
-    let tails = |dims| noise_px.is_some().then_some(dims);
+    let derived = noise_px.is_some();
     let h_refit = refit_mask(
         h_mask,
         desired,
         initial,
         |d, i| estimate_homography(d, i).ok(),
         h_residual,
-        (tau_h, tails(2)),
+        (tau_h, derived.then_some(2)),
     );
-    let h_mask = h_refit.mask.clone();
+    let h_mask = &h_refit.mask;
     report.threshold_px = h_refit.threshold;
     let h_count = h_mask.iter().filter(|m| **m).count();
     // The plane holds most matches but 8 or more lie off it: those that one F holds
     // with the plane are a second face, or parallax (F-MSAC below runs only when the
     // plane holds fewer than half).
     if h_count * 2 >= n && n - h_count >= 8 {
-        let tau = (tau_f, noise_px.is_some());
-        if let Some(found) = plane_and_parallax(desired, initial, &h_mask, tau, deadline) {
+        let tau = (tau_f, derived);
+        if let Some(found) = plane_and_parallax(desired, initial, h_mask, tau, deadline) {
             let mask = &found.mask;
             // Support beyond the plane and the pair that made F (which F always holds):
             // at least MIN_PARALLAX_INLIERS, and half of the others off the plane, or a
@@ -476,10 +476,10 @@ pub fn robust_inliers(
             let second_face = plane_points
                 .is_some_and(|p| p.iter().any(|&j| !h_mask[j]) && p.iter().all(|&j| mask[j]));
             let beyond_chance = || {
-                let chance = chance_in_band(desired, initial, &h_mask, mask, found.threshold);
+                let chance = chance_in_band(desired, initial, h_mask, mask, found.threshold);
                 4 * extra >= others
                     && extra as f64 > 2.0 * chance + 3.0
-                    && second_plane(desired, initial, &h_mask, mask, found.threshold, deadline)
+                    && second_plane(desired, initial, h_mask, mask, found.threshold, deadline)
             };
             if extra >= MIN_PARALLAX_INLIERS
                 && (2 * extra >= others || second_face || beyond_chance())
@@ -494,7 +494,7 @@ pub fn robust_inliers(
     if h_count * 2 >= n || n < 8 {
         return Ok((h_refit.mask, report));
     }
-    let f_mask = f_inliers(desired, initial, (tau_f, noise_px.is_some()), deadline);
+    let f_mask = f_inliers(desired, initial, (tau_f, derived), deadline);
     deadline.check()?;
     match f_mask.filter(|f| f.mask.iter().filter(|x| **x).count() > h_count) {
         Some(f) => {
@@ -671,7 +671,8 @@ struct Refit {
 
 /// MSAC's mask is that of its best minimal sample, whose model carries the noise of 4
 /// or 8 matches: the model refitted to the mask's matches, and the mask of that model,
-/// twice, kept while it does not shrink.
+/// three times (the first may widen the threshold, [`widened`]), kept while it does not
+/// shrink.
 fn refit_mask<M>(
     mut mask: Vec<bool>,
     desired: &[Point],

@@ -31,12 +31,13 @@ pub(super) fn plan_path(
         Plane::Given if reference.epipole.is_some() => kept
             .iter()
             .filter(|&&i| {
-                let x = desired_h[i];
-                let d = Point::new(x.x / x.z, x.y / x.z);
                 // A line's desired points have no initial match: only the points tell.
-                input.initial.get(i).is_some_and(|x0| {
-                    transfer_error(reference.g0.matrix(), &d, x0) <= ON_GIVEN_PLANE_PX
-                })
+                match (input.desired.get(i), input.initial.get(i)) {
+                    (Some(d), Some(x0)) => {
+                        transfer_error(reference.g0.matrix(), d, x0) <= ON_GIVEN_PLANE_PX
+                    }
+                    _ => false,
+                }
             })
             .map(|&i| desired_h[i])
             .collect(),

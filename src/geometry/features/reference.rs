@@ -39,7 +39,8 @@ fn face_homography(
         .unwrap_or(h)
 }
 
-/// Inliers from which the virtual plane's three points are taken from the dominant plane.
+/// Inliers from which the dominant plane gives a virtual plane's three points, and a
+/// coplanar target's homography under `robust` ([`face_homography`]).
 const FACE_MIN_MATCHES: usize = 40;
 
 /// The transfer error within which a match lies on the dominant plane (px).
@@ -261,24 +262,26 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
                 // Among many matches the virtual plane's three come from the plane that
                 // holds most of them: a mismatch in F's band, or a point of tails, moved
                 // onto F, would give a plane that may pass near a camera.
-                let face_of = |idx: &[usize]| -> Vec<usize> {
-                    if idx.len() < FACE_MIN_MATCHES {
-                        return idx.to_vec();
+                let face = || -> Vec<usize> {
+                    if idx_in.len() < FACE_MIN_MATCHES {
+                        return idx_in.clone();
                     }
+                    // The mask is over d_in, in idx_in's order.
                     dominant_plane(&d_in, &i_in, FACE_PX, input.deadline)
                         .map(|m| {
-                            idx.iter()
+                            idx_in
+                                .iter()
                                 .zip(&m)
                                 .filter(|(_, &k)| k)
                                 .map(|(&i, _)| i)
                                 .collect()
                         })
-                        .filter(|f: &Vec<usize>| f.len() >= idx.len() / 10)
-                        .unwrap_or_else(|| idx.to_vec())
+                        .filter(|f: &Vec<usize>| f.len() >= idx_in.len() / 10)
+                        .unwrap_or_else(|| idx_in.clone())
                 };
                 let three = match input.plane_points {
                     Some(p) => p,
-                    None => largest_triangle(desired, &face_of(&idx_in)).ok_or_else(|| {
+                    None => largest_triangle(desired, &face()).ok_or_else(|| {
                         GeometryError::degenerate(
                             "points",
                             "all points are collinear in the desired image",

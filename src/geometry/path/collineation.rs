@@ -623,13 +623,9 @@ impl CollineationPath {
         let h = k.inverse() * g0.matrix() * k.matrix();
         let mut s = h.singular_values();
         s.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
-        let rays: PointArray<Vec3> = hints
-            .desired_points
-            .iter()
-            .map(|x| k.inverse() * x)
-            .collect();
         let normalized =
             |xs: &[Vec3]| -> PointArray<Vec3> { xs.iter().map(|x| k.inverse() * x).collect() };
+        let rays = normalized(hints.desired_points);
         let e = hints.epipole.map(|e| k.inverse() * e);
         let sign = if hints.matched.0.is_empty() {
             scale_sign(&h, &rays, &[], e)
@@ -642,7 +638,7 @@ impl CollineationPath {
         let evidence = Evidence {
             rays: &rays,
             normal_hint: hints.normal,
-            epipole_direction: hints.epipole.map(|e| k.inverse() * e),
+            epipole_direction: e,
         };
         let decomposition = decompose(&hn, &evidence)?;
         let c = decomposition.chosen().clone();
