@@ -71,6 +71,22 @@ pub struct ImagePoint {
     pub depth_rate: f64,
 }
 
+impl ImagePoint {
+    /// The image of a point given homogeneous, h and ḣ: s = (h₁, h₂)/h₃ and
+    /// ṡ = (ḣ₁,₂ − s ḣ₃)/h₃.
+    #[inline(always)]
+    pub fn of(h: &Vec3, h_dot: &Vec3) -> Self {
+        let iz = 1.0 / h.z;
+        let (x, y) = (h.x * iz, h.y * iz);
+        ImagePoint {
+            s: [x, y],
+            v: [(h_dot.x - x * h_dot.z) * iz, (h_dot.y - y * h_dot.z) * iz],
+            depth: h.z,
+            depth_rate: h_dot.z,
+        }
+    }
+}
+
 impl Imaging {
     /// From a plan with a decomposition: K, the initial pose, G(0) (scale G(1) = I), the
     /// desired points (homogeneous), βᵢ and the epipole βᵢ goes with (none: βᵢ = 0).
@@ -125,20 +141,21 @@ impl Imaging {
         }
     }
 
-    /// Point `i` at the pose `p` (rates per unit t).
-    pub fn image(&self, p: &Pose, i: usize) -> ImagePoint {
+    /// Point `i` at the pose `p`, homogeneous: h (its third coordinate the depth ratio)
+    /// and ḣ per unit t.
+    #[inline]
+    pub fn homogeneous(&self, p: &Pose, i: usize) -> (Vec3, Vec3) {
         let pt = &self.points[i];
         let ry = p.rotation * pt.y;
         let h = self.k * (ry + p.b * pt.gain) + pt.residual * p.u;
         let h_dot = self.k * (p.omega.cross(&ry) + p.b_dot * pt.gain) + pt.residual * p.u_dot;
-        let iz = 1.0 / h.z;
-        let (x, y) = (h.x * iz, h.y * iz);
-        ImagePoint {
-            s: [x, y],
-            v: [(h_dot.x - x * h_dot.z) * iz, (h_dot.y - y * h_dot.z) * iz],
-            depth: h.z,
-            depth_rate: h_dot.z,
-        }
+        (h, h_dot)
+    }
+
+    /// Point `i` at the pose `p` (rates per unit t).
+    pub fn image(&self, p: &Pose, i: usize) -> ImagePoint {
+        let (h, h_dot) = self.homogeneous(p, i);
+        ImagePoint::of(&h, &h_dot)
     }
 }
 

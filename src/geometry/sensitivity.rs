@@ -105,7 +105,7 @@ impl Sampled<'_> {
             Sampled::Features(plan) => {
                 buffers.clear();
                 plan.sample_at(t, 1.0, buffers)?;
-                points.extend_from_slice(&buffers.points);
+                points.extend(buffers.tracked_points().copied());
                 Ok(plan.path.sample(t).g)
             }
         }

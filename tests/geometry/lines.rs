@@ -249,11 +249,14 @@ fn keeping_the_target_in_view_keeps_the_lines_points_inside() {
         let found = plan.keep_in_view(&k, size, MARGIN, Deadline::NONE).unwrap();
         let times = Times::evenly(101).unwrap();
         let tr = plan.trajectories(&times, None, Some(size)).unwrap();
+        let segments = plan
+            .line_segments_until(&times, None, Deadline::NONE)
+            .unwrap();
         assert!(tr.visibility.as_ref().unwrap().inside, "case {case}");
         for (s, t) in times.iter().enumerate() {
             let pose = plan.camera_pose(t).unwrap();
             for (j, l) in lines.iter().enumerate() {
-                let ends = tr.line_points[s * lines.len() + j];
+                let ends = segments[s * lines.len() + j];
                 for p in ends {
                     let m = p[0].min(size[0] - p[0]).min(p[1]).min(size[1] - p[1]);
                     assert!(m >= MARGIN - 1e-6, "case {case} line {j} t {t}: {m}");

@@ -247,8 +247,14 @@ pub fn estimate_homography_with_lines(
 }
 
 /// The Levenberg–Marquardt refinement of [`estimate_homography_with_lines`], from `g`
-/// (kept when the refinement fails).
-fn refine_with_lines(g: &Mat3, desired: &[Point], initial: &[Point], lines: &[LineMatch]) -> Mat3 {
+/// (kept when the refinement fails): from the DLT, or from the homography of a plane's
+/// points, which its lines only move by their noise.
+pub fn refine_with_lines(
+    g: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    lines: &[LineMatch],
+) -> Mat3 {
     let g = *g;
     let (nd, ni) = normalizations(desired, initial, lines);
     let h = ni.t * g * nd.t_inv;

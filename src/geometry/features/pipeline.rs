@@ -9,7 +9,7 @@ use super::plan::FeaturePlan;
 use super::reference::reference_plane;
 use super::reference::{reference_with_lines, WithLines};
 use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::estimation::lines::LineMatch;
+use crate::geometry::estimation::lines::{line_errors, LineMatch};
 use crate::geometry::estimation::robust;
 use crate::geometry::estimation::{InlierThreshold, RobustReport};
 use crate::geometry::linalg::{Mat3, PointArray, Vec3};
@@ -94,12 +94,18 @@ fn plan_lines(
     lines: &[LineMatch],
     inliers: &[bool],
 ) -> Result<Vec<PlannedLine>> {
+    // Each line's error under G0, with one inverse of G0 for all (unused with an epipole).
+    let errors: Vec<f64> = match epipole {
+        Some(_) => vec![0.0; lines.len()],
+        None => line_errors(g0, lines).collect(),
+    };
     lines
         .iter()
         .zip(inliers)
+        .zip(errors)
         .enumerate()
-        .map(|(j, (line, &inlier))| {
-            PlannedLine::new(g0, epipole, line, inlier).ok_or_else(|| {
+        .map(|(j, ((line, &inlier), error))| {
+            PlannedLine::new(g0, epipole, line, error, inlier).ok_or_else(|| {
                 GeometryError::degenerate(
                     format!("lines[{j}]"),
                     "its points map to one point or to infinity at t = 0: G0 does not fit the line",

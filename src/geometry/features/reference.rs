@@ -7,7 +7,7 @@ use crate::geometry::estimation::coplanarity::{self, PlaneEvidence, PlaneTest};
 use crate::geometry::estimation::epipolar::determined;
 use crate::geometry::estimation::five_point::{calibrated_fundamental, MIN_MATCHES};
 use crate::geometry::estimation::lines::{
-    estimate_homography_with_lines, line_errors, robust_features, LineMatch,
+    estimate_homography_with_lines, line_errors, refine_with_lines, robust_features, LineMatch,
 };
 use crate::geometry::estimation::robust::{dominant_plane, kept, CHI2_2};
 use crate::geometry::estimation::{
@@ -382,6 +382,9 @@ pub(super) struct WithLines {
     pub(super) robust: Option<RobustReport>,
 }
 
+/// Points from which their homography starts the refinement with lines.
+const POINTS_TO_START: usize = 8;
+
 /// The points' masks of stage 2, with what robust estimation used.
 pub(super) type PointMasks = (Vec<bool>, Vec<bool>, Option<RobustReport>);
 
@@ -407,7 +410,19 @@ pub(super) fn reference_with_lines(
             _ => vec![true; lines.len()],
         };
         if reference.plane == Plane::Coplanar && !lines.is_empty() {
-            let g = homography_of(input, &estimated, &line_inliers)?;
+            let (desired, initial) = (
+                kept(input.desired, &estimated),
+                kept(input.initial, &estimated),
+            );
+            let kept_lines = kept_lines(lines, &line_inliers);
+            // From 8 points their homography is a fit that the lines only move by their
+            // noise: it starts the refinement, no DLT again. Fewer points may fit it
+            // exactly, and far off: the DLT of points and lines starts it.
+            let g = if desired.len() >= POINTS_TO_START {
+                refine_with_lines(reference.g0.matrix(), &desired, &initial, &kept_lines)
+            } else {
+                estimate_homography_with_lines(&desired, &initial, &kept_lines)?
+            };
             reference.g0 = InitialCollineation::new(g)?;
         }
         return Ok(WithLines {

@@ -252,6 +252,12 @@ impl PlannedFeatures {
             .trajectories_until(&self.times, self.duration, self.image_size, self.deadline)
     }
 
+    /// The lines' travelling segments, per sample and line (what a picture draws).
+    pub fn line_segments(&self) -> Result<Vec<[[f64; 2]; 2]>> {
+        self.plan
+            .line_segments_until(&self.times, self.duration, self.deadline)
+    }
+
     /// The optimal path's points under an active constrained one (what a picture overlays).
     pub fn optimal_points(&self) -> Result<Option<Vec<[f64; 2]>>> {
         if !self.constraint.is_some_and(|c| c.active) {

@@ -1,12 +1,13 @@
 //! Sampling the plan: sᵢ*(t) and its velocity at the requested times (eqs. (24)–(27)),
 //! in reusable buffers, and the visibility check.
 
+use super::lines::cofactors;
 use super::plan::{Feature, FeaturePlan, Visibility};
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::in_view::{self, Imaging, InView};
+use crate::geometry::in_view::{self, Imaging, InView, Pose};
 use crate::geometry::intrinsics::Intrinsics;
-use crate::geometry::linalg::{PointArray, Vec3};
+use crate::geometry::linalg::{Mat3, PointArray, Vec3};
 use crate::geometry::path::collineation::Motion;
 use crate::geometry::path::collineation::{CameraPose, InitialPose};
 use crate::geometry::path::speed::Speeds;
@@ -29,9 +30,6 @@ pub struct Trajectories {
     pub line_velocities: Vec<[f64; 2]>,
     /// Zᵢ(t)/Z*ᵢ of the two desired points of each line, per sample and line.
     pub line_depth_ratios: Vec<[f64; 2]>,
-    /// The image of the two desired points of each line (the segment that travels), per
-    /// sample and line.
-    pub line_points: Vec<[[f64; 2]; 2]>,
 }
 
 impl Trajectories {
@@ -85,15 +83,13 @@ impl FeaturePlan {
         let mut lines = Vec::with_capacity(times.len() * m);
         let mut line_velocities = Vec::with_capacity(times.len() * m);
         let mut line_depth_ratios = Vec::with_capacity(times.len() * m);
-        let mut line_points = Vec::with_capacity(times.len() * m);
-        let visibility = self.sweep(times, duration_s, image_size, deadline, |s| {
+        let visibility = self.sweep(times, duration_s, image_size, false, deadline, |s| {
             points.extend_from_slice(s.points());
             velocities.extend_from_slice(s.velocities());
             depth_ratios.extend_from_slice(s.depth_ratios());
             lines.extend_from_slice(&s.lines);
             line_velocities.extend_from_slice(&s.line_velocities);
             line_depth_ratios.extend_from_slice(&s.line_depth_ratios);
-            line_points.extend(s.points[n..].chunks_exact(2).map(|e| [e[0], e[1]]));
         })?;
         Ok(Trajectories {
             times: times.iter().collect(),
@@ -106,8 +102,22 @@ impl FeaturePlan {
             lines,
             line_velocities,
             line_depth_ratios,
-            line_points,
         })
+    }
+
+    /// The image of each line's two desired points (the segment that travels), per
+    /// sample and line: what a picture draws.
+    pub fn line_segments_until(
+        &self,
+        times: &Times,
+        duration_s: Option<f64>,
+        deadline: Deadline,
+    ) -> Result<Vec<[[f64; 2]; 2]>> {
+        let mut segments = Vec::with_capacity(times.len() * self.lines.len());
+        self.sweep(times, duration_s, None, true, deadline, |s| {
+            segments.extend_from_slice(&s.line_points)
+        })?;
+        Ok(segments)
     }
 
     /// Every sample computed and checked, none kept: whether the trajectories exist at
@@ -121,7 +131,7 @@ impl FeaturePlan {
         image_size: Option<[f64; 2]>,
         deadline: Deadline,
     ) -> Result<Option<Visibility>> {
-        self.sweep(times, duration_s, image_size, deadline, |_| {})
+        self.sweep(times, duration_s, image_size, false, deadline, |_| {})
     }
 
     /// The number of points sampled.
@@ -142,70 +152,118 @@ impl FeaturePlan {
 
     /// sᵢ*(t) = hᵢ/hᵢ,₃ with hᵢ = G(t) x*ᵢ + βᵢ e(t), its derivative and the depth ratio
     /// hᵢ,₃ = Zᵢ(t)/Z*ᵢ (docs/MATH.md, the image trajectories), of every point at one `t`,
-    /// appended to `out`; `per` scales the velocities (1 / duration). On a constrained
-    /// path, the same of that path ([`in_view::Imaging`]).
+    /// and each line as the join of its two points, written into `out`; `per` scales the
+    /// velocities (1 / duration). On a constrained path, the same of that path
+    /// ([`in_view::Imaging`]).
     pub fn sample_at(&self, t: f64, per: f64, out: &mut SampleBuffers) -> Result<()> {
-        out.point_count = self.point_count;
-        self.sample_points(t, per, out)?;
-        // Each line is the join of its two points (docs/MATH.md, "Lines").
-        let n = self.point_count;
-        let ends = out.points[n..]
-            .chunks_exact(2)
-            .zip(out.velocities[n..].chunks_exact(2))
-            .zip(out.depth_ratios[n..].chunks_exact(2));
-        for (j, (line, ((p, v), z))) in self.lines.iter().zip(ends).enumerate() {
-            let Some((polar, rate)) = line.polar(p[0], p[1], v[0], v[1]) else {
-                return Err(GeometryError::degenerate(
-                    format!("lines[{j}]"),
-                    format!("its two points meet at t = {t:?}: the line is undefined there"),
-                ));
-            };
-            out.lines.push(polar);
-            out.line_velocities.push(rate);
-            out.line_depth_ratios.push([z[0], z[1]]);
-        }
-        Ok(())
-    }
-
-    /// The points' part of [`FeaturePlan::sample_at`], the lines' points included.
-    fn sample_points(&self, t: f64, per: f64, out: &mut SampleBuffers) -> Result<()> {
+        out.size_for(self.point_count, self.lines.len());
         if let Some(c) = &self.constrained {
             let (imaging, path) = &**c;
             let pose = path.pose(t);
-            for i in 0..imaging.point_count() {
-                let p = imaging.image(&pose, i);
-                out.push(i, t, p.s, [p.v[0] * per, p.v[1] * per], p.depth)?;
-            }
-            return Ok(());
+            return self.fill(t, out, &OnConstrained { imaging, pose, per });
         }
         let s = self.path.sample(t);
         let e0 = self.epipole.unwrap_or_else(Vec3::zeros);
         let (q, q_dot) = (timing_q(t), timing_q_dot(t));
-        let e = e0 * (1.0 - q);
-        let e_dot = e0 * (-q_dot);
-        let (g, gd) = (&s.g, &s.g_dot);
-        for (i, (x, &b)) in self.desired_h.iter().zip(&self.beta).enumerate() {
-            // h = G x* + β e(t), ḣ = Ġ x* + β ė (x* has third coordinate 1).
-            let hx = g.m11 * x.x + g.m12 * x.y + g.m13 + b * e.x;
-            let hy = g.m21 * x.x + g.m22 * x.y + g.m23 + b * e.y;
-            let hz = g.m31 * x.x + g.m32 * x.y + g.m33 + b * e.z;
-            let dx = gd.m11 * x.x + gd.m12 * x.y + gd.m13 + b * e_dot.x;
-            let dy = gd.m21 * x.x + gd.m22 * x.y + gd.m23 + b * e_dot.y;
-            let dz = gd.m31 * x.x + gd.m32 * x.y + gd.m33 + b * e_dot.z;
-            let near_focal_plane = hz.abs() <= 1e-12 * (hx.abs() + hy.abs() + hz.abs());
-            if near_focal_plane || hz.is_nan() {
-                return Err(GeometryError::degenerate(
-                    "points",
-                    format!("points[{i}] reaches the camera's focal plane at t = {t:?}: no image position exists there"),
-                ));
-            }
-            let iz = 1.0 / hz;
-            let (x_t, y_t) = (hx * iz, hy * iz);
-            let vx = (dx - x_t * dz) * iz * per;
-            let vy = (dy - y_t * dz) * iz * per;
-            out.push(i, t, [x_t, y_t], [vx, vy], hz)?;
+        let optimal = OnOptimal {
+            cofactors: (!self.lines.is_empty()).then(|| {
+                let (cof, cof_dot) = cofactors(&s.g, &s.g_dot);
+                (cof, cof_dot * per)
+            }),
+            g: s.g,
+            g_dot: s.g_dot,
+            e: e0 * (1.0 - q),
+            e_dot: e0 * (-q_dot),
+            desired: &self.desired_h,
+            beta: &self.beta,
+            per,
+        };
+        self.fill(t, out, &optimal)
+    }
+
+    /// One sample into `out` (sized for it) from `path`: the points, then each line as
+    /// the join of its two points, homogeneous (no division for them), and those points'
+    /// images when `out` keeps them. No branch per point: the first unusable point (in
+    /// that order), else the first line whose points meet, is the error.
+    #[inline(always)]
+    fn fill(&self, t: f64, out: &mut SampleBuffers, path: &impl TrackedAt) -> Result<()> {
+        let n = self.point_count;
+        let mut usable = true;
+        let points = out.points.iter_mut().zip(&mut out.velocities);
+        for (i, ((s, v), z)) in points.zip(&mut out.depth_ratios).enumerate() {
+            let p = path.at(i);
+            (*s, *v, *z) = (p.s, p.v, p.depth);
+            usable &= p.usable();
         }
-        Ok(())
+        let mut meet = None;
+        let mut turns = std::mem::take(&mut out.turns);
+        turns.clear();
+        turns.resize(self.lines.len(), [0.0, 1.0]);
+        let polar = out.lines.iter_mut().zip(&mut out.line_velocities);
+        let slots = polar.zip(&mut out.line_depth_ratios);
+        let on_plane = path.cofactors();
+        for (j, (line, ((polar, rate), z))) in self.lines.iter().zip(slots).enumerate() {
+            let (l, l_dot, depths) = match on_plane {
+                Some((cof, cof_dot)) if line.on_plane() => {
+                    let ls = &line.desired_line;
+                    let depths = [path.depth(n + 2 * j), path.depth(n + 2 * j + 1)];
+                    (cof * ls, cof_dot * ls, depths)
+                }
+                _ => {
+                    let (h1, h1_dot) = path.homogeneous(n + 2 * j);
+                    let (h2, h2_dot) = path.homogeneous(n + 2 * j + 1);
+                    let l = h1.cross(&h2);
+                    (l, h1_dot.cross(&h2) + h1.cross(&h2_dot), [h1.z, h2.z])
+                }
+            };
+            *z = depths;
+            // Each line is the join of its two points (docs/MATH.md, "Lines").
+            match line.polar_turn(&l, &l_dot, depths[0] * depths[1] < 0.0) {
+                Some((rho, turn, found)) => {
+                    let [dr, dth] = found;
+                    usable &= (rho + dr + dth + depths[0] + depths[1]).is_finite();
+                    (*polar, *rate) = ([rho, 0.0], found);
+                    turns[j] = turn;
+                }
+                None => {
+                    meet.get_or_insert(j);
+                }
+            }
+        }
+        // The arctangents, in a loop of their own: independent, they overlap.
+        // Without a branch; a turn past a quarter (rare) is redone with its quadrant.
+        let mut past_quarter = false;
+        for ((line, polar), &turn) in self.lines.iter().zip(&mut out.lines).zip(&turns) {
+            polar[1] = line.theta_within_quarter(turn);
+            past_quarter |= turn[1] <= 0.0;
+        }
+        if past_quarter {
+            for ((line, polar), &turn) in self.lines.iter().zip(&mut out.lines).zip(&turns) {
+                polar[1] = line.theta(turn);
+            }
+        }
+        for polar in &out.lines {
+            usable &= polar[1].is_finite();
+        }
+        out.turns = turns;
+        if out.line_ends {
+            let ends = out.line_points.iter_mut().zip(&mut out.line_end_velocities);
+            for (j, (ends, rates)) in ends.enumerate() {
+                let (a, b) = (path.at(n + 2 * j), path.at(n + 2 * j + 1));
+                usable &= a.usable() & b.usable();
+                (*ends, *rates) = ([a.s, b.s], [a.v, b.v]);
+            }
+        }
+        if !usable {
+            return Err(first_unusable(path, n, self.lines.len(), t));
+        }
+        match meet {
+            Some(j) => Err(GeometryError::degenerate(
+                format!("lines[{j}]"),
+                format!("its two points meet at t = {t:?}: the line is undefined there"),
+            )),
+            None => Ok(()),
+        }
     }
 
     /// The speeds at t of the path the samples follow, per unit t: the fastest point's, and
@@ -214,8 +272,7 @@ impl FeaturePlan {
         buffers.clear();
         let pixel = match self.sample_at(t, 1.0, buffers) {
             Ok(()) => buffers
-                .velocities
-                .iter()
+                .tracked_velocities()
                 .map(|v| v[0].hypot(v[1]))
                 .fold(0.0, f64::max),
             Err(_) => f64::INFINITY,
@@ -326,26 +383,30 @@ impl FeaturePlan {
         Ok(found)
     }
 
-    /// Every sample, in order, handed to `sink`, with the visibility of all of them.
+    /// Every sample, in order, handed to `sink`, with the visibility of all of them; the
+    /// images of the lines' points kept when asked (`line_ends`) or needed (visibility).
     fn sweep(
         &self,
         times: &Times,
         duration_s: Option<f64>,
         image_size: Option<[f64; 2]>,
+        line_ends: bool,
         deadline: Deadline,
         mut sink: impl FnMut(&SampleBuffers),
     ) -> Result<Option<Visibility>> {
         let n = self.desired_h.len();
         let per = duration_s.map_or(1.0, |d| 1.0 / d);
         let mut buffers = SampleBuffers::with_capacity(n);
+        if !line_ends && image_size.is_none() {
+            buffers = buffers.without_line_ends();
+        }
         let mut margin = f64::INFINITY;
         let mut exits: Vec<Option<f64>> = vec![None; if image_size.is_some() { n } else { 0 }];
         for t in times.iter() {
             deadline.check()?;
-            buffers.clear();
             self.sample_at(t, per, &mut buffers)?;
             if let Some([w, hgt]) = image_size {
-                for (i, &[x_t, y_t]) in buffers.points.iter().enumerate() {
+                for (i, &[x_t, y_t]) in buffers.tracked_points().enumerate() {
                     let m = x_t.min(w - x_t).min(y_t).min(hgt - y_t);
                     margin = margin.min(m);
                     if m < 0.0 && exits[i].is_none() {
@@ -379,9 +440,10 @@ impl FeaturePlan {
     }
 }
 
-/// The samples of one time: every point's position, velocity and depth ratio (the
-/// lines' two points after the points), and every line's (ρ, θ) and rate.
-#[derive(Debug, Clone, Default)]
+/// The samples of one time: every point's position, velocity and depth ratio, every
+/// line's (ρ, θ), rate and its two points' depth ratios, and unless left out
+/// ([`SampleBuffers::without_line_ends`]) the images of those two points.
+#[derive(Debug, Clone)]
 pub struct SampleBuffers {
     pub points: Vec<[f64; 2]>,
     pub velocities: Vec<[f64; 2]>,
@@ -389,17 +451,49 @@ pub struct SampleBuffers {
     pub lines: Vec<[f64; 2]>,
     pub line_velocities: Vec<[f64; 2]>,
     pub line_depth_ratios: Vec<[f64; 2]>,
-    /// How many of `points` are the points; the lines' follow.
-    point_count: usize,
+    /// The image of each line's two desired points (the segment that travels), and its
+    /// velocity: empty without them.
+    pub line_points: Vec<[[f64; 2]; 2]>,
+    pub line_end_velocities: Vec<[[f64; 2]; 2]>,
+    line_ends: bool,
+    /// Each line's turn from θ(0), between the two passes of a sample.
+    turns: Vec<[f64; 2]>,
+}
+
+impl Default for SampleBuffers {
+    fn default() -> Self {
+        Self {
+            points: Vec::new(),
+            velocities: Vec::new(),
+            depth_ratios: Vec::new(),
+            lines: Vec::new(),
+            line_velocities: Vec::new(),
+            line_depth_ratios: Vec::new(),
+            line_points: Vec::new(),
+            line_end_velocities: Vec::new(),
+            line_ends: true,
+            turns: Vec::new(),
+        }
+    }
 }
 
 impl SampleBuffers {
+    /// Buffers for `n` tracked points (the points and the lines' two each).
     pub fn with_capacity(n: usize) -> Self {
         Self {
             points: Vec::with_capacity(n),
             velocities: Vec::with_capacity(n),
             depth_ratios: Vec::with_capacity(n),
             ..Self::default()
+        }
+    }
+
+    /// Without the images of the lines' points: what an answer holds needs only the
+    /// lines, computed from those points homogeneous.
+    pub fn without_line_ends(self) -> Self {
+        Self {
+            line_ends: false,
+            ..self
         }
     }
 
@@ -410,39 +504,190 @@ impl SampleBuffers {
         self.lines.clear();
         self.line_velocities.clear();
         self.line_depth_ratios.clear();
+        self.line_points.clear();
+        self.line_end_velocities.clear();
+    }
+
+    /// Every buffer at its length for `n` points and `m` lines (no work when it is).
+    fn size_for(&mut self, n: usize, m: usize) {
+        self.points.resize(n, [0.0; 2]);
+        self.velocities.resize(n, [0.0; 2]);
+        self.depth_ratios.resize(n, 0.0);
+        self.lines.resize(m, [0.0; 2]);
+        self.line_velocities.resize(m, [0.0; 2]);
+        self.line_depth_ratios.resize(m, [0.0; 2]);
+        let ends = if self.line_ends { m } else { 0 };
+        self.line_points.resize(ends, [[0.0; 2]; 2]);
+        self.line_end_velocities.resize(ends, [[0.0; 2]; 2]);
     }
 
     /// The points' positions (the lines' points left out).
     pub fn points(&self) -> &[[f64; 2]] {
-        &self.points[..self.point_count.min(self.points.len())]
+        &self.points
     }
 
     pub fn velocities(&self) -> &[[f64; 2]] {
-        &self.velocities[..self.point_count.min(self.velocities.len())]
+        &self.velocities
     }
 
     pub fn depth_ratios(&self) -> &[f64] {
-        &self.depth_ratios[..self.point_count.min(self.depth_ratios.len())]
+        &self.depth_ratios
     }
 
-    /// One point's sample, refused when it is not finite.
-    #[inline]
-    fn push(&mut self, i: usize, t: f64, s: [f64; 2], v: [f64; 2], depth: f64) -> Result<()> {
-        if !(s[0] + s[1] + v[0] + v[1] + depth).is_finite() {
-            return Err(not_finite(i, t));
-        }
-        self.points.push(s);
-        self.velocities.push(v);
-        self.depth_ratios.push(depth);
-        Ok(())
+    /// Every tracked point's position: the points, then each line's two (when kept).
+    pub fn tracked_points(&self) -> impl Iterator<Item = &[f64; 2]> {
+        self.points.iter().chain(self.line_points.iter().flatten())
+    }
+
+    /// Every tracked point's velocity, in the order of [`SampleBuffers::tracked_points`].
+    pub fn tracked_velocities(&self) -> impl Iterator<Item = &[f64; 2]> {
+        self.velocities
+            .iter()
+            .chain(self.line_end_velocities.iter().flatten())
     }
 }
 
-/// The error of a sample that is not finite (out of the sampling loop: it is rare).
+/// One tracked point at one t: what a sample holds of it.
+#[derive(Debug, Clone, Copy)]
+struct Tracked {
+    s: [f64; 2],
+    v: [f64; 2],
+    depth: f64,
+    /// On the camera's focal plane (to rounding): it has no image position.
+    at_focal_plane: bool,
+}
+
+impl Tracked {
+    #[inline(always)]
+    fn usable(&self) -> bool {
+        !self.at_focal_plane
+            & (self.s[0] + self.s[1] + self.v[0] + self.v[1] + self.depth).is_finite()
+    }
+}
+
+/// Tracked point i at one t of a path: the points, then each line's two.
+trait TrackedAt {
+    /// h, its third coordinate the depth ratio, and ḣ (times the velocities' scale).
+    fn homogeneous(&self, i: usize) -> (Vec3, Vec3);
+
+    /// The depth ratio h₃ alone.
+    #[inline(always)]
+    fn depth(&self, i: usize) -> f64 {
+        self.homogeneous(i).0.z
+    }
+
+    /// cof(G(t)) and its rate (times the velocities' scale), where the lines on the
+    /// reference plane move by them (docs/MATH.md, "Lines").
+    fn cofactors(&self) -> Option<(&Mat3, &Mat3)> {
+        None
+    }
+
+    /// The image of [`TrackedAt::homogeneous`] ([`in_view::ImagePoint::of`]).
+    #[inline(always)]
+    fn at(&self, i: usize) -> Tracked {
+        let (h, h_dot) = self.homogeneous(i);
+        let p = in_view::ImagePoint::of(&h, &h_dot);
+        Tracked {
+            s: p.s,
+            v: p.v,
+            depth: p.depth,
+            at_focal_plane: at_focal_plane(&h),
+        }
+    }
+}
+
+/// On the camera's focal plane, to rounding: no image position.
+#[inline(always)]
+fn at_focal_plane(h: &Vec3) -> bool {
+    h.z.abs() <= 1e-12 * (h.x.abs() + h.y.abs() + h.z.abs()) || h.z.is_nan()
+}
+
+/// The optimal path at t: G(t), Ġ(t), e(t), ė(t) and what each point adds.
+struct OnOptimal<'a> {
+    g: Mat3,
+    g_dot: Mat3,
+    /// cof(G) and its rate × `per`, when there are lines.
+    cofactors: Option<(Mat3, Mat3)>,
+    e: Vec3,
+    e_dot: Vec3,
+    desired: &'a [Vec3],
+    beta: &'a [f64],
+    per: f64,
+}
+
+impl TrackedAt for OnOptimal<'_> {
+    /// h = G x* + β e(t), ḣ = Ġ x* + β ė (x* has third coordinate 1).
+    #[inline(always)]
+    fn homogeneous(&self, i: usize) -> (Vec3, Vec3) {
+        let (x, b, g, gd) = (&self.desired[i], self.beta[i], &self.g, &self.g_dot);
+        let (e, e_dot, per) = (&self.e, &self.e_dot, self.per);
+        let h = Vec3::new(
+            g.m11 * x.x + g.m12 * x.y + g.m13 + b * e.x,
+            g.m21 * x.x + g.m22 * x.y + g.m23 + b * e.y,
+            g.m31 * x.x + g.m32 * x.y + g.m33 + b * e.z,
+        );
+        let h_dot = Vec3::new(
+            (gd.m11 * x.x + gd.m12 * x.y + gd.m13 + b * e_dot.x) * per,
+            (gd.m21 * x.x + gd.m22 * x.y + gd.m23 + b * e_dot.y) * per,
+            (gd.m31 * x.x + gd.m32 * x.y + gd.m33 + b * e_dot.z) * per,
+        );
+        (h, h_dot)
+    }
+
+    /// h₃ = G₃ x* + β e₃.
+    #[inline(always)]
+    fn depth(&self, i: usize) -> f64 {
+        let (x, g) = (&self.desired[i], &self.g);
+        g.m31 * x.x + g.m32 * x.y + g.m33 + self.beta[i] * self.e.z
+    }
+
+    fn cofactors(&self) -> Option<(&Mat3, &Mat3)> {
+        self.cofactors.as_ref().map(|(c, d)| (c, d))
+    }
+}
+
+/// A constrained path at one pose ([`in_view::Imaging`]).
+struct OnConstrained<'a> {
+    imaging: &'a Imaging,
+    pose: Pose,
+    per: f64,
+}
+
+impl TrackedAt for OnConstrained<'_> {
+    #[inline(always)]
+    fn homogeneous(&self, i: usize) -> (Vec3, Vec3) {
+        let (h, h_dot) = self.imaging.homogeneous(&self.pose, i);
+        (h, h_dot * self.per)
+    }
+}
+
+/// The error of the first tracked point (`n` points, then `m` lines' two each) not
+/// usable at t, else of the first line without a finite image: found again out of the
+/// sampling loop, as it is rare.
 #[cold]
-fn not_finite(i: usize, t: f64) -> GeometryError {
-    GeometryError::degenerate(
-        "points",
-        format!("points[{i}] has no finite image position at t = {t:?}"),
-    )
+#[inline(never)]
+fn first_unusable(path: &impl TrackedAt, n: usize, m: usize, t: f64) -> GeometryError {
+    let Some(i) = (0..n + 2 * m).find(|&i| !path.at(i).usable()) else {
+        return GeometryError::degenerate(
+            "lines",
+            format!("a line has no finite image at t = {t:?}"),
+        );
+    };
+    let (field, what) = if i < n {
+        ("points".to_string(), format!("points[{i}]"))
+    } else {
+        let (j, end) = ((i - n) / 2, (i - n) % 2);
+        (
+            format!("lines[{j}]"),
+            format!("desired point {end} of lines[{j}]"),
+        )
+    };
+    let why = if path.at(i).at_focal_plane {
+        format!(
+            "{what} reaches the camera's focal plane at t = {t:?}: no image position exists there"
+        )
+    } else {
+        format!("{what} has no finite image position at t = {t:?}")
+    };
+    GeometryError::degenerate(field, why)
 }

@@ -341,7 +341,8 @@ impl Answer for FeatureAnswer {
         let mut template = Vec::with_capacity(1024);
         let head = encode::write(syntax, &mut template, &self.head);
         finite_or(!head.non_finite, "points")?;
-        let mut buffers = SampleBuffers::with_capacity(self.planned.plan.tracked_count());
+        let mut buffers =
+            SampleBuffers::with_capacity(self.planned.plan.tracked_count()).without_line_ends();
         let len = self.planned.times.len();
         let keys = ["samples", "camera"];
         let spliced = Spliced::new(syntax, template, &keys, len, move |key, k, out| {
@@ -361,7 +362,8 @@ impl Answer for FeatureAnswer {
         self.planned.check()?;
         let lines = self.planned.plan.line_count() > 0;
         let header = render::features_csv_header(self.planned.duration.is_some(), lines);
-        let mut buffers = SampleBuffers::with_capacity(self.planned.plan.tracked_count());
+        let mut buffers =
+            SampleBuffers::with_capacity(self.planned.plan.tracked_count()).without_line_ends();
         let rows = Rows::new(header, self.planned.times.len(), move |k, out| {
             let view = view_at(&self.planned, self.planned.times.at(k), &mut buffers);
             let head = &self.head;
@@ -384,7 +386,7 @@ impl Answer for FeatureAnswer {
             margin_px: self.planned.margin_px,
             optimal: self.planned.optimal_points()?,
             segments: if self.planned.plan.line_count() > 0 {
-                self.planned.trajectories()?.line_points
+                self.planned.line_segments()?
             } else {
                 Vec::new()
             },
