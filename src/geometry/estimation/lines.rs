@@ -6,7 +6,8 @@
 use super::homography::sampson_terms;
 use super::least_squares::{least_squares, Numeric, Stopping};
 use super::linear::{
-    add_point_rows, add_row, mat_of, null_vector, Mat9, Normalization, Point, Vec9, DEGENERATE,
+    add_point_rows, add_row, dehomogenize, mat_of, null_vector, Mat9, Normalization, Point, Vec9,
+    DEGENERATE,
 };
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::linalg::{Mat3, PointArray, Vec3};
@@ -260,6 +261,7 @@ pub fn refine_with_lines(
     let h = ni.t * g * nd.t_inv;
     let h = h / h.norm();
     let pixels = |h: &Mat3| ni.t_inv * h * nd.t;
+    let weights: Vec<[f64; 4]> = lines.iter().map(|l| line_weights(&g, l)).collect();
     let residuals = |h: &Mat3, out: &mut PointArray<f64>| {
         out.clear();
         let g = pixels(h);
@@ -275,8 +277,9 @@ pub fn refine_with_lines(
             out.push(f64::INFINITY);
             return;
         };
-        for line in lines {
-            out.extend(residuals_with(&g, &g_inv, line));
+        for (line, w) in lines.iter().zip(&weights) {
+            let r = residuals_with(&g, &g_inv, line);
+            out.extend(r.iter().zip(w).map(|(r, w)| r * w));
         }
     };
     let moved = |h: &Mat3, p: &Vec9| {
@@ -303,6 +306,38 @@ pub fn refine_with_lines(
     } else {
         g
     }
+}
+
+/// The weights of a line's four distances ([`line_residuals`]' order) that put them on
+/// the scale of the points' Sampson residuals, all given points with one σ: a distance
+/// of a point p to a line transferred from the other image carries p's noise and the
+/// line's there, m² ((1 − s)² + s²) σ² for the line through the transfers a, b of its two
+/// points, s p's place along a → b and m the transfer's magnification |b − a| / their
+/// distance. So w = 1/√(1 + m² ((1 − s)² + s²)), from `g`, fixed while it is refined.
+fn line_weights(g: &Mat3, line: &LineMatch) -> [f64; 4] {
+    let across = |h: &Mat3, from: &[Point; 2], at: &[Point; 2]| -> [f64; 2] {
+        let to = |p: &Point| dehomogenize(&(h * Vec3::new(p.x, p.y, 1.0)));
+        let (Some(a), Some(b)) = (to(&from[0]), to(&from[1])) else {
+            return [std::f64::consts::FRAC_1_SQRT_2; 2];
+        };
+        let ab = b - a;
+        let m2 = ab.norm_squared() / (from[1] - from[0]).norm_squared();
+        at.map(|p| {
+            let s = (p - a).dot(&ab) / ab.norm_squared();
+            let w = 1.0 / (1.0 + m2 * ((1.0 - s).powi(2) + s * s)).sqrt();
+            if w.is_finite() && w > 0.0 {
+                w
+            } else {
+                std::f64::consts::FRAC_1_SQRT_2
+            }
+        })
+    };
+    let Some(g_inv) = g.try_inverse() else {
+        return [std::f64::consts::FRAC_1_SQRT_2; 4];
+    };
+    let [w0, w1] = across(g, &line.desired, &line.initial);
+    let [w2, w3] = across(&g_inv, &line.initial, &line.desired);
+    [w0, w1, w2, w3]
 }
 
 /// Samples of 4 features tried by [`robust_features`] at most: every sample when there
