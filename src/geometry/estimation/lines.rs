@@ -261,7 +261,11 @@ pub fn refine_with_lines(
     let h = ni.t * g * nd.t_inv;
     let h = h / h.norm();
     let pixels = |h: &Mat3| ni.t_inv * h * nd.t;
-    let weights: Vec<[f64; 4]> = lines.iter().map(|l| line_weights(&g, l)).collect();
+    let g_inv = g.try_inverse();
+    let weights: Vec<[f64; 4]> = lines
+        .iter()
+        .map(|l| line_weights(&g, g_inv.as_ref(), l))
+        .collect();
     let residuals = |h: &Mat3, out: &mut PointArray<f64>| {
         out.clear();
         let g = pixels(h);
@@ -313,8 +317,9 @@ pub fn refine_with_lines(
 /// of a point p to a line transferred from the other image carries p's noise and the
 /// line's there, m² ((1 − s)² + s²) σ² for the line through the transfers a, b of its two
 /// points, s p's place along a → b and m the transfer's magnification |b − a| / their
-/// distance. So w = 1/√(1 + m² ((1 − s)² + s²)), from `g`, fixed while it is refined.
-fn line_weights(g: &Mat3, line: &LineMatch) -> [f64; 4] {
+/// distance. So w = 1/√(1 + m² ((1 − s)² + s²)), from `g` (and its inverse), fixed while
+/// it is refined.
+fn line_weights(g: &Mat3, g_inv: Option<&Mat3>, line: &LineMatch) -> [f64; 4] {
     let across = |h: &Mat3, from: &[Point; 2], at: &[Point; 2]| -> [f64; 2] {
         let to = |p: &Point| dehomogenize(&(h * Vec3::new(p.x, p.y, 1.0)));
         let (Some(a), Some(b)) = (to(&from[0]), to(&from[1])) else {
@@ -332,11 +337,11 @@ fn line_weights(g: &Mat3, line: &LineMatch) -> [f64; 4] {
             }
         })
     };
-    let Some(g_inv) = g.try_inverse() else {
+    let Some(g_inv) = g_inv else {
         return [std::f64::consts::FRAC_1_SQRT_2; 4];
     };
     let [w0, w1] = across(g, &line.desired, &line.initial);
-    let [w2, w3] = across(&g_inv, &line.initial, &line.desired);
+    let [w2, w3] = across(g_inv, &line.initial, &line.desired);
     [w0, w1, w2, w3]
 }
 
