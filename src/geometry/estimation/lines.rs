@@ -440,3 +440,45 @@ pub fn robust_features(
     }
     Ok((mask[..n].to_vec(), mask[n..].to_vec()))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{line_weights, LineMatch, Mat3, Point};
+
+    /// The factor 1 + m² ((1 − s)² + s²) at a few places, under the identity and under a
+    /// scaling by 2 (m = 2 one way, ½ the other).
+    #[test]
+    fn a_distance_weighs_as_its_point_and_the_transferred_line_there() {
+        let (a, b) = (Point::new(0.0, 0.0), Point::new(100.0, 0.0));
+        let at = |s: f64| Point::new(100.0 * s, 3.0);
+        let w = |m2: f64, s: f64| 1.0 / (1.0 + m2 * ((1.0 - s) * (1.0 - s) + s * s)).sqrt();
+        // The same two points in both images: the line's noise at them is a point's.
+        let same = LineMatch::new([a, b], [a, b], 0).unwrap();
+        let identity = Mat3::identity();
+        for got in line_weights(&identity, Some(&identity), &same) {
+            assert!((got - w(1.0, 0.0)).abs() < 1e-15, "{got}");
+        }
+        // Initial points at 0.2 and 0.85 of the desired ones, and the reverse, far out.
+        let line = LineMatch::new([at(0.2), at(0.85)], [a, b], 0).unwrap();
+        let got = line_weights(&identity, Some(&identity), &line);
+        let beyond = |s: f64| (s - 0.2) / 0.65;
+        let want = [
+            w(1.0, 0.2),
+            w(1.0, 0.85),
+            w(1.0, beyond(0.0)),
+            w(1.0, beyond(1.0)),
+        ];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-12, "{got:?} against {want:?}");
+        }
+        // The initial image twice the desired one: its line is twice as noisy there.
+        let twice = Mat3::new(2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 1.0);
+        let half = twice.try_inverse().unwrap();
+        let scaled = LineMatch::new([a * 2.0, b * 2.0], [a, b], 0).unwrap();
+        let got = line_weights(&twice, Some(&half), &scaled);
+        let want = [w(4.0, 0.0), w(4.0, 1.0), w(0.25, 0.0), w(0.25, 1.0)];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-12, "{got:?} against {want:?}");
+        }
+    }
+}
