@@ -103,7 +103,6 @@ impl Sampled<'_> {
                 Ok(g)
             }
             Sampled::Features(plan) => {
-                buffers.clear();
                 plan.sample_at(t, 1.0, buffers)?;
                 points.extend(buffers.tracked_points().copied());
                 Ok(plan.path.sample(t).g)

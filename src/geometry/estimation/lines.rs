@@ -320,10 +320,12 @@ pub fn refine_with_lines(
 /// distance. So w = 1/√(1 + m² ((1 − s)² + s²)), from `g` (and its inverse), fixed while
 /// it is refined.
 fn line_weights(g: &Mat3, g_inv: Option<&Mat3>, line: &LineMatch) -> [f64; 4] {
+    // Where the transfer does not give it: a point's noise and as much from the line.
+    const UNKNOWN_WEIGHT: f64 = std::f64::consts::FRAC_1_SQRT_2;
     let across = |h: &Mat3, from: &[Point; 2], at: &[Point; 2]| -> [f64; 2] {
         let to = |p: &Point| dehomogenize(&(h * Vec3::new(p.x, p.y, 1.0)));
         let (Some(a), Some(b)) = (to(&from[0]), to(&from[1])) else {
-            return [std::f64::consts::FRAC_1_SQRT_2; 2];
+            return [UNKNOWN_WEIGHT; 2];
         };
         let ab = b - a;
         let m2 = ab.norm_squared() / (from[1] - from[0]).norm_squared();
@@ -333,12 +335,12 @@ fn line_weights(g: &Mat3, g_inv: Option<&Mat3>, line: &LineMatch) -> [f64; 4] {
             if w.is_finite() && w > 0.0 {
                 w
             } else {
-                std::f64::consts::FRAC_1_SQRT_2
+                UNKNOWN_WEIGHT
             }
         })
     };
     let Some(g_inv) = g_inv else {
-        return [std::f64::consts::FRAC_1_SQRT_2; 4];
+        return [UNKNOWN_WEIGHT; 4];
     };
     let [w0, w1] = across(g, &line.desired, &line.initial);
     let [w2, w3] = across(g_inv, &line.initial, &line.desired);

@@ -410,18 +410,18 @@ pub(super) fn reference_with_lines(
             _ => vec![true; lines.len()],
         };
         if reference.plane == Plane::Coplanar && !lines.is_empty() {
-            let (desired, initial) = (
-                kept(input.desired, &estimated),
-                kept(input.initial, &estimated),
-            );
-            let kept_lines = kept_lines(lines, &line_inliers);
             // From 8 points their homography is a fit that the lines only move by their
             // noise: it starts the refinement, no DLT again. Fewer points may fit it
             // exactly, and far off: the DLT of points and lines starts it.
-            let g = if desired.len() >= POINTS_TO_START {
-                refine_with_lines(reference.g0.matrix(), &desired, &initial, &kept_lines)
+            let g = if estimated.iter().filter(|&&k| k).count() >= POINTS_TO_START {
+                refine_with_lines(
+                    reference.g0.matrix(),
+                    &kept(input.desired, &estimated),
+                    &kept(input.initial, &estimated),
+                    &kept_lines(lines, &line_inliers),
+                )
             } else {
-                estimate_homography_with_lines(&desired, &initial, &kept_lines)?
+                homography_of(input, &estimated, &line_inliers)?
             };
             reference.g0 = InitialCollineation::new(g)?;
         }

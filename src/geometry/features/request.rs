@@ -275,7 +275,6 @@ impl PlannedFeatures {
     /// The sample at t computed into `buffers`, as a streamed answer writes it: the same
     /// computation as [`check`](Self::check)'s, so it succeeds again.
     pub fn sample_into(&self, t: f64, buffers: &mut SampleBuffers) {
-        buffers.clear();
         let _ = self
             .plan
             .sample_at(t, self.duration.map_or(1.0, |d| 1.0 / d), buffers);

@@ -269,7 +269,6 @@ impl FeaturePlan {
     /// The speeds at t of the path the samples follow, per unit t: the fastest point's, and
     /// the camera's when there is a pose (docs/MATH.md, "Speed limits").
     pub fn speeds(&self, t: f64, buffers: &mut SampleBuffers) -> Speeds {
-        buffers.clear();
         let pixel = match self.sample_at(t, 1.0, buffers) {
             Ok(()) => buffers
                 .tracked_velocities()
@@ -495,17 +494,6 @@ impl SampleBuffers {
             line_ends: false,
             ..self
         }
-    }
-
-    pub fn clear(&mut self) {
-        self.points.clear();
-        self.velocities.clear();
-        self.depth_ratios.clear();
-        self.lines.clear();
-        self.line_velocities.clear();
-        self.line_depth_ratios.clear();
-        self.line_points.clear();
-        self.line_end_velocities.clear();
     }
 
     /// Every buffer at its length for `n` points and `m` lines (no work when it is).

@@ -140,7 +140,6 @@ pub fn propagate(
         let mut polar = Vec::with_capacity(samples * m);
         let mut poses = Vec::with_capacity(if with_pose { samples } else { 0 });
         for t in times.iter() {
-            buffers.clear();
             replanned.sample_at(t, 1.0, &mut buffers)?;
             points.extend_from_slice(buffers.points());
             polar.extend_from_slice(&buffers.lines);
