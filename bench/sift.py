@@ -290,6 +290,9 @@ def run(url, scenes, seed, two_planes, log=None, dump=None):
             with open(f"{dump}/{'two' if two_planes else 'one'}-{s}.json", "w") as fh:
                 json.dump(base, fh)
         with_pp = dict(base, plane_points=pp, normal_hint=faces[small].n.tolist())
+        if dump:
+            with open(f"{dump}/{'two' if two_planes else 'one'}-{s}-pp.json", "w") as fh:
+                json.dump(with_pp, fh)
         for key, body in (("", base), ("_pp", with_pp)):
             a, elapsed = post(url, "/feature-trajectories", body)
             if "refused" in a:

@@ -13,4 +13,5 @@ mod lines;
 mod noise;
 mod path;
 mod props;
+mod robust;
 mod sensitivity;

@@ -8,8 +8,10 @@ use smallvec::SmallVec;
 
 use super::epipolar::{essential_poses, refine_essential, sampson_residual, F_ITERATIONS};
 use super::linear::Point;
+use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::linalg::{all_finite, Mat3, Vec3};
+use crate::geometry::path::rotation::skew;
 
 /// A polynomial in (x, y, z) of degree ≤ 3, by its coefficients in [`MONOMIALS`] order.
 type Poly = [f64; 20];
@@ -243,10 +245,11 @@ fn in_front((r, t): &(Mat3, Vec3), desired: &[Vec3], initial: &[Vec3]) -> usize 
 
 /// The calibrated F (K⁻ᵀ E K⁻¹, unit norm) of ≥ 5 matches: fives of them solved by
 /// [`essentials`] (every five up to 8 matches, else [`MAX_FIVES`] drawn; with `start`,
-/// [`FIVES_WITH_START`]), the candidate
-/// that puts the most matches in front, then has the least Sampson error over all of
-/// them, refined by [`refine_essential`]; `start` (the 8-point F, with ≥ 8 matches) is
-/// refined too, and the better of the two kept. With exactly 5 matches every candidate
+/// [`FIVES_WITH_START`]), each scored as the pose it is refined from (the nearest
+/// essential matrix), the candidate that puts the most matches in front (counts within
+/// n/20 as equal: noise turns a few of hundreds), then has the least Sampson error over
+/// all of them, refined by [`refine_essential`]; `start` (the 8-point F, with ≥ 8
+/// matches) is refined too, and the better of the two kept. With exactly 5 matches every candidate
 /// fits them exactly, and more than one may put them all in front: the second value
 /// says how many did (1 when the pose is determined).
 pub fn calibrated_fundamental(
@@ -285,7 +288,9 @@ pub fn calibrated_fundamental(
         });
         (front, if cost.is_finite() { cost } else { f64::MAX })
     };
-    let better = |x: (usize, f64), y: (usize, f64)| x.0 > y.0 || (x.0 == y.0 && x.1 < y.1);
+    let slack = n / 20;
+    let better =
+        |x: (usize, f64), y: (usize, f64)| x.0 > y.0 + slack || (x.0 + slack >= y.0 && x.1 < y.1);
     let mut best: Option<((usize, f64), Mat3)> = None;
     // With 5 matches: the distinct candidates that put them all in front (up to sign).
     let mut valid: SmallVec<[Mat3; 10]> = SmallVec::new();
@@ -297,8 +302,9 @@ pub fn calibrated_fundamental(
     };
     for five in fives(n, budget) {
         for e in essentials(&five.map(|i| a[i]), &five.map(|i| b[i])) {
-            let f = k_inv.transpose() * e * k_inv;
-            let f = f / f.norm();
+            let Some(f) = pose_fundamental(&e, k_inv) else {
+                continue;
+            };
             let s = score(&f);
             let seen = valid
                 .iter()
@@ -330,6 +336,98 @@ pub fn calibrated_fundamental(
              and the matches, or give `epipole`",
         )),
     }
+}
+
+/// The pixel F (unit norm) of the pose nearest to `e`, the one the refinement starts
+/// from: neither an uncalibrated F nor the solver's roots of a near-planar five need be
+/// essential, and a candidate is scored as what it will be refined from.
+fn pose_fundamental(e: &Mat3, k_inv: &Mat3) -> Option<Mat3> {
+    let [(r, t), ..] = essential_poses(e)?;
+    let f = k_inv.transpose() * skew(&t) * r * k_inv;
+    let norm = f.norm();
+    (norm > 0.0 && all_finite(&f)).then(|| f / norm)
+}
+
+/// Fives [`essential_inliers`] draws for its start.
+const ROBUST_FIVES: usize = 30;
+
+/// The most matches [`essential_inliers`] fits and scores its pose on.
+const ESSENTIAL_POOL: usize = 1000;
+
+/// Passes of [`essential_inliers`] at most.
+const ESSENTIAL_PASSES: usize = 3;
+
+/// The matches a calibrated camera's F holds within `tau` px (Sampson distance), from
+/// those an uncalibrated F holds (`mask`): F's 7 degrees of freedom put the epipole
+/// anywhere, so mismatches displaced alike (a repeated texture) share one F with a plane,
+/// where E's pose must be the plane's too and drops them. The start is the pose of the
+/// essential matrix, of fives drawn from the mask, with the least truncated cost Σ min(r², τ²) over it (as MSAC scores: the mask's mismatches cannot
+/// pull it, where a least-squares fit to them gave 3 px); then refined on its matches
+/// ([`refine_essential`]) and masked again, until the mask no longer changes. `None`
+/// where no essential matrix comes of the mask, or once `deadline` has passed.
+pub fn essential_inliers(
+    desired: &[Point],
+    initial: &[Point],
+    mask: &[bool],
+    tau: f64,
+    (k, k_inv): (&Mat3, &Mat3),
+    deadline: Deadline,
+) -> Option<Vec<bool>> {
+    // The fits and scores run on a spread pool of the mask's matches: a pose has 5
+    // parameters, and a detector's 20,000 would outlive a deadline in one refinement.
+    let pool = |mask: &[bool]| -> Vec<usize> {
+        let held: Vec<usize> = (0..mask.len()).filter(|&j| mask[j]).collect();
+        let m = held.len().min(ESSENTIAL_POOL);
+        (0..m).map(|q| held[q * held.len() / m]).collect()
+    };
+    let of = |s: &[usize]| -> (Vec<Point>, Vec<Point>) {
+        s.iter().map(|&j| (desired[j], initial[j])).unzip()
+    };
+    let held = pool(mask);
+    if held.len() < MIN_MATCHES {
+        return None;
+    }
+    let cost = |f: &Mat3| -> f64 {
+        let r = |j: usize| sampson_residual(f, &desired[j], &initial[j]);
+        held.iter().map(|&j| r(j).powi(2).min(tau * tau)).sum()
+    };
+    let ray = |p: &Point| k_inv * Vec3::new(p.x, p.y, 1.0);
+    let mut best: Option<(f64, Mat3)> = None;
+    for five in fives(held.len(), ROBUST_FIVES) {
+        if deadline.passed() {
+            return None;
+        }
+        let a = five.map(|j| ray(&desired[held[j]]));
+        let b = five.map(|j| ray(&initial[held[j]]));
+        for f in essentials(&a, &b)
+            .iter()
+            .filter_map(|e| pose_fundamental(e, k_inv))
+        {
+            let c = cost(&f);
+            if best.as_ref().is_none_or(|(b, _)| c < *b) {
+                best = Some((c, f));
+            }
+        }
+    }
+    let (_, mut f) = best?;
+    let within = |f: &Mat3| -> Vec<bool> {
+        let r = |(d, i): (&Point, &Point)| sampson_residual(f, d, i).abs();
+        desired.iter().zip(initial).map(|m| r(m) <= tau).collect()
+    };
+    let mut mask = within(&f);
+    for _ in 0..ESSENTIAL_PASSES {
+        if deadline.passed() {
+            return None;
+        }
+        let (d, i) = of(&pool(&mask));
+        f = refine_essential(&f, k, k_inv, &d, &i, F_ITERATIONS).unwrap_or(f);
+        let next = within(&f);
+        if next == mask {
+            break;
+        }
+        mask = next;
+    }
+    Some(mask)
 }
 
 /// Fives tried at most: every five of 8 matches.

@@ -4,6 +4,7 @@
 use std::borrow::Cow;
 
 use super::epipolar::{determined, fit_fundamental, fundamental_linear, sampson_distance};
+use super::five_point::essential_inliers;
 use super::homography::{estimate_homography, homography_dlt, homography_sampson_squared};
 use super::linear::{transfer_error, Point};
 use crate::geometry::deadline::Deadline;
@@ -249,6 +250,18 @@ const MIN_TAIL_MATCHES: usize = 40;
 /// Widening steps at most: 9 × the 99.9 % radius at σ̂.
 const MAX_WIDENINGS: usize = 2;
 
+/// Widening steps of an epipolar band at most: 3 × its width at σ̂. A band holds
+/// mismatches in proportion to its width, and one 9 × as wide let 6–10 of them pass for
+/// parallax on single planes (bench/sift.py).
+const MAX_BAND_WIDENINGS: usize = 1;
+
+/// Matches per sample point from which [`lqs_sigma`] takes the median of the first
+/// model's matches rather than of all.
+const HELD_PER_SAMPLE: usize = 2;
+
+/// Refits of [`lqs_sigma`]'s mask at most.
+const CONCENTRATION_STEPS: usize = 3;
+
 /// The smallest σ̂ a threshold is derived from: exact matches give a σ̂ of rounding.
 const MIN_NOISE_PX: f64 = 0.005;
 
@@ -268,8 +281,11 @@ const LQS_CONFIDENCE: f64 = 0.99;
 /// σ of one model by least quantile of squares (its squared errors `error`, minimal
 /// samples of `sample_size` fitted by `fit`): the matches within the 99.9 % radius of the
 /// best quantile's scale, the model refitted to them (`refit`), and σ = √(Σ r² / dof)
-/// over the refitted model's matches within the 99.9 % radius of its median,
-/// dof = `per_match` · m − `params`.
+/// over the refitted model's matches within the 99.9 % radius of its median error,
+/// dof = `per_match` · m − `params`. That median is of all the matches, or of those
+/// within the first radius when they are fewer than half (else it is a mismatch's or
+/// another face's: two faces made σ_h 6–11 px against 0.2–0.3) but at least
+/// [`HELD_PER_SAMPLE`] per sample point.
 #[allow(clippy::too_many_arguments)]
 fn lqs_sigma<M>(
     desired: &[Point],
@@ -306,12 +322,40 @@ fn lqs_sigma<M>(
         return None;
     }
     let bound = m0 / quantile_chi2 * inlier_chi2;
-    let mask: Vec<bool> = (0..n).map(|j| error(&first, j) <= bound).collect();
-    let model = refit(&kept(desired, &mask), &kept(initial, &mask)).unwrap_or(first);
-    let r2: Vec<f64> = (0..n).map(|j| error(&model, j)).collect();
-    let mut sorted = r2.clone();
-    let median = *sorted.select_nth_unstable_by(n / 2, f64::total_cmp).1;
-    let bound = median / median_chi2 * inlier_chi2;
+    let mut mask: Vec<bool> = (0..n).map(|j| error(&first, j) <= bound).collect();
+    let mut model = first;
+    let mut r2: Vec<f64> = Vec::new();
+    let mut bound = bound;
+    // Refitted, and the mask taken again within the 99.9 % radius of the refit's median,
+    // while it shrinks (a few times at most): the first may reach onto a second face.
+    for step in 0..CONCENTRATION_STEPS {
+        if step > 0 && deadline.passed() {
+            return None;
+        }
+        model = refit(&kept(desired, &mask), &kept(initial, &mask)).unwrap_or(model);
+        r2 = (0..n).map(|j| error(&model, j)).collect();
+        // The median of the model's matches (all's is a mismatch's or another face's once
+        // they are fewer than half), unless a sample's few: their refit fits their noise.
+        let held = mask.iter().filter(|&&m| m).count();
+        let mut sorted: Vec<f64> = if held < HELD_PER_SAMPLE * sample_size {
+            r2.clone()
+        } else {
+            let of_held = r2.iter().zip(&mask).filter(|(_, m)| **m);
+            of_held.map(|(v, _)| *v).collect()
+        };
+        if sorted.is_empty() {
+            return None;
+        }
+        let mid = sorted.len() / 2;
+        let median = *sorted.select_nth_unstable_by(mid, f64::total_cmp).1;
+        bound = median / median_chi2 * inlier_chi2;
+        let next: Vec<bool> = r2.iter().map(|&v| v <= bound).collect();
+        let count = next.iter().filter(|&&m| m).count();
+        if step > 0 && count >= held || count < HELD_PER_SAMPLE * sample_size {
+            break;
+        }
+        mask = next;
+    }
     let (sum, count) = r2
         .iter()
         .filter(|&&v| v <= bound)
@@ -375,15 +419,29 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
 /// caller's threshold the homography's residual is the transfer error; with one from
 /// σ̂, both models' Sampson errors, against their 99.9 % radii. `plane_points` (indices
 /// into these matches) off the homography's plane make F's support enough to keep.
+/// With K (`k`: K and K⁻¹), an F's mask is narrowed to the calibrated F's
+/// ([`essential_inliers`]), and support off the plane needs no share of the others.
 pub fn robust_inliers(
     desired: &[Point],
     initial: &[Point],
     threshold: InlierThreshold,
     noise_px: Option<f64>,
     plane_points: Option<[usize; 3]>,
+    k: Option<(&Mat3, &Mat3)>,
     deadline: Deadline,
 ) -> Result<(Vec<bool>, RobustReport)> {
     let n = desired.len();
+    // With K, an F's mask is the calibrated F's (five_point::essential_inliers).
+    let calibrated = |found: Refit| match k {
+        Some(k) if !deadline.passed() => {
+            let tau = found.threshold;
+            match essential_inliers(desired, initial, &found.mask, tau, k, deadline) {
+                Some(mask) => Refit { mask, ..found },
+                None => found,
+            }
+        }
+        _ => found,
+    };
     // The caller's threshold, or the 99.9 % radii of both models' Sampson errors at σ̂.
     let (tau_h, tau_f, noise) = match (threshold, noise_px) {
         (InlierThreshold::Pixels(t), _) => (t, t, None),
@@ -464,26 +522,36 @@ pub fn robust_inliers(
     // plane holds fewer than half).
     if h_count * 2 >= n && n - h_count >= 8 {
         let tau = (tau_f, derived);
-        if let Some(found) = plane_and_parallax(desired, initial, h_mask, tau, deadline) {
+        let found = plane_and_parallax(desired, initial, h_mask, tau, deadline);
+        // The caller's plane points off the plane found are a second face: F (or the
+        // calibrated F) holding them is evidence enough, however many mismatches lie off
+        // both faces; they are then kept, though E's narrower band may drop one to noise.
+        let off_and_held = |mask: &[bool]| {
+            plane_points.filter(|p| p.iter().any(|&j| !h_mask[j]) && p.iter().all(|&j| mask[j]))
+        };
+        let held_by_f = found.as_ref().and_then(|f| off_and_held(&f.mask));
+        let found = found.map(calibrated);
+        deadline.check()?;
+        if let Some(mut found) = found {
+            let second_face = held_by_f.or_else(|| off_and_held(&found.mask));
             let mask = &found.mask;
             // Support beyond the plane and the pair that made F (which F always holds):
             // at least MIN_PARALLAX_INLIERS, and half of the others off the plane, or a
             // quarter and clearly more than mismatches put in F's band by chance.
             let count = mask.iter().filter(|m| **m).count();
             let (extra, others) = (count.saturating_sub(h_count + 2), n - h_count - 2);
-            // The caller's plane points off the plane found are a second face: F holding
-            // them is evidence enough, however many mismatches lie off both faces.
-            let second_face = plane_points
-                .is_some_and(|p| p.iter().any(|&j| !h_mask[j]) && p.iter().all(|&j| mask[j]));
             let beyond_chance = || {
                 let chance = chance_in_band(desired, initial, h_mask, mask, found.threshold);
-                4 * extra >= others
+                (4 * extra >= others || k.is_some())
                     && extra as f64 > 2.0 * chance + 3.0
                     && second_plane(desired, initial, h_mask, mask, found.threshold, deadline)
             };
-            if extra >= MIN_PARALLAX_INLIERS
-                && (2 * extra >= others || second_face || beyond_chance())
+            if second_face.is_some()
+                || extra >= MIN_PARALLAX_INLIERS && (2 * extra >= others || beyond_chance())
             {
+                for j in second_face.into_iter().flatten() {
+                    found.mask[j] = true;
+                }
                 report.threshold_px = found.threshold;
                 report.model = RobustModel::PlaneAndParallax;
                 return Ok((found.mask, report));
@@ -494,7 +562,7 @@ pub fn robust_inliers(
     if h_count * 2 >= n || n < 8 {
         return Ok((h_refit.mask, report));
     }
-    let f_mask = f_inliers(desired, initial, (tau_f, derived), deadline);
+    let f_mask = f_inliers(desired, initial, (tau_f, derived), deadline).map(calibrated);
     deadline.check()?;
     match f_mask.filter(|f| f.mask.iter().filter(|x| **x).count() > h_count) {
         Some(f) => {
@@ -712,7 +780,12 @@ fn widened(r: &[f64], tau: f64, dims: i32) -> f64 {
         return tau;
     }
     let mut t = tau;
-    for _ in 0..MAX_WIDENINGS {
+    let steps = if dims == 2 {
+        MAX_WIDENINGS
+    } else {
+        MAX_BAND_WIDENINGS
+    };
+    for _ in 0..steps {
         let within = |lo: f64, hi: f64| r.iter().filter(|&&v| v > lo && v <= hi).count() as f64;
         let mid = TAIL_STEP.sqrt() * t;
         let (inner, outer) = (within(t, mid), within(mid, TAIL_STEP * t));

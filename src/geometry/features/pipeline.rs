@@ -217,6 +217,7 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<Masks> {
                 threshold,
                 input.noise_px,
                 plane_points,
+                input.k.map(|k| (k.matrix(), k.inverse())),
                 input.deadline,
             )?;
             report.merged = n - unique.len();

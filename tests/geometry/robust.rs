@@ -1,0 +1,96 @@
+//! `robust: {}` on what a detector's matches hold beyond Gaussian noise: a target of two
+//! faces whose noise is estimated, and mismatches that one displacement made alike.
+
+use crate::noise::{in_view, input, noisy, two_faces};
+use crate::support::scene::{Class, Rng, Scene};
+use nalgebra::Vector2;
+use servopath::geometry::estimation::RobustModel;
+use servopath::geometry::features::{self, InlierThreshold, Plane};
+use servopath::geometry::Intrinsics;
+
+/// Two faces at 110°, about half the points on each and 10 % mismatched, with the noise
+/// estimated: σ̂ is near the noise, not the second face's parallax. 20 scenes of 120
+/// points at σ = 0.5 px: σ̂/σ within 0.7–1.4 in the median (1.09) and 0.5–4 in every
+/// scene (0.86–3.2; the worst is a first plane that still reaches onto the second face);
+/// both faces kept. Before the homography's σ was read off its own matches' median and
+/// refitted while its mask shrank: 2.70 in the median, up to 8.6.
+#[test]
+fn two_faces_give_the_noise_not_their_parallax() {
+    let mut rng = Rng::new(2061);
+    let sigma = 0.5;
+    let (mut ratios, mut kept, mut good) = (Vec::new(), 0usize, 0usize);
+    while ratios.len() < 20 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let faces = two_faces(&scene, &mut rng, 120, 70f64.to_radians());
+        if !in_view(&scene, &faces) {
+            continue;
+        }
+        let (mut initial, desired) = noisy(&scene, &faces, sigma, &mut rng);
+        // Every twentieth pair of matches swapped in the initial image: 10 % mismatches.
+        for j in (0..faces.len()).step_by(20) {
+            initial.swap(j, j + 1);
+        }
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let mut inp = input(&k, scene.normal, &initial, &desired, None);
+        inp.robust = Some(InlierThreshold::FromNoise);
+        let p = features::plan(&inp).unwrap();
+        let noise = p.robust.and_then(|r| r.noise_px).expect("σ̂ reported");
+        ratios.push(noise / sigma);
+        let swapped = |j: usize| j % 20 < 2;
+        good += (0..faces.len()).filter(|&j| !swapped(j)).count();
+        kept += (0..faces.len())
+            .filter(|&j| !swapped(j) && p.inliers[j])
+            .count();
+    }
+    ratios.sort_by(f64::total_cmp);
+    let median = ratios[ratios.len() / 2];
+    eprintln!(
+        "two faces: σ̂/σ median {median:.3}, range {:.3}–{:.3}; good kept {kept} of {good}",
+        ratios[0],
+        ratios[ratios.len() - 1]
+    );
+    assert!((0.7..=1.4).contains(&median), "σ̂/σ median {median}");
+    assert!(
+        ratios[0] >= 0.5 && ratios[ratios.len() - 1] <= 4.0,
+        "σ̂/σ {ratios:?}"
+    );
+    assert!(kept as f64 >= 0.95 * good as f64, "{kept} of {good}");
+}
+
+/// Mismatches of a repeated texture are displaced alike: 10 of a plane's 60 matches moved
+/// 20–60 px along one image direction. One uncalibrated F holds them all with the plane
+/// (its epipole at infinity along that direction), and they looked like parallax; the
+/// calibrated F must also be the plane's pose, and drops them. With K, at σ = 0.3 px and
+/// the noise estimated, 20 scenes: every mismatch flagged, the plane coplanar, its
+/// homography the model.
+#[test]
+fn mismatches_displaced_alike_are_not_parallax() {
+    let mut rng = Rng::new(2062);
+    let mut scenes = 0;
+    while scenes < 20 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 60, 0);
+        if !in_view(&scene, &xs) {
+            continue;
+        }
+        scenes += 1;
+        let (mut initial, desired) = noisy(&scene, &xs, 0.3, &mut rng);
+        let angle = rng.range(0.0, std::f64::consts::PI);
+        let along = Vector2::new(angle.cos(), angle.sin());
+        for x in initial.iter_mut().skip(50) {
+            *x += along * rng.range(20.0, 60.0);
+        }
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        let mut inp = input(&k, scene.normal, &initial, &desired, None);
+        inp.robust = Some(InlierThreshold::FromNoise);
+        let p = features::plan(&inp).unwrap();
+        let robust = p.robust.expect("robust report");
+        assert!(
+            p.inliers[50..].iter().all(|&m| !m),
+            "scene {scenes}: a mismatch kept: {:?} {robust:?}",
+            &p.inliers[50..]
+        );
+        assert_eq!(robust.model, RobustModel::Homography, "scene {scenes}");
+        assert_eq!(p.plane, Plane::Coplanar, "scene {scenes}");
+    }
+}
