@@ -250,15 +250,12 @@ const MIN_TAIL_MATCHES: usize = 40;
 /// Widening steps at most: 9 × the 99.9 % radius at σ̂.
 const MAX_WIDENINGS: usize = 2;
 
-/// Widening steps of an epipolar band at most: 3 × its width at σ̂. A band holds
-/// mismatches in proportion to its width, and one 9 × as wide let 6–10 of them pass for
-/// parallax on single planes (bench/sift.py).
+/// Widening steps of an epipolar band at most (3 ×): it holds mismatches in proportion to
+/// its width, and one 9 × as wide let 6–10 pass for parallax on planes (bench/sift.py).
 const MAX_BAND_WIDENINGS: usize = 1;
 
-/// Matches per sample point from which [`lqs_sigma`] takes the median of the first
-/// model's matches rather than of all.
+/// Matches per sample point from which [`lqs_sigma`] takes its own matches' median.
 const HELD_PER_SAMPLE: usize = 2;
-
 /// Refits of [`lqs_sigma`]'s mask at most.
 const CONCENTRATION_STEPS: usize = 3;
 
@@ -267,6 +264,9 @@ const MIN_NOISE_PX: f64 = 0.005;
 
 /// The share of inliers least quantile of squares assumes when nothing says more: half.
 const LQS_INLIERS: f64 = 0.5;
+
+/// The fewest inliers F's LQS assumes from [`LQS_POOL`] matches on: 78 8-point samples.
+const MIN_LQS_F_INLIERS: f64 = 0.7;
 
 /// The most F's least quantile of squares takes from the homography's inlier share:
 /// 25 8-point samples at 80 %, however many more H holds.
@@ -386,11 +386,11 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
         h_error,
         (LQS_INLIERS, deadline),
     )?;
-    // F holds every match the homography holds: at least that share are F's inliers,
-    // which spares most of the 1,177 8-point samples on a detector's hundreds of matches
-    // (on fewer, the best of many samples is what makes σ_f, and they cost little).
+    // F holds H's matches and every face: on a detector's hundreds (2–10 % wrong) 70 % at
+    // least, sparing most of 1,177 8-point samples (fewer matches cost little); with more
+    // mismatches σ_f may come out large, and then bounds nothing.
     let share_f = if n >= LQS_POOL {
-        share_h.clamp(LQS_INLIERS, MAX_LQS_INLIERS)
+        share_h.clamp(MIN_LQS_F_INLIERS, MAX_LQS_INLIERS)
     } else {
         LQS_INLIERS
     };
