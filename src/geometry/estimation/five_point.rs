@@ -249,9 +249,9 @@ fn in_front((r, t): &(Mat3, Vec3), desired: &[Vec3], initial: &[Vec3]) -> usize 
 /// essential matrix), the candidate that puts the most matches in front (counts within
 /// n/20 as equal: noise turns a few of hundreds), then has the least Sampson error over
 /// all of them, refined by [`refine_essential`]; `start` (the 8-point F, with ≥ 8
-/// matches) is refined too, and the better of the two kept. With exactly 5 matches every candidate
-/// fits them exactly, and more than one may put them all in front: the second value
-/// says how many did (1 when the pose is determined).
+/// matches) is refined too, and the better of the two kept. With exactly 5 matches every
+/// candidate fits them exactly, and more than one may put them all in front: the second
+/// value says how many did (1 when the pose is determined).
 pub fn calibrated_fundamental(
     desired: &[Point],
     initial: &[Point],
@@ -361,8 +361,9 @@ const ESSENTIAL_PASSES: usize = 3;
 /// those an uncalibrated F holds (`mask`): F's 7 degrees of freedom put the epipole
 /// anywhere, so mismatches displaced alike (a repeated texture) share one F with a plane,
 /// where E's pose must be the plane's too and drops them. The start is the pose of the
-/// essential matrix, of fives drawn from the mask, with the least truncated cost Σ min(r², τ²) over it (as MSAC scores: the mask's mismatches cannot
-/// pull it, where a least-squares fit to them gave 3 px); then refined on its matches
+/// essential matrix, of fives drawn from the mask, with the least truncated cost
+/// Σ min(r², τ²) over it (as MSAC scores: the mask's mismatches cannot pull it, where a
+/// least-squares fit to them gave 3 px); then refined on its matches
 /// ([`refine_essential`]) and masked again, until the mask no longer changes. `None`
 /// where no essential matrix comes of the mask, or once `deadline` has passed.
 pub fn essential_inliers(

@@ -282,10 +282,11 @@ const LQS_CONFIDENCE: f64 = 0.99;
 /// samples of `sample_size` fitted by `fit`): the matches within the 99.9 % radius of the
 /// best quantile's scale, the model refitted to them (`refit`), and σ = √(Σ r² / dof)
 /// over the refitted model's matches within the 99.9 % radius of its median error,
-/// dof = `per_match` · m − `params`. That median is of all the matches, or of those
-/// within the first radius when they are fewer than half (else it is a mismatch's or
-/// another face's: two faces made σ_h 6–11 px against 0.2–0.3) but at least
-/// [`HELD_PER_SAMPLE`] per sample point.
+/// dof = `per_match` · m − `params`. That median is of the model's own matches (of all
+/// the matches', a mismatch's or another face's error once the plane holds fewer than
+/// half: two faces made σ_h 6–11 px against 0.2–0.3), or of all when those are fewer than
+/// [`HELD_PER_SAMPLE`] per sample point; refit and mask are redone while the mask shrinks,
+/// [`CONCENTRATION_STEPS`] times at most.
 #[allow(clippy::too_many_arguments)]
 fn lqs_sigma<M>(
     desired: &[Point],
@@ -321,11 +322,10 @@ fn lqs_sigma<M>(
     if deadline.passed() {
         return None;
     }
-    let bound = m0 / quantile_chi2 * inlier_chi2;
+    let mut bound = m0 / quantile_chi2 * inlier_chi2;
     let mut mask: Vec<bool> = (0..n).map(|j| error(&first, j) <= bound).collect();
     let mut model = first;
     let mut r2: Vec<f64> = Vec::new();
-    let mut bound = bound;
     // Refitted, and the mask taken again within the 99.9 % radius of the refit's median,
     // while it shrinks (a few times at most): the first may reach onto a second face.
     for step in 0..CONCENTRATION_STEPS {
@@ -432,15 +432,12 @@ pub fn robust_inliers(
 ) -> Result<(Vec<bool>, RobustReport)> {
     let n = desired.len();
     // With K, an F's mask is the calibrated F's (five_point::essential_inliers).
-    let calibrated = |found: Refit| match k {
-        Some(k) if !deadline.passed() => {
-            let tau = found.threshold;
-            match essential_inliers(desired, initial, &found.mask, tau, k, deadline) {
-                Some(mask) => Refit { mask, ..found },
-                None => found,
-            }
+    let calibrated = |found: Refit| {
+        let (mask, tau) = (&found.mask, found.threshold);
+        match k.and_then(|k| essential_inliers(desired, initial, mask, tau, k, deadline)) {
+            Some(mask) => Refit { mask, ..found },
+            None => found,
         }
-        _ => found,
     };
     // The caller's threshold, or the 99.9 % radii of both models' Sampson errors at σ̂.
     let (tau_h, tau_f, noise) = match (threshold, noise_px) {
@@ -537,7 +534,8 @@ pub fn robust_inliers(
             let mask = &found.mask;
             // Support beyond the plane and the pair that made F (which F always holds):
             // at least MIN_PARALLAX_INLIERS, and half of the others off the plane, or a
-            // quarter and clearly more than mismatches put in F's band by chance.
+            // quarter (any share with K: E has dropped F's chance) and clearly more than
+            // mismatches put in F's band by chance.
             let count = mask.iter().filter(|m| **m).count();
             let (extra, others) = (count.saturating_sub(h_count + 2), n - h_count - 2);
             let beyond_chance = || {
