@@ -94,3 +94,65 @@ fn mismatches_displaced_alike_are_not_parallax() {
         assert_eq!(p.plane, Plane::Coplanar, "scene {scenes}");
     }
 }
+
+/// The caller's plane points are vouched for within one tail step of the band: a true
+/// match of the second face whose detector error puts it 1–3 bands off F is kept and
+/// defines the plane, where before it was a 422 ("is an outlier"); one 10 bands off stays
+/// a 422. Two faces at 110° (120 points, σ = 0.2 px), a fixed 1 px threshold, the plane
+/// points on the scene's plane with one of them moved across its epipolar line in the
+/// initial image, 10 scenes.
+#[test]
+fn plane_points_just_outside_the_band_are_the_callers_word() {
+    let mut rng = Rng::new(2063);
+    let mut scenes = 0;
+    while scenes < 10 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let faces = two_faces(&scene, &mut rng, 120, 70f64.to_radians());
+        if !in_view(&scene, &faces) {
+            continue;
+        }
+        scenes += 1;
+        let (initial, desired) = noisy(&scene, &faces, 0.2, &mut rng);
+        // Three of the scene's plane far apart: leftmost, rightmost, and the lowest.
+        let on: Vec<usize> = (0..faces.len())
+            .filter(|&j| (scene.normal.dot(&faces[j]) - scene.distance).abs() < 1e-9)
+            .collect();
+        let by = |key: &dyn Fn(usize) -> f64| {
+            let best = on
+                .iter()
+                .copied()
+                .max_by(|&a, &b| key(a).total_cmp(&key(b)));
+            best.expect("points on the scene's plane")
+        };
+        let pp = [
+            by(&|j| -desired[j].x),
+            by(&|j| desired[j].x),
+            by(&|j| desired[j].y),
+        ];
+        let moved = pp[0];
+        let e0 = scene.epipole();
+        let line = e0.cross(&nalgebra::Vector3::new(
+            initial[moved].x,
+            initial[moved].y,
+            1.0,
+        ));
+        let across = Vector2::new(line.x, line.y).normalize();
+        let k = Intrinsics::new(scene.k, "k").unwrap();
+        for (shift, kept) in [(2.5, true), (14.0, false)] {
+            let mut shifted = initial.clone();
+            shifted[moved] += across * shift;
+            let mut inp = input(&k, scene.normal, &shifted, &desired, Some(pp));
+            inp.robust = Some(InlierThreshold::Pixels(1.0));
+            match features::plan(&inp) {
+                Ok(p) if kept => {
+                    assert!(p.inliers[moved], "scene {scenes}: the plane point dropped");
+                    assert_eq!(p.plane, Plane::Virtual(pp), "scene {scenes}");
+                }
+                Err(e) if !kept => {
+                    assert!(e.to_string().contains("outlier"), "scene {scenes}: {e}")
+                }
+                other => panic!("scene {scenes}, moved {shift} px: {other:?}"),
+            }
+        }
+    }
+}

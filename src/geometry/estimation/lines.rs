@@ -401,7 +401,7 @@ pub fn robust_features(
             }
         }
     } else {
-        let mut rng = super::robust::SampleRng::new(0x5EED_11E5);
+        let mut rng = super::consensus::SampleRng::new(0x5EED_11E5);
         let mut out = Vec::with_capacity(4);
         for _ in 0..MAX_FEATURE_SAMPLES {
             rng.sample(total, 4, &mut out);

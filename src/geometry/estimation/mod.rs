@@ -1,12 +1,14 @@
 //! Estimation from matched points (docs/MATH.md, "Estimating from matched points"):
 //! the homography ([`homography`]), the epipolar geometry — F and E — ([`epipolar`]),
 //! the homography of a virtual plane ([`virtual_plane`]), the robust loops
-//! ([`robust`]), the plane-or-not test ([`coplanarity`]) and the one Levenberg–Marquardt
-//! routine every refinement uses ([`least_squares`]).
+//! ([`robust`]) on random-sample consensus ([`consensus`]), the plane-or-not test
+//! ([`coplanarity`]) and the one Levenberg–Marquardt routine every refinement uses
+//! ([`least_squares`]).
 //!
 //! Points are pixel coordinates; `desired` are x*ᵢ, `initial` are x0ᵢ, and every
 //! homography maps desired to initial: x0 ∝ G x*.
 
+pub mod consensus;
 pub mod coplanarity;
 pub mod epipolar;
 pub mod five_point;
