@@ -6,7 +6,7 @@ use nalgebra::SVector;
 
 use super::least_squares::{least_squares, Jacobian, Numeric, Stopping};
 use super::linear::{
-    add_row, mat_of, normalized_pairs, null_vector, Mat9, Normalization, Point, Vec9, DEGENERATE,
+    mat_of, normalized_pairs, null_vector, Gram9, Normalization, Point, Vec9, DEGENERATE,
 };
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::linalg::{all_finite, Mat3, PointArray, Vec3};
@@ -52,24 +52,21 @@ pub fn fundamental_linear(desired: &[Point], initial: &[Point]) -> Result<(Mat3,
         ));
     }
     let (nd, ni, pairs) = normalized_pairs(desired, initial);
-    let mut ata = Mat9::zeros();
+    let mut ata = Gram9::new();
     for (x, y) in pairs {
-        add_row(
-            &mut ata,
-            &Vec9::from_column_slice(&[
-                y.x * x.x,
-                y.x * x.y,
-                y.x,
-                y.y * x.x,
-                y.y * x.y,
-                y.y,
-                x.x,
-                x.y,
-                1.0,
-            ]),
-        );
+        ata.add(&[
+            y.x * x.x,
+            y.x * x.y,
+            y.x,
+            y.y * x.x,
+            y.y * x.y,
+            y.y,
+            x.x,
+            x.y,
+            1.0,
+        ]);
     }
-    let (f, conditioning) = null_vector(&ata);
+    let (f, conditioning) = null_vector(&ata.matrix());
     let svd = mat_of(&f).svd(true, true);
     let (u, v_t) = match (svd.u, svd.v_t) {
         (Some(u), Some(v)) => (u, v),
@@ -155,7 +152,7 @@ fn refine_fundamental(f: &Mat3, desired: &[Point], initial: &[Point], iterations
         let (u, v_t) = (svd.u?, svd.v_t?);
         let normal_dir = u.column(2) * v_t.row(2);
         let normal_dir = Vec9::from_column_slice(normal_dir.transpose().as_slice());
-        let (mut jtj, mut jtr) = (Mat9::zeros(), Vec9::zeros());
+        let (mut jtj, mut jtr) = (Gram9::new(), Vec9::zeros());
         for (d, i) in desired.iter().zip(initial) {
             let (x, y) = (Vec3::new(d.x, d.y, 1.0), Vec3::new(i.x, i.y, 1.0));
             let (fx, fty) = (f * x, f.transpose() * y);
@@ -165,15 +162,23 @@ fn refine_fundamental(f: &Mat3, desired: &[Point], initial: &[Point], iterations
             }
             let (e, s) = (y.dot(&fx), s2.sqrt());
             let (pa, pb) = (Vec3::new(fx.x, fx.y, 0.0), Vec3::new(fty.x, fty.y, 0.0));
-            // ∂r/∂F of r = yᵀFx / ‖(Fx)₁₂, (Fᵀy)₁₂‖, carried to g by F = Tᵢᵀ g T*.
-            let dr = (y * x.transpose() - (pa * x.transpose() + y * pb.transpose()) * (e / s2)) / s;
-            let row = ni.t * dr * nd.t.transpose();
-            let row = Vec9::from_column_slice(row.transpose().as_slice());
-            let row = row - normal_dir * normal_dir.dot(&row);
-            add_row(&mut jtj, &row);
-            jtr += row * (e / s);
+            // ∂r/∂F of r = yᵀFx / ‖(Fx)₁₂, (Fᵀy)₁₂‖ is (y − pa e/s²) xᵀ − y (pb e/s²)ᵀ over s;
+            // carried to g by F = Tᵢᵀ g T*, each outer product a bᵀ becomes (Tᵢ a)(T* b)ᵀ.
+            let k = e / s2;
+            let (ya, xb) = (ni.t * (y - pa * k), nd.t * x);
+            let (yb, xc) = (ni.t * y, nd.t * (pb * k));
+            let mut row: [f64; 9] =
+                std::array::from_fn(|j| (ya[j / 3] * xb[j % 3] - yb[j / 3] * xc[j % 3]) / s);
+            let along = (0..9).map(|j| row[j] * normal_dir[j]).sum::<f64>();
+            for (r, n) in row.iter_mut().zip(normal_dir.iter()) {
+                *r -= n * along;
+            }
+            jtj.add(&row);
+            for (t, r) in jtr.iter_mut().zip(&row) {
+                *t += r * (e / s);
+            }
         }
-        Some((jtj, jtr))
+        Some((jtj.matrix(), jtr))
     };
     let (g, _) = least_squares(
         start / start.norm(),

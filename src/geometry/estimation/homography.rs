@@ -3,8 +3,8 @@
 
 use super::least_squares::{least_squares, Jacobian, Stopping};
 use super::linear::{
-    add_point_rows, finite_or, mat_of, normalized_pairs, null_vector, Mat9, Normalization, Point,
-    Vec9, DEGENERATE,
+    finite_or, mat_of, normalized_pairs, null_vector, KroneckerGram, Normalization, Point, Vec9,
+    DEGENERATE,
 };
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::linalg::{Mat3, PointArray, Vec3};
@@ -18,11 +18,11 @@ pub fn homography_dlt(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
         ));
     }
     let (nd, ni, pairs) = normalized_pairs(desired, initial);
-    let mut ata = Mat9::zeros();
+    let mut ata = KroneckerGram::new();
     for (x, y) in pairs {
-        add_point_rows(&mut ata, &x, &y);
+        ata.add_point(&x, &y);
     }
-    let (h, conditioning) = null_vector(&ata);
+    let (h, conditioning) = null_vector(&ata.matrix());
     if conditioning < DEGENERATE {
         return Err(GeometryError::degenerate(
             "points",
@@ -59,24 +59,24 @@ pub fn refine_homography(
         }
     };
     let normal = |h: &Mat3, r: &PointArray<f64>| {
-        let mut jtj = Mat9::zeros();
+        let mut jtj = KroneckerGram::new();
         let mut jtr = Vec9::zeros();
         for (k, x) in xs.iter().enumerate() {
             let w = h * x;
             let iz = 1.0 / w.z;
             let (px, py) = (w.x * iz, w.y * iz);
-            let mut jx = Vec9::zeros();
-            let mut jy = Vec9::zeros();
+            let a = x * iz;
+            // ∂/∂h of π(h x)'s two coordinates: (1, 0, −px) ⊗ a and (0, 1, −py) ⊗ a.
+            jtj.add(&[1.0, 0.0, -px, 1.0, -py, px * px + py * py], &a);
+            let (rx, ry) = (r[2 * k], r[2 * k + 1]);
+            let rw = -(px * rx + py * ry);
             for c in 0..3 {
-                jx[c] = x[c] * iz;
-                jx[6 + c] = -px * x[c] * iz;
-                jy[3 + c] = x[c] * iz;
-                jy[6 + c] = -py * x[c] * iz;
+                jtr[c] += a[c] * rx;
+                jtr[3 + c] += a[c] * ry;
+                jtr[6 + c] += a[c] * rw;
             }
-            jtj += jx * jx.transpose() + jy * jy.transpose();
-            jtr += jx * r[2 * k] + jy * r[2 * k + 1];
         }
-        Some((jtj, jtr))
+        Some((jtj.matrix(), jtr))
     };
     let moved = |h: &Mat3, p: &Vec9| {
         let c = h + mat_of(p);
@@ -137,7 +137,7 @@ pub fn refine_homography_sampson(
         if best.1.is_nan() || best.1 <= floor {
             break;
         }
-        let mut ata = Mat9::zeros();
+        let mut ata = KroneckerGram::new();
         for (d, i) in desired.iter().zip(initial) {
             let (x, y) = (nd.apply(d), ni.apply(i));
             let (u, v) = (y.x, y.y);
@@ -163,34 +163,22 @@ pub fn refine_homography_sampson(
             if det.is_nan() || det <= 0.0 {
                 continue;
             }
-            // (JJᵀ)⁻¹ = [c −b; −b a]/det.
-            let r1 = Vec9::from_column_slice(&[
-                0.0,
-                0.0,
-                0.0,
-                -x.x,
-                -x.y,
-                -x.z,
-                v * x.x,
-                v * x.y,
-                v * x.z,
-            ]);
-            let r2 = Vec9::from_column_slice(&[
-                x.x,
-                x.y,
-                x.z,
-                0.0,
-                0.0,
-                0.0,
-                -u * x.x,
-                -u * x.y,
-                -u * x.z,
-            ]);
-            ata += (r1 * r1.transpose() * c - (r1 * r2.transpose() + r2 * r1.transpose()) * b
-                + r2 * r2.transpose() * a)
-                / det;
+            // The rows (0, −1, v) ⊗ x and (1, 0, −u) ⊗ x of ε weighed by
+            // (JJᵀ)⁻¹ = [c −b; −b a]/det: W = P (JJᵀ)⁻¹ Pᵀ, P those two weight vectors.
+            let (c, b, a) = (c / det, -b / det, a / det);
+            ata.add(
+                &[
+                    a,
+                    -b,
+                    -a * u + b * v,
+                    c,
+                    -c * v + b * u,
+                    c * v * v + a * u * u - 2.0 * b * u * v,
+                ],
+                &x,
+            );
         }
-        let (next, _) = null_vector(&ata);
+        let (next, _) = null_vector(&ata.matrix());
         h = mat_of(&next);
         let candidate = ni.t_inv * h * nd.t;
         let c = cost(&candidate);

@@ -67,21 +67,90 @@ pub(super) fn null_vector(ata: &Mat9) -> (Vec9, f64) {
     )
 }
 
-pub(super) fn add_row(ata: &mut Mat9, row: &Vec9) {
-    *ata += row * row.transpose();
+/// AᵀA of a linear system in 9 unknowns, summed a row at a time on its lower triangle
+/// only: a row of k non-zeros costs k(k + 1)/2 products instead of 81 and a 9 × 9
+/// temporary, which made the bulk of every DLT and refinement over hundreds of matches.
+/// [`Gram9::matrix`] is the whole symmetric matrix.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Gram9(Mat9);
+
+impl Gram9 {
+    pub(super) fn new() -> Self {
+        Self(Mat9::zeros())
+    }
+
+    /// Adds row rowᵀ.
+    #[inline]
+    pub(super) fn add(&mut self, row: &[f64; 9]) {
+        for a in 0..9 {
+            for b in 0..=a {
+                self.0[(a, b)] += row[a] * row[b];
+            }
+        }
+    }
+
+    /// The whole symmetric AᵀA.
+    pub(super) fn matrix(&self) -> Mat9 {
+        let mut m = self.0;
+        for a in 0..9 {
+            for b in 0..a {
+                m[(b, a)] = m[(a, b)];
+            }
+        }
+        m
+    }
 }
 
-/// The two DLT rows of a point match, x0 × H x* = 0, x* and x0 = (u, v, 1) homogeneous.
-pub(super) fn add_point_rows(ata: &mut Mat9, x: &Vec3, y: &Vec3) {
-    let (u, v) = (y.x, y.y);
-    add_row(
-        ata,
-        &Vec9::from_column_slice(&[0.0, 0.0, 0.0, -x.x, -x.y, -1.0, v * x.x, v * x.y, v]),
-    );
-    add_row(
-        ata,
-        &Vec9::from_column_slice(&[x.x, x.y, 1.0, 0.0, 0.0, 0.0, -u * x.x, -u * x.y, -u]),
-    );
+/// AᵀA of a homography's system, whose rows are each w ⊗ a: a 3-vector of weights on
+/// the rows of H times a point a (the DLT's x0 × H x* = 0, the transfer error's
+/// Jacobian). Each match adds W ⊗ a aᵀ, W the 3 × 3 sum of its rows' w wᵀ: 36 products,
+/// where its two rows of 9 cost 162 as dense rows.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct KroneckerGram {
+    /// Σ Wₖₗ a aᵀ for the 6 (k ≤ l) blocks, each its 6 (i ≤ j) entries.
+    blocks: [[f64; 6]; 6],
+}
+
+/// (k, l) of the 6 entries of a symmetric 3 × 3 in the order
+/// [`KroneckerGram`] takes them.
+const SYM3: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
+
+/// The position in [`SYM3`] of (k, l), either order.
+fn sym3(k: usize, l: usize) -> usize {
+    let (k, l) = if k <= l { (k, l) } else { (l, k) };
+    [[0, 1, 2], [1, 3, 4], [2, 4, 5]][k][l]
+}
+
+impl KroneckerGram {
+    pub(super) fn new() -> Self {
+        Self {
+            blocks: [[0.0; 6]; 6],
+        }
+    }
+
+    /// Adds W ⊗ a aᵀ, W given as its entries (00, 01, 02, 11, 12, 22).
+    #[inline]
+    pub(super) fn add(&mut self, w: &[f64; 6], a: &Vec3) {
+        let aa = SYM3.map(|(i, j)| a[i] * a[j]);
+        for (block, wk) in self.blocks.iter_mut().zip(w) {
+            for (entry, p) in block.iter_mut().zip(&aa) {
+                *entry += wk * p;
+            }
+        }
+    }
+
+    /// Adds a match's two DLT rows, x0 × H x* = 0 with x* and x0 = (u, v, 1): the rows
+    /// (1, 0, −u) ⊗ x* and (0, −1, v) ⊗ x*.
+    #[inline]
+    pub(super) fn add_point(&mut self, x: &Vec3, y: &Vec3) {
+        let (u, v) = (y.x, y.y);
+        self.add(&[1.0, 0.0, -u, 1.0, -v, u * u + v * v], x);
+    }
+
+    /// The whole symmetric 9 × 9 matrix.
+    pub(super) fn matrix(&self) -> Mat9 {
+        Mat9::from_fn(|r, c| self.blocks[sym3(r / 3, c / 3)][sym3(r % 3, c % 3)])
+    }
 }
 
 pub(super) fn mat_of(v: &Vec9) -> Mat3 {

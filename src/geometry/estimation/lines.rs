@@ -6,8 +6,7 @@
 use super::homography::sampson_terms;
 use super::least_squares::{least_squares, Numeric, Stopping};
 use super::linear::{
-    add_point_rows, add_row, dehomogenize, mat_of, null_vector, Mat9, Normalization, Point, Vec9,
-    DEGENERATE,
+    dehomogenize, mat_of, null_vector, Gram9, KroneckerGram, Normalization, Point, Vec9, DEGENERATE,
 };
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::linalg::{Mat3, PointArray, Vec3};
@@ -162,11 +161,11 @@ pub fn features_dlt(desired: &[Point], initial: &[Point], lines: &[LineMatch]) -
         ));
     }
     let (nd, ni) = normalizations(desired, initial, lines);
-    let mut ata = Mat9::zeros();
+    let mut points = KroneckerGram::new();
     for (d, i) in desired.iter().zip(initial) {
-        let (x, y) = (nd.apply(d), ni.apply(i));
-        add_point_rows(&mut ata, &x, &y);
+        points.add_point(&nd.apply(d), &ni.apply(i));
     }
+    let mut ata = Gram9::new();
     for line in lines {
         let l = unit_normal(
             ni.apply(&line.initial[0])
@@ -175,10 +174,10 @@ pub fn features_dlt(desired: &[Point], initial: &[Point], lines: &[LineMatch]) -
         for d in &line.desired {
             let x = nd.apply(d);
             // l0ᵀ H x = Σ lᵢ Hᵢⱼ xⱼ, H row-major.
-            add_row(&mut ata, &Vec9::from_fn(|k, _| l[k / 3] * x[k % 3]));
+            ata.add(&std::array::from_fn(|k| l[k / 3] * x[k % 3]));
         }
     }
-    let (h, conditioning) = null_vector(&ata);
+    let (h, conditioning) = null_vector(&(points.matrix() + ata.matrix()));
     if conditioning < DEGENERATE {
         return Err(degenerate(desired, lines));
     }

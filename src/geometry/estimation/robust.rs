@@ -655,7 +655,7 @@ struct Refit {
 
 /// MSAC's mask is that of its best minimal sample, whose model carries the noise of 4
 /// or 8 matches: the model refitted to the mask's matches, and the mask of that model,
-/// three times (the first may widen the threshold, [`widened`]), kept while it does not
+/// up to three times (the first may widen the threshold, [`widened`]), kept while it does not
 /// shrink.
 fn refit_mask<M>(
     mut mask: Vec<bool>,
@@ -676,7 +676,8 @@ fn refit_mask<M>(
         }
         let next: Vec<bool> = r.iter().map(|&v| v <= threshold).collect();
         let count = |m: &[bool]| m.iter().filter(|&&x| x).count();
-        if count(&next) < count(&mask) {
+        // Shrunk, or a fixed point (its refit would be this model again).
+        if count(&next) < count(&mask) || next == mask {
             break;
         }
         mask = next;

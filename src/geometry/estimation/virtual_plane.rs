@@ -2,8 +2,7 @@
 
 use super::epipolar::{epipole_of, onto_epipolar};
 use super::linear::{
-    add_row, finite_or, mat_of, normalized_pairs, null_vector, Mat9, Normalization, Point, Vec9,
-    DEGENERATE,
+    finite_or, mat_of, normalized_pairs, null_vector, Gram9, Normalization, Point, DEGENERATE,
 };
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::linalg::{Mat3, Vec3};
@@ -79,7 +78,7 @@ pub fn plane_homography(
     let (nd, ni, pairs) = normalized_pairs(desired, initial);
     let e = ni.t * e0;
     let e = e / e.norm();
-    let mut ata = Mat9::zeros();
+    let mut ata = Gram9::new();
     for (j, (x, y)) in pairs.enumerate() {
         if plane.contains(&j) {
             // y × (G x) = 0: three rows, two independent.
@@ -119,7 +118,7 @@ pub fn plane_homography(
                 ],
             ];
             for r in rows {
-                add_row(&mut ata, &Vec9::from_column_slice(&r));
+                ata.add(&r);
             }
         } else {
             let c = y.cross(&e);
@@ -128,16 +127,16 @@ pub fn plane_homography(
                 continue;
             }
             let c = c / n;
-            let mut r = Vec9::zeros();
+            let mut r = [0.0; 9];
             for a in 0..3 {
                 for b in 0..3 {
                     r[3 * a + b] = c[a] * x[b];
                 }
             }
-            add_row(&mut ata, &r);
+            ata.add(&r);
         }
     }
-    let (h, conditioning) = null_vector(&ata);
+    let (h, conditioning) = null_vector(&ata.matrix());
     if conditioning < DEGENERATE {
         return Err(GeometryError::degenerate(
             "plane_points",
