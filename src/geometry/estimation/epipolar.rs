@@ -2,9 +2,9 @@
 //! rank 2, refined on the Sampson error), the calibrated refinement through E, the
 //! Sampson distance and correction, and the epipole.
 
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
-use super::least_squares::{least_squares, Jacobian, Numeric, Stopping};
+use super::least_squares::{least_squares, Jacobian, Stopping};
 use super::linear::{
     mat_of, normalized_pairs, null_vector, Gram9, Normalization, Point, Vec9, DEGENERATE,
 };
@@ -24,6 +24,10 @@ pub fn determined((f, conditioning): (Mat3, f64)) -> Result<Mat3> {
     }
     Ok(f)
 }
+
+/// The step of the central differences of F in a pose's parameters (radians, and
+/// units of the unit translation).
+const POSE_STEP: f64 = 1e-7;
 
 /// Levenberg–Marquardt iterations of an estimated fundamental matrix.
 pub const F_ITERATIONS: usize = 15;
@@ -104,12 +108,14 @@ fn rank2(f: &Mat3) -> Option<Mat3> {
     (n > 0.0 && all_finite(&r)).then(|| r / n)
 }
 
-/// The stopping rule of the refinements on the Sampson errors.
+/// The stopping rule of the refinements on the Sampson errors: a step that gains less
+/// than 1e-8 of the cost moves no figure in pixels (on a detector's hundreds of matches
+/// the last of 15 steps went to such gains).
 fn sampson_stopping(iterations: usize) -> Stopping {
     Stopping {
         iterations,
         tries: 8,
-        min_gain: 1e-12,
+        min_gain: 1e-8,
     }
 }
 
@@ -154,28 +160,20 @@ fn refine_fundamental(f: &Mat3, desired: &[Point], initial: &[Point], iterations
         let normal_dir = Vec9::from_column_slice(normal_dir.transpose().as_slice());
         let (mut jtj, mut jtr) = (Gram9::new(), Vec9::zeros());
         for (d, i) in desired.iter().zip(initial) {
-            let (x, y) = (Vec3::new(d.x, d.y, 1.0), Vec3::new(i.x, i.y, 1.0));
-            let (fx, fty) = (f * x, f.transpose() * y);
-            let s2 = fx.x * fx.x + fx.y * fx.y + fty.x * fty.x + fty.y * fty.y;
-            if s2.is_nan() || s2 <= 0.0 {
+            let Some(([a, b, c, e], r)) = sampson_gradient(&f, d, i) else {
                 continue;
-            }
-            let (e, s) = (y.dot(&fx), s2.sqrt());
-            let (pa, pb) = (Vec3::new(fx.x, fx.y, 0.0), Vec3::new(fty.x, fty.y, 0.0));
-            // ∂r/∂F of r = yᵀFx / ‖(Fx)₁₂, (Fᵀy)₁₂‖ is (y − pa e/s²) xᵀ − y (pb e/s²)ᵀ over s;
-            // carried to g by F = Tᵢᵀ g T*, each outer product a bᵀ becomes (Tᵢ a)(T* b)ᵀ.
-            let k = e / s2;
-            let (ya, xb) = (ni.t * (y - pa * k), nd.t * x);
-            let (yb, xc) = (ni.t * y, nd.t * (pb * k));
+            };
+            // Carried to g by F = Tᵢᵀ g T*: each outer product p qᵀ becomes (Tᵢ p)(T* q)ᵀ.
+            let (ta, tb, tc, te) = (ni.t * a, nd.t * b, ni.t * c, nd.t * e);
             let mut row: [f64; 9] =
-                std::array::from_fn(|j| (ya[j / 3] * xb[j % 3] - yb[j / 3] * xc[j % 3]) / s);
+                std::array::from_fn(|j| ta[j / 3] * tb[j % 3] - tc[j / 3] * te[j % 3]);
             let along = (0..9).map(|j| row[j] * normal_dir[j]).sum::<f64>();
-            for (r, n) in row.iter_mut().zip(normal_dir.iter()) {
-                *r -= n * along;
+            for (v, n) in row.iter_mut().zip(normal_dir.iter()) {
+                *v -= n * along;
             }
             jtj.add(&row);
-            for (t, r) in jtr.iter_mut().zip(&row) {
-                *t += r * (e / s);
+            for (t, v) in jtr.iter_mut().zip(&row) {
+                *t += v * r;
             }
         }
         Some((jtj.matrix(), jtr))
@@ -219,11 +217,36 @@ pub fn refine_essential(
         let t = t + b1 * p[3] + b2 * p[4];
         Some((exp_so3(&Vec3::new(p[0], p[1], p[2])) * r, t / t.norm()))
     };
-    let numeric = Numeric::<(Mat3, Vec3), 5>::CentralDifferences(1e-7);
+    // J = ∂r/∂F · ∂F/∂p: the pose's 5 directions by central differences of F alone (a
+    // 3 × 3 each), the residuals' gradients in F written out, one pass over the matches.
+    let normal = |pose: &(Mat3, Vec3), _: &PointArray<f64>| {
+        let mut df = [Mat3::zeros(); 5];
+        for (k, d) in df.iter_mut().enumerate() {
+            let step = SVector::<f64, 5>::from_fn(|j, _| if j == k { POSE_STEP } else { 0.0 });
+            let plus = fundamental(&moved(pose, &step)?);
+            let minus = fundamental(&moved(pose, &-step)?);
+            *d = (plus - minus) / (2.0 * POSE_STEP);
+        }
+        let f = fundamental(pose);
+        let (mut jtj, mut jtr) = (SMatrix::<f64, 5, 5>::zeros(), SVector::<f64, 5>::zeros());
+        for (d, i) in desired.iter().zip(initial) {
+            let Some(([a, b, c, e], r)) = sampson_gradient(&f, d, i) else {
+                continue;
+            };
+            let row = SVector::<f64, 5>::from_fn(|k, _| a.dot(&(df[k] * b)) - c.dot(&(df[k] * e)));
+            jtj += row * row.transpose();
+            jtr += row * r;
+        }
+        Some((jtj, jtr))
+    };
     let stop = sampson_stopping(iterations);
-    let (pose, cost) = least_squares(start, stop, numeric, moved, |pose, out| {
-        sampson(&fundamental(pose), out)
-    });
+    let (pose, cost) = least_squares(
+        start,
+        stop,
+        Jacobian::Analytic(normal),
+        moved,
+        |pose, out| sampson(&fundamental(pose), out),
+    );
     let f = fundamental(&pose);
     (cost.is_finite() && all_finite(&f)).then(|| f / f.norm())
 }
@@ -298,4 +321,29 @@ pub(super) fn sampson_residual(f: &Mat3, desired: &Point, initial: &Point) -> f6
     } else {
         f64::INFINITY
     }
+}
+
+/// The Sampson residual r = yᵀFx / ‖(Fx)₁₂, (Fᵀy)₁₂‖ of a match and its gradient in F,
+/// ∂r/∂F = a bᵀ − c eᵀ, as ([a, b, c, e], r); `None` where r is not defined. Written
+/// out for the refinements' Jacobians (a pass over the matches instead of one per
+/// parameter and direction).
+pub(super) fn sampson_gradient(
+    f: &Mat3,
+    desired: &Point,
+    initial: &Point,
+) -> Option<([Vec3; 4], f64)> {
+    let (x, y) = (
+        Vec3::new(desired.x, desired.y, 1.0),
+        Vec3::new(initial.x, initial.y, 1.0),
+    );
+    let (fx, fty) = (f * x, f.transpose() * y);
+    let s2 = fx.x * fx.x + fx.y * fx.y + fty.x * fty.x + fty.y * fty.y;
+    if s2.is_nan() || s2 <= 0.0 {
+        return None;
+    }
+    let (e, s) = (y.dot(&fx), s2.sqrt());
+    let k = e / s2;
+    let a = (y - Vec3::new(fx.x, fx.y, 0.0) * k) / s;
+    let c = y / s;
+    Some(([a, x, c, Vec3::new(fty.x, fty.y, 0.0) * k], e / s))
 }

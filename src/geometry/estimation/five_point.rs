@@ -221,12 +221,11 @@ fn gauss_jordan(a: &mut SMatrix<f64, 10, 20>) -> bool {
     true
 }
 
-/// How many matches the pose (X0 = R X* + t) puts in front of both cameras: the depths
+/// How many of the matches `on` the pose (X0 = R X* + t) puts in front of both cameras: the depths
 /// λ0, λ* of λ0 x0 = λ* R x* + t, in least squares, both positive.
-fn in_front((r, t): &(Mat3, Vec3), desired: &[Vec3], initial: &[Vec3]) -> usize {
-    desired
-        .iter()
-        .zip(initial)
+fn in_front((r, t): &(Mat3, Vec3), on: &[usize], desired: &[Vec3], initial: &[Vec3]) -> usize {
+    on.iter()
+        .map(|&j| (&desired[j], &initial[j]))
         .filter(|(a, b)| {
             let ra = r * *a;
             // [b, −Ra] [λ0, λ*]ᵀ = t by the normal equations.
@@ -248,7 +247,8 @@ fn in_front((r, t): &(Mat3, Vec3), desired: &[Vec3], initial: &[Vec3]) -> usize 
 /// [`FIVES_WITH_START`]), each scored as the pose it is refined from (the nearest
 /// essential matrix), the candidate that puts the most matches in front (counts within
 /// n/20 as equal: noise turns a few of hundreds), then has the least Sampson error over
-/// all of them, refined by [`refine_essential`]; `start` (the 8-point F, with ≥ 8
+/// them (a spread pool of [`SCORE_POOL`] of them at most), refined by
+/// [`refine_essential`]; `start` (the 8-point F, with ≥ 8
 /// matches) is refined too, and the better of the two kept. With exactly 5 matches every
 /// candidate fits them exactly, and more than one may put them all in front: the second
 /// value says how many did (1 when the pose is determined).
@@ -272,25 +272,34 @@ pub fn calibrated_fundamental(
     };
     let a: Vec<Vec3> = desired.iter().map(ray).collect();
     let b: Vec<Vec3> = initial.iter().map(ray).collect();
-    // (points in front, Sampson cost) of a pixel F, the larger the better.
-    let score = |f: &Mat3| {
-        let cost: f64 = desired
+    // (points in front, Sampson cost) of a pixel F over the matches `on`, the larger the
+    // better.
+    let score_on = |f: &Mat3, on: &[usize]| {
+        let cost: f64 = on
             .iter()
-            .zip(initial)
-            .map(|(d, i)| sampson_residual(f, d, i).powi(2))
+            .map(|&j| sampson_residual(f, &desired[j], &initial[j]).powi(2))
             .sum();
         let e = k.transpose() * f * k;
         let front = essential_poses(&e).map_or(0, |p| {
             p.iter()
-                .map(|pose| in_front(pose, &a, &b))
+                .map(|pose| in_front(pose, on, &a, &b))
                 .max()
                 .unwrap_or(0)
         });
         (front, if cost.is_finite() { cost } else { f64::MAX })
     };
-    let slack = n / 20;
-    let better =
-        |x: (usize, f64), y: (usize, f64)| x.0 > y.0 + slack || (x.0 + slack >= y.0 && x.1 < y.1);
+    // The solver's candidates differ grossly: a spread pool ranks them as all would.
+    let all: Vec<usize> = (0..n).collect();
+    let pool: Vec<usize> = (0..n.min(SCORE_POOL))
+        .map(|k| k * n / n.min(SCORE_POOL))
+        .collect();
+    let score = |f: &Mat3| score_on(f, &all);
+    let better_by = |slack: usize| {
+        move |x: (usize, f64), y: (usize, f64)| {
+            x.0 > y.0 + slack || (x.0 + slack >= y.0 && x.1 < y.1)
+        }
+    };
+    let (better, better_in_pool) = (better_by(n / 20), better_by(pool.len() / 20));
     let mut best: Option<((usize, f64), Mat3)> = None;
     // With 5 matches: the distinct candidates that put them all in front (up to sign).
     let mut valid: SmallVec<[Mat3; 10]> = SmallVec::new();
@@ -305,14 +314,14 @@ pub fn calibrated_fundamental(
             let Some(f) = pose_fundamental(&e, k_inv) else {
                 continue;
             };
-            let s = score(&f);
+            let s = score_on(&f, &pool);
             let seen = valid
                 .iter()
                 .any(|v| (v - e).norm().min((v + e).norm()) < 1e-6);
             if n == MIN_MATCHES && s.0 == n && !seen {
                 valid.push(e);
             }
-            if best.as_ref().is_none_or(|(b, _)| better(s, *b)) {
+            if best.as_ref().is_none_or(|(b, _)| better_in_pool(s, *b)) {
                 best = Some((s, f));
             }
         }
@@ -362,7 +371,7 @@ const ESSENTIAL_PASSES: usize = 3;
 /// anywhere, so mismatches displaced alike (a repeated texture) share one F with a plane,
 /// where E's pose must be the plane's too and drops them. The start is the pose of the
 /// essential matrix, of fives drawn from the mask, with the least truncated cost
-/// Σ min(r², τ²) over it (as MSAC scores: the mask's mismatches cannot pull it, where a
+/// Σ min(r², τ²) over it (over [`SCORE_POOL`] of its matches at most; as MSAC scores: the mask's mismatches cannot pull it, where a
 /// least-squares fit to them gave 3 px); then refined on its matches
 /// ([`refine_essential`]) and masked again, until the mask no longer changes. `None`
 /// where no essential matrix comes of the mask, or once `deadline` has passed.
@@ -388,9 +397,13 @@ pub fn essential_inliers(
     if held.len() < MIN_MATCHES {
         return None;
     }
+    // The candidates are scored on fewer: their differences are gross.
+    let scored: Vec<usize> = (0..held.len().min(SCORE_POOL))
+        .map(|q| held[q * held.len() / held.len().min(SCORE_POOL)])
+        .collect();
     let cost = |f: &Mat3| -> f64 {
         let r = |j: usize| sampson_residual(f, &desired[j], &initial[j]);
-        held.iter().map(|&j| r(j).powi(2).min(tau * tau)).sum()
+        scored.iter().map(|&j| r(j).powi(2).min(tau * tau)).sum()
     };
     let ray = |p: &Point| k_inv * Vec3::new(p.x, p.y, 1.0);
     let mut best: Option<(f64, Mat3)> = None;
@@ -433,6 +446,10 @@ pub fn essential_inliers(
 
 /// Fives tried at most: every five of 8 matches.
 pub const MAX_FIVES: usize = 56;
+
+/// The most matches the candidates of [`calibrated_fundamental`] and
+/// [`essential_inliers`] are ranked on.
+const SCORE_POOL: usize = 200;
 
 /// Fives tried beside the 8-point start (≥ 8 matches).
 pub const FIVES_WITH_START: usize = 6;

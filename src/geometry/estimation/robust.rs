@@ -110,6 +110,9 @@ const MAX_BAND_WIDENINGS: usize = 1;
 
 /// Matches per sample point from which [`lqs_sigma`] takes its own matches' median.
 const HELD_PER_SAMPLE: usize = 2;
+/// A fit of a model to matches (desired, initial), `None` where they give none.
+type Fit<'a, M> = &'a dyn Fn(&[Point], &[Point]) -> Option<M>;
+
 /// Refits of [`lqs_sigma`]'s mask at most.
 const CONCENTRATION_STEPS: usize = 3;
 
@@ -134,13 +137,14 @@ const LQS_CONFIDENCE: f64 = 0.99;
 
 /// σ of one model by least quantile of squares (its squared errors `error`, minimal
 /// samples of `sample_size` fitted by `fit`): the matches within the 99.9 % radius of the
-/// best quantile's scale, the model refitted to them (`refit`), and σ = √(Σ r² / dof)
-/// over the refitted model's matches within the 99.9 % radius of its median error,
-/// dof = `per_match` · m − `params`. That median is of the model's own matches (of all
-/// the matches', a mismatch's or another face's error once the plane holds fewer than
-/// half: two faces made σ_h 6–11 px against 0.2–0.3), or of all when those are fewer than
-/// [`HELD_PER_SAMPLE`] per sample point; refit and mask are redone while the mask shrinks,
-/// [`CONCENTRATION_STEPS`] times at most.
+/// best quantile's scale, the model fitted to them (`concentrate`) and the mask within
+/// the 99.9 % radius of its median error, redone while the mask shrinks
+/// ([`CONCENTRATION_STEPS`] times at most); then σ = √(Σ r² / dof) over the matches
+/// within that radius of the last model, or of the one `refine` fits to the last mask
+/// (where `concentrate` is a linear fit), dof = `per_match` · m − `params`. That median is of the model's own matches (of all the matches', a
+/// mismatch's or another face's error once the plane holds fewer than half: two faces
+/// made σ_h 6–11 px against 0.2–0.3), or of all when those are fewer than
+/// [`HELD_PER_SAMPLE`] per sample point.
 #[allow(clippy::too_many_arguments)]
 fn lqs_sigma<M>(
     desired: &[Point],
@@ -149,7 +153,7 @@ fn lqs_sigma<M>(
     (quantile_chi2, median_chi2, inlier_chi2): (f64, f64, f64),
     (per_match, params): (f64, f64),
     fit: impl Fn(&[Point], &[Point]) -> Option<M>,
-    refit: impl Fn(&[Point], &[Point]) -> Option<M>,
+    (concentrate, refine): (Fit<'_, M>, Option<Fit<'_, M>>),
     error: impl Fn(&M, usize) -> f64,
     (inliers, deadline): (f64, Deadline),
 ) -> Option<(f64, f64)> {
@@ -179,22 +183,16 @@ fn lqs_sigma<M>(
     let mut bound = m0 / quantile_chi2 * inlier_chi2;
     let mut mask: Vec<bool> = (0..n).map(|j| error(&first, j) <= bound).collect();
     let mut model = first;
-    let mut r2: Vec<f64> = Vec::new();
-    // Refitted, and the mask taken again within the 99.9 % radius of the refit's median,
-    // while it shrinks (a few times at most): the first may reach onto a second face.
-    for step in 0..CONCENTRATION_STEPS {
-        if step > 0 && deadline.passed() {
-            return None;
-        }
-        model = refit(&kept(desired, &mask), &kept(initial, &mask)).unwrap_or(model);
-        r2 = (0..n).map(|j| error(&model, j)).collect();
-        // The median of the model's matches (all's is a mismatch's or another face's once
-        // they are fewer than half), unless a sample's few: their refit fits their noise.
+    // The 99.9 % radius of the median error of `model`'s matches `mask` (all's is a
+    // mismatch's or another face's once they are fewer than half), unless a sample's few:
+    // their refit fits their noise. With the squared errors.
+    let radius = |model: &M, mask: &[bool]| -> Option<(f64, Vec<f64>)> {
+        let r2: Vec<f64> = (0..n).map(|j| error(model, j)).collect();
         let held = mask.iter().filter(|&&m| m).count();
         let mut sorted: Vec<f64> = if held < HELD_PER_SAMPLE * sample_size {
             r2.clone()
         } else {
-            let of_held = r2.iter().zip(&mask).filter(|(_, m)| **m);
+            let of_held = r2.iter().zip(mask).filter(|(_, m)| **m);
             of_held.map(|(v, _)| *v).collect()
         };
         if sorted.is_empty() {
@@ -202,13 +200,30 @@ fn lqs_sigma<M>(
         }
         let mid = sorted.len() / 2;
         let median = *sorted.select_nth_unstable_by(mid, f64::total_cmp).1;
-        bound = median / median_chi2 * inlier_chi2;
+        Some((median / median_chi2 * inlier_chi2, r2))
+    };
+    // Refitted (by the linear fit, which shows the mask as well), and the mask taken again
+    // within that radius, while it shrinks (a few times at most): the first may reach
+    // onto a second face.
+    let mut r2 = Vec::new();
+    for step in 0..CONCENTRATION_STEPS {
+        if step > 0 && deadline.passed() {
+            return None;
+        }
+        model = concentrate(&kept(desired, &mask), &kept(initial, &mask)).unwrap_or(model);
+        (bound, r2) = radius(&model, &mask)?;
         let next: Vec<bool> = r2.iter().map(|&v| v <= bound).collect();
+        let held = mask.iter().filter(|&&m| m).count();
         let count = next.iter().filter(|&&m| m).count();
         if step > 0 && count >= held || count < HELD_PER_SAMPLE * sample_size {
             break;
         }
         mask = next;
+    }
+    // σ from the model refined on the last mask, where the concentration's is linear.
+    if let Some(refine) = refine {
+        let model = refine(&kept(desired, &mask), &kept(initial, &mask)).unwrap_or(model);
+        (bound, r2) = radius(&model, &mask)?;
     }
     let (sum, count) = r2
         .iter()
@@ -236,7 +251,7 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
         CHI2_2,
         (2.0, 8.0),
         |d, i| homography_dlt(d, i).ok(),
-        |d, i| estimate_homography(d, i).ok(),
+        (&|d, i| estimate_homography(d, i).ok(), None),
         h_error,
         (LQS_INLIERS, deadline),
     )?;
@@ -257,7 +272,10 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
                 CHI2_1,
                 (1.0, 7.0),
                 |d, i| fundamental_linear(d, i).and_then(determined).ok(),
-                |d, i| fit_fundamental(d, i).and_then(determined).ok(),
+                (
+                    &|d, i| fundamental_linear(d, i).and_then(determined).ok(),
+                    Some(&|d, i| fit_fundamental(d, i).and_then(determined).ok()),
+                ),
                 |f, j| sampson_distance(f, &desired[j], &initial[j]).powi(2),
                 (share_f, deadline),
             )
