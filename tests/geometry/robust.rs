@@ -156,3 +156,37 @@ fn plane_points_just_outside_the_band_are_the_callers_word() {
         }
     }
 }
+
+/// The minimal samples' homography (4 matches, an 8 × 8 solve) is the DLT's: on exact
+/// matches of 20 scenes' planes within 1e-7 of each other (unit norm, sign fixed; 2e-9
+/// seen), and none where three of the points are collinear.
+#[test]
+fn the_minimal_homography_is_the_dlts() {
+    use servopath::geometry::estimation::homography::{homography_dlt, homography_minimal};
+    let mut rng = Rng::new(2064);
+    let unit = |g: nalgebra::Matrix3<f64>| {
+        let g = g / g.norm();
+        if g[(2, 2)] < 0.0 {
+            -g
+        } else {
+            g
+        }
+    };
+    for scene_no in 0..20 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 4, 0);
+        let (initial, desired) = noisy(&scene, &xs, 0.0, &mut rng);
+        let minimal =
+            homography_minimal(&desired, &initial).expect("four points in general position");
+        let dlt = homography_dlt(&desired, &initial).unwrap();
+        let gap = (unit(minimal) - unit(dlt)).norm();
+        assert!(gap < 1e-7, "scene {scene_no}: {gap:e}");
+        // The fourth desired point moved onto the line of the first two.
+        let mut collinear = desired.clone();
+        collinear[3] = desired[0] + (desired[1] - desired[0]) * 0.37;
+        assert!(
+            homography_minimal(&collinear, &initial).is_none(),
+            "scene {scene_no}"
+        );
+    }
+}

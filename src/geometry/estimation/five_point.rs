@@ -357,7 +357,9 @@ fn pose_fundamental(e: &Mat3, k_inv: &Mat3) -> Option<Mat3> {
     (norm > 0.0 && all_finite(&f)).then(|| f / norm)
 }
 
-/// Fives [`essential_inliers`] draws for its start.
+/// Fives [`essential_inliers`] draws for its start (fewer, by MSAC's stop at the best's
+/// share, 8 at least, gave another start and lost a caller's plane point on one of
+/// bench/sift.py's two faces).
 const ROBUST_FIVES: usize = 30;
 
 /// The most matches [`essential_inliers`] fits and scores its pose on.
@@ -449,7 +451,7 @@ pub const MAX_FIVES: usize = 56;
 
 /// The most matches the candidates of [`calibrated_fundamental`] and
 /// [`essential_inliers`] are ranked on.
-const SCORE_POOL: usize = 200;
+pub const SCORE_POOL: usize = 200;
 
 /// Fives tried beside the 8-point start (≥ 8 matches).
 pub const FIVES_WITH_START: usize = 6;

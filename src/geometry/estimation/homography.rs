@@ -7,7 +7,8 @@ use super::linear::{
     DEGENERATE,
 };
 use crate::geometry::error::{GeometryError, Result};
-use crate::geometry::linalg::{Mat3, PointArray, Vec3};
+use crate::geometry::linalg::{all_finite, Mat3, PointArray, Vec3};
+use nalgebra::{SMatrix, SVector};
 
 /// Normalized DLT of the homography (Hartley & Zisserman, Alg. 4.2), ≥ 4 points.
 pub fn homography_dlt(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
@@ -32,6 +33,43 @@ pub fn homography_dlt(desired: &[Point], initial: &[Point]) -> Result<Mat3> {
     }
     let g = ni.t_inv * mat_of(&h) * nd.t;
     finite_or(g, "the homography estimate is not finite")
+}
+
+/// The homography of exactly 4 matches (a minimal sample's): x0 × H x* = 0 as 8 equations
+/// in Hartley-normalized coordinates with h₃₃ = 1 (the desired points' centroid, there
+/// the origin, maps to a finite point), solved by LU; the DLT's 9 × 9 eigenproblem gives
+/// the same H at several times the cost. `None` where three points of either image are
+/// collinear, or the system is singular.
+pub fn homography_minimal(desired: &[Point], initial: &[Point]) -> Option<Mat3> {
+    if desired.len() != 4 || initial.len() != 4 {
+        return None;
+    }
+    let (nd, ni, pairs) = normalized_pairs(desired, initial);
+    let (xs, ys): (Vec<Vec3>, Vec<Vec3>) = pairs.unzip();
+    for points in [&xs, &ys] {
+        for skip in 0..4 {
+            let t: Vec<&Vec3> = (0..4).filter(|&j| j != skip).map(|j| &points[j]).collect();
+            if t[0].cross(t[1]).dot(t[2]).abs() < DEGENERATE {
+                return None;
+            }
+        }
+    }
+    let mut a = SMatrix::<f64, 8, 8>::zeros();
+    let mut b = SVector::<f64, 8>::zeros();
+    for (j, (x, y)) in xs.iter().zip(&ys).enumerate() {
+        let (u, v) = (y.x, y.y);
+        let (r, q) = (2 * j, 2 * j + 1);
+        // u (h₃₁x + h₃₂y + 1) = h₁₁x + h₁₂y + h₁₃, and so for v with the second row.
+        a.row_mut(r)
+            .copy_from_slice(&[x.x, x.y, 1.0, 0.0, 0.0, 0.0, -u * x.x, -u * x.y]);
+        a.row_mut(q)
+            .copy_from_slice(&[0.0, 0.0, 0.0, x.x, x.y, 1.0, -v * x.x, -v * x.y]);
+        (b[r], b[q]) = (u, v);
+    }
+    let h = a.lu().solve(&b)?;
+    let h = Mat3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], 1.0);
+    let g = ni.t_inv * h * nd.t;
+    all_finite(&g).then_some(g)
 }
 
 /// Levenberg–Marquardt refinement of Σ‖x0ᵢ − π(G x*ᵢ)‖² over the nine entries of G

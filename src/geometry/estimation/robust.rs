@@ -6,7 +6,7 @@ use std::borrow::Cow;
 use super::consensus::{lqs, lqs_iterations, msac, RANSAC_MAX_ITERATIONS};
 use super::epipolar::{determined, fit_fundamental, fundamental_linear, sampson_distance};
 use super::five_point::essential_inliers;
-use super::homography::{estimate_homography, homography_dlt, homography_sampson_squared};
+use super::homography::{estimate_homography, homography_minimal, homography_sampson_squared};
 use super::linear::{transfer_error, Point};
 use crate::geometry::deadline::Deadline;
 use crate::geometry::error::{GeometryError, Result};
@@ -250,7 +250,7 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
         4,
         CHI2_2,
         (2.0, 8.0),
-        |d, i| homography_dlt(d, i).ok(),
+        homography_minimal,
         (&|d, i| estimate_homography(d, i).ok(), None),
         h_error,
         (LQS_INLIERS, deadline),
@@ -416,7 +416,7 @@ fn robust_mask(
     };
     let fit_h = |s: &[usize]| {
         let (d, p) = subset(desired, initial, s);
-        homography_dlt(&d, &p).ok()
+        homography_minimal(&d, &p)
     };
     // With ≥ 8 points F-MSAC follows when the plane explains less than half of them, so
     // H-MSAC needs only enough iterations for ≥ 40 % inliers (267 at 99.9 % confidence).
@@ -518,7 +518,7 @@ pub fn dominant_plane(
 ) -> Option<Vec<bool>> {
     let fit = |s: &[usize]| {
         let (d, p) = subset(desired, initial, s);
-        homography_dlt(&d, &p).ok()
+        homography_minimal(&d, &p)
     };
     let residual = |g: &Mat3, j: usize| transfer_error(g, &desired[j], &initial[j]);
     let mask = msac(
