@@ -46,12 +46,13 @@ pub fn homography_minimal(desired: &[Point], initial: &[Point]) -> Option<Mat3> 
     }
     let (nd, ni, pairs) = normalized_pairs(desired, initial);
     let (xs, ys): (Vec<Vec3>, Vec<Vec3>) = pairs.unzip();
-    for points in [&xs, &ys] {
-        for skip in 0..4 {
-            let t: Vec<&Vec3> = (0..4).filter(|&j| j != skip).map(|j| &points[j]).collect();
-            if t[0].cross(t[1]).dot(t[2]).abs() < DEGENERATE {
-                return None;
-            }
+    let triples = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]];
+    for p in [&xs, &ys] {
+        if triples
+            .iter()
+            .any(|&[i, j, k]| p[i].cross(&p[j]).dot(&p[k]).abs() < DEGENERATE)
+        {
+            return None;
         }
     }
     let mut a = SMatrix::<f64, 8, 8>::zeros();

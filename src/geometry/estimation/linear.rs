@@ -68,8 +68,8 @@ pub(super) fn null_vector(ata: &Mat9) -> (Vec9, f64) {
 }
 
 /// AᵀA of a linear system in 9 unknowns, summed a row at a time on its lower triangle
-/// only: a row of k non-zeros costs k(k + 1)/2 products instead of 81 and a 9 × 9
-/// temporary, which made the bulk of every DLT and refinement over hundreds of matches.
+/// only: a row costs 45 products instead of 81 and a 9 × 9 temporary, which made much
+/// of every 8-point fit and F refinement over hundreds of matches.
 /// [`Gram9::matrix`] is the whole symmetric matrix.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Gram9(Mat9);
