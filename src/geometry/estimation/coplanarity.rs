@@ -25,10 +25,12 @@
 
 use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor};
 
-use crate::geometry::estimation::five_point::calibrated_fundamental;
-use crate::geometry::estimation::{
-    fit_fundamental, homography_sampson_squared, sampson_distance, Point, DEGENERATE,
+use crate::geometry::estimation::epipolar::{
+    fit_fundamental, fundamental_linear, sampson_distance,
 };
+use crate::geometry::estimation::five_point::calibrated_fundamental;
+use crate::geometry::estimation::homography::homography_sampson_squared;
+use crate::geometry::estimation::linear::{Point, DEGENERATE};
 use crate::geometry::linalg::Mat3;
 
 /// The test's level: a coplanar target is called non-coplanar in 1 of 1,000 noisy draws.
@@ -127,8 +129,9 @@ pub fn plane_evidence_calibrated(
     k_inv: &Mat3,
 ) -> Option<PlaneEvidence> {
     let fit = || {
-        // The 8-point F as one start (none where planar points leave it undetermined).
-        let start = fit_fundamental(desired, initial)
+        // The 8-point F as one start (none where planar points leave it undetermined):
+        // linear, as the refinement of E from it does what refining it first would.
+        let start = fundamental_linear(desired, initial)
             .ok()
             .filter(|(_, c)| *c >= DEGENERATE)
             .map(|(f, _)| f);
