@@ -109,13 +109,14 @@ fn rank2(f: &Mat3) -> Option<Mat3> {
 }
 
 /// The stopping rule of the refinements on the Sampson errors: a step that gains less
-/// than 1e-8 of the cost moves no figure in pixels (on a detector's hundreds of matches
-/// the last of 15 steps went to such gains).
+/// than 1e-6 of the cost is the last. What is left then is of that order, about 1e-3 σ
+/// in pixels (on a detector's hundreds of matches the last 4–7 of 15 steps went to such
+/// gains); an exact fit still converges to its floor, gaining most of its cost a step.
 fn sampson_stopping(iterations: usize) -> Stopping {
     Stopping {
         iterations,
         tries: 8,
-        min_gain: 1e-8,
+        min_gain: 1e-6,
     }
 }
 
