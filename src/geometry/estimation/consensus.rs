@@ -150,3 +150,10 @@ pub fn msac<M>(
     }
     best.map(|(_, m)| m)
 }
+
+/// At most `most` of the indices 0..n, spread evenly (every ⌊k n / m⌋-th): the pools the
+/// estimators fit and score on where a detector's thousands would cost too much.
+pub fn spread(n: usize, most: usize) -> Vec<usize> {
+    let m = n.min(most);
+    (0..m).map(|k| k * n / m).collect()
+}

@@ -6,6 +6,7 @@
 use nalgebra::{SMatrix, Schur};
 use smallvec::SmallVec;
 
+use super::consensus::spread;
 use super::epipolar::{essential_poses, refine_essential, sampson_residual, F_ITERATIONS};
 use super::linear::Point;
 use crate::geometry::deadline::Deadline;
@@ -290,9 +291,7 @@ pub fn calibrated_fundamental(
     };
     // The solver's candidates differ grossly: a spread pool ranks them as all would.
     let all: Vec<usize> = (0..n).collect();
-    let pool: Vec<usize> = (0..n.min(SCORE_POOL))
-        .map(|k| k * n / n.min(SCORE_POOL))
-        .collect();
+    let pool = spread(n, SCORE_POOL);
     let score = |f: &Mat3| score_on(f, &all);
     let better_by = |slack: usize| {
         move |x: (usize, f64), y: (usize, f64)| {
@@ -389,8 +388,10 @@ pub fn essential_inliers(
     // parameters, and a detector's 20,000 would outlive a deadline in one refinement.
     let pool = |mask: &[bool]| -> Vec<usize> {
         let held: Vec<usize> = (0..mask.len()).filter(|&j| mask[j]).collect();
-        let m = held.len().min(ESSENTIAL_POOL);
-        (0..m).map(|q| held[q * held.len() / m]).collect()
+        spread(held.len(), ESSENTIAL_POOL)
+            .iter()
+            .map(|&q| held[q])
+            .collect()
     };
     let of = |s: &[usize]| -> (Vec<Point>, Vec<Point>) {
         s.iter().map(|&j| (desired[j], initial[j])).unzip()
@@ -400,8 +401,9 @@ pub fn essential_inliers(
         return None;
     }
     // The candidates are scored on fewer: their differences are gross.
-    let scored: Vec<usize> = (0..held.len().min(SCORE_POOL))
-        .map(|q| held[q * held.len() / held.len().min(SCORE_POOL)])
+    let scored: Vec<usize> = spread(held.len(), SCORE_POOL)
+        .iter()
+        .map(|&q| held[q])
         .collect();
     let cost = |f: &Mat3| -> f64 {
         let r = |j: usize| sampson_residual(f, &desired[j], &initial[j]);

@@ -3,7 +3,7 @@
 
 use std::borrow::Cow;
 
-use super::consensus::{lqs, lqs_iterations, msac, RANSAC_MAX_ITERATIONS};
+use super::consensus::{lqs, lqs_iterations, msac, spread, RANSAC_MAX_ITERATIONS};
 use super::epipolar::{determined, fit_fundamental, fundamental_linear, sampson_distance};
 use super::five_point::essential_inliers;
 use super::homography::{estimate_homography, homography_minimal, homography_sampson_squared};
@@ -141,10 +141,10 @@ const LQS_CONFIDENCE: f64 = 0.99;
 /// the 99.9 % radius of its median error, redone while the mask shrinks
 /// ([`CONCENTRATION_STEPS`] times at most); then σ = √(Σ r² / dof) over the matches
 /// within that radius of the last model, or of the one `refine` fits to the last mask
-/// (where `concentrate` is a linear fit), dof = `per_match` · m − `params`. That median is of the model's own matches (of all the matches', a
-/// mismatch's or another face's error once the plane holds fewer than half: two faces
-/// made σ_h 6–11 px against 0.2–0.3), or of all when those are fewer than
-/// [`HELD_PER_SAMPLE`] per sample point.
+/// (where `concentrate` is a linear fit), dof = `per_match` · m − `params`. That median
+/// is of the model's own matches (of all the matches', a mismatch's or another face's
+/// error once the plane holds fewer than half: two faces made σ_h 6–11 px against
+/// 0.2–0.3), or of all when those are fewer than [`HELD_PER_SAMPLE`] per sample point.
 #[allow(clippy::too_many_arguments)]
 fn lqs_sigma<M>(
     desired: &[Point],
@@ -160,9 +160,7 @@ fn lqs_sigma<M>(
     let n = desired.len();
     // The scale, not the model, is what LQS gives: a spread pool of the matches shows it
     // as well as all of them, at a fraction of the cost on a detector's hundreds.
-    let pool: Vec<usize> = (0..n.min(LQS_POOL))
-        .map(|k| k * n / n.min(LQS_POOL))
-        .collect();
+    let pool = spread(n, LQS_POOL);
     let (m0, first) = lqs(
         pool.len(),
         sample_size,
@@ -263,6 +261,7 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
     } else {
         LQS_INLIERS
     };
+    let linear_f = |d: &[Point], i: &[Point]| fundamental_linear(d, i).and_then(determined).ok();
     let sigma_f = (n > 8 && !deadline.passed())
         .then(|| {
             lqs_sigma(
@@ -271,9 +270,9 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
                 8,
                 CHI2_1,
                 (1.0, 7.0),
-                |d, i| fundamental_linear(d, i).and_then(determined).ok(),
+                linear_f,
                 (
-                    &|d, i| fundamental_linear(d, i).and_then(determined).ok(),
+                    &linear_f,
                     Some(&|d, i| fit_fundamental(d, i).and_then(determined).ok()),
                 ),
                 |f, j| sampson_distance(f, &desired[j], &initial[j]).powi(2),
@@ -320,6 +319,17 @@ pub fn robust_inliers(
     Ok((mask, report))
 }
 
+/// A match's distance to a homography as the robust loop measures it: the Sampson error
+/// when the threshold comes from the noise (its χ² radius is in those units), else the
+/// transfer error the caller's pixels are on.
+fn homography_residual(g: &Mat3, desired: &Point, initial: &Point, from_noise: bool) -> f64 {
+    if from_noise {
+        homography_sampson_squared(g, desired, initial).sqrt()
+    } else {
+        transfer_error(g, desired, initial)
+    }
+}
+
 /// The caller's plane points that `mask` left out put back where the model refitted to
 /// it puts them within one tail step ([`TAIL_STEP`] ×) of its threshold: the caller
 /// vouches for them, and a detector's errors reach past any band (bench/sift.py: a true
@@ -337,14 +347,13 @@ fn vouched(
     let (d, i) = (kept(desired, &mask), kept(initial, &mask));
     let residual: Box<dyn Fn(usize) -> f64> = match report.model {
         RobustModel::Homography => match estimate_homography(&d, &i) {
-            Ok(g) if report.noise_px.is_some() => {
-                Box::new(move |j| homography_sampson_squared(&g, &desired[j], &initial[j]).sqrt())
-            }
-            Ok(g) => Box::new(move |j| transfer_error(&g, &desired[j], &initial[j])),
+            Ok(g) => Box::new(move |j| {
+                homography_residual(&g, &desired[j], &initial[j], report.noise_px.is_some())
+            }),
             Err(_) => return mask,
         },
         _ => match fit_fundamental(&d, &i) {
-            Ok((f, _)) => Box::new(move |j| sampson_distance(&f, &desired[j], &initial[j]).abs()),
+            Ok((f, _)) => Box::new(move |j| sampson_distance(&f, &desired[j], &initial[j])),
             Err(_) => return mask,
         },
     };
@@ -425,13 +434,8 @@ fn robust_mask(
     } else {
         RANSAC_MAX_ITERATIONS
     };
-    let h_residual = |g: &Mat3, j: usize| {
-        if noise_px.is_some() {
-            homography_sampson_squared(g, &desired[j], &initial[j]).sqrt()
-        } else {
-            transfer_error(g, &desired[j], &initial[j])
-        }
-    };
+    let h_residual =
+        |g: &Mat3, j: usize| homography_residual(g, &desired[j], &initial[j], noise_px.is_some());
     let h_mask = msac(n, 4, h_iterations, tau_h, fit_h, h_residual, deadline);
     deadline.check()?;
     let h_mask = h_mask.ok_or_else(|| {
@@ -610,7 +614,7 @@ fn chance_in_band(
     };
     let far = (0..desired.len())
         .filter(|&j| !h_mask[j] && !mask[j])
-        .map(|j| sampson_distance(&f.0, &desired[j], &initial[j]).abs())
+        .map(|j| sampson_distance(&f.0, &desired[j], &initial[j]))
         .filter(|r| *r > 2.0 * tau && *r <= 10.0 * tau)
         .count();
     far as f64 / 8.0
