@@ -160,6 +160,31 @@ fn plane_points_just_outside_the_band_are_the_callers_word() {
 /// The minimal samples' homography (4 matches, an 8 × 8 solve) is the DLT's: on exact
 /// matches of 20 scenes' planes within 1e-7 of each other (unit norm, sign fixed; 2e-9
 /// seen), and none where three of the points are collinear.
+/// The 8-point samples' F by elimination is the 8-point F of the eigenproblem: within
+/// 1e-7 (unit norm, up to sign) on 20 exact scenes of 8 points in general position, and
+/// `None` where the 8 are coplanar (a three-dimensional null space: F = [e]× H for any e).
+#[test]
+fn the_minimal_fundamental_is_the_8_points() {
+    use servopath::geometry::estimation::epipolar::{fundamental_linear, fundamental_minimal};
+    let mut rng = Rng::new(2065);
+    for scene_no in 0..20 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 2, 6);
+        let (initial, desired) = noisy(&scene, &xs, 0.0, &mut rng);
+        let minimal =
+            fundamental_minimal(&desired, &initial).expect("eight points in general position");
+        let (linear, _) = fundamental_linear(&desired, &initial).unwrap();
+        let gap = (minimal - linear).norm().min((minimal + linear).norm());
+        assert!(gap < 1e-7, "scene {scene_no}: {gap:e}");
+        let xs = scene.points(&mut rng, 8, 0);
+        let (initial, desired) = noisy(&scene, &xs, 0.0, &mut rng);
+        assert!(
+            fundamental_minimal(&desired, &initial).is_none(),
+            "scene {scene_no}: coplanar"
+        );
+    }
+}
+
 #[test]
 fn the_minimal_homography_is_the_dlts() {
     use servopath::geometry::estimation::homography::{homography_dlt, homography_minimal};

@@ -115,40 +115,50 @@ pub fn msac<M>(
     }
     let mut rng = SampleRng::new(0x5EED_5E70_0A7B_0001 ^ n as u64);
     let t2 = threshold * threshold;
-    let mut best: Option<(f64, Vec<bool>)> = None;
+    let squared = |model: &M, j: usize| {
+        let r = residual(model, j);
+        if r.is_finite() {
+            r * r
+        } else {
+            f64::INFINITY
+        }
+    };
+    let mut best: Option<(f64, M)> = None;
     let mut sample = Vec::with_capacity(sample_size);
     let mut limit = max_iterations.min(RANSAC_MAX_ITERATIONS);
     let mut i = 0;
-    while i < limit {
+    'samples: while i < limit {
         if i % DEADLINE_EVERY == 0 && deadline.passed() {
             break;
         }
         i += 1;
         rng.sample(n, sample_size, &mut sample);
         let Some(model) = fit(&sample) else { continue };
-        let mut score = 0.0;
-        let mut mask = vec![false; n];
-        for (j, m) in mask.iter_mut().enumerate() {
-            let r = residual(&model, j);
-            let r2 = if r.is_finite() { r * r } else { f64::INFINITY };
-            *m = r2 <= t2;
+        // The score only grows: once it reaches the best's, this model cannot win
+        // (the same choice as the whole sum, at a fraction of the residuals).
+        let bound = best.as_ref().map_or(f64::INFINITY, |(s, _)| *s);
+        let (mut score, mut inliers) = (0.0, 0usize);
+        for j in 0..n {
+            let r2 = squared(&model, j);
             score += r2.min(t2);
-        }
-        if best.as_ref().is_none_or(|(s, _)| score < *s) {
-            let inliers = mask.iter().filter(|m| **m).count() as f64 / n as f64;
-            let p_good = inliers.powi(sample_size as i32);
-            if p_good >= 1.0 {
-                limit = i;
-            } else if p_good > 0.0 {
-                let needed = ((1.0 - RANSAC_CONFIDENCE).ln() / (1.0 - p_good).ln()).ceil();
-                if needed.is_finite() {
-                    limit = limit.min((needed as usize).max(i));
-                }
+            inliers += usize::from(r2 <= t2);
+            if score >= bound {
+                continue 'samples;
             }
-            best = Some((score, mask));
         }
+        let p_good = (inliers as f64 / n as f64).powi(sample_size as i32);
+        if p_good >= 1.0 {
+            limit = i;
+        } else if p_good > 0.0 {
+            let needed = ((1.0 - RANSAC_CONFIDENCE).ln() / (1.0 - p_good).ln()).ceil();
+            if needed.is_finite() {
+                limit = limit.min((needed as usize).max(i));
+            }
+        }
+        best = Some((score, model));
     }
-    best.map(|(_, m)| m)
+    let (_, model) = best?;
+    Some((0..n).map(|j| squared(&model, j) <= t2).collect())
 }
 
 /// At most `most` of the indices 0..n, spread evenly (every ⌊k n / m⌋-th): the pools the

@@ -43,6 +43,21 @@ pub fn fit_fundamental(desired: &[Point], initial: &[Point]) -> Result<(Mat3, f6
     ))
 }
 
+/// The row of x0ᵀ F x* = 0 in F's entries (row-major), x* = `x`, x0 = `y`.
+fn epipolar_row(x: &Vec3, y: &Vec3) -> [f64; 9] {
+    [
+        y.x * x.x,
+        y.x * x.y,
+        y.x,
+        y.y * x.x,
+        y.y * x.y,
+        y.y,
+        x.x,
+        x.y,
+        1.0,
+    ]
+}
+
 /// The normalized 8-point fundamental matrix with rank 2 enforced (x0ᵀ F x* = 0, Hartley
 /// & Zisserman Alg. 11.1), ≥ 8 points, and the conditioning of its null space (small
 /// when the points do not determine F), whatever it is: the coplanarity test fits F to
@@ -58,17 +73,7 @@ pub fn fundamental_linear(desired: &[Point], initial: &[Point]) -> Result<(Mat3,
     let (nd, ni, pairs) = normalized_pairs(desired, initial);
     let mut ata = Gram9::new();
     for (x, y) in pairs {
-        ata.add(&[
-            y.x * x.x,
-            y.x * x.y,
-            y.x,
-            y.y * x.x,
-            y.y * x.y,
-            y.y,
-            x.x,
-            x.y,
-            1.0,
-        ]);
+        ata.add(&epipolar_row(&x, &y));
     }
     let (f, conditioning) = null_vector(&ata.matrix());
     let svd = mat_of(&f).svd(true, true);
@@ -94,6 +99,69 @@ pub fn fundamental_linear(desired: &[Point], initial: &[Point]) -> Result<(Mat3,
             "the fundamental matrix estimate is not finite",
         ))
     }
+}
+
+/// The fundamental matrix of exactly 8 matches (a minimal sample's): the 8 × 9 system of
+/// [`fundamental_linear`], its null vector by Gaussian elimination with complete
+/// pivoting, where the 9 × 9 eigenproblem costs several times as much, then rank 2.
+/// `None` where the last pivot is below [`DEGENERATE`] of the first (the 8 points do not
+/// determine F) or F is not finite.
+pub fn fundamental_minimal(desired: &[Point], initial: &[Point]) -> Option<Mat3> {
+    if desired.len() != 8 || initial.len() != 8 {
+        return None;
+    }
+    let (nd, ni, pairs) = normalized_pairs(desired, initial);
+    let mut a = [[0.0f64; 9]; 8];
+    for (row, (x, y)) in a.iter_mut().zip(pairs) {
+        *row = epipolar_row(&x, &y);
+    }
+    // Column k of the eliminated system is F's entry columns[k].
+    let mut columns: [usize; 9] = std::array::from_fn(|c| c);
+    let mut first = 0.0;
+    for k in 0..8 {
+        let (mut at, mut pivot) = ((k, k), 0.0);
+        for (r, row) in a.iter().enumerate().skip(k) {
+            for (c, v) in row.iter().enumerate().skip(k) {
+                if v.abs() > pivot {
+                    (at, pivot) = ((r, c), v.abs());
+                }
+            }
+        }
+        if k == 0 {
+            first = pivot;
+        }
+        // Never NaN: a NaN entry is never chosen, and all-NaN leaves the pivot at 0.
+        if pivot <= DEGENERATE * first {
+            return None;
+        }
+        a.swap(k, at.0);
+        for row in a.iter_mut() {
+            row.swap(k, at.1);
+        }
+        columns.swap(k, at.1);
+        let (done, rest) = a.split_at_mut(k + 1);
+        let top = &done[k];
+        for row in rest {
+            let m = row[k] / top[k];
+            for c in k..9 {
+                row[c] -= m * top[c];
+            }
+        }
+    }
+    // The free unknown at 1, the others by back-substitution.
+    let mut x = [0.0; 9];
+    x[8] = 1.0;
+    for k in (0..8).rev() {
+        let s: f64 = (k + 1..9).map(|j| a[k][j] * x[j]).sum();
+        x[k] = -s / a[k][k];
+    }
+    let mut f = Vec9::zeros();
+    for (k, &c) in columns.iter().enumerate() {
+        f[c] = x[k];
+    }
+    let f = ni.t.transpose() * rank2(&mat_of(&f))? * nd.t;
+    let norm = f.norm();
+    (norm > 0.0 && all_finite(&f)).then(|| f / norm)
 }
 
 /// The rank-2 matrix nearest to `f` (its smallest singular value set to zero), unit norm.

@@ -4,7 +4,9 @@
 use std::borrow::Cow;
 
 use super::consensus::{lqs, lqs_iterations, msac, spread, RANSAC_MAX_ITERATIONS};
-use super::epipolar::{determined, fit_fundamental, fundamental_linear, sampson_distance};
+use super::epipolar::{
+    determined, fit_fundamental, fundamental_linear, fundamental_minimal, sampson_distance,
+};
 use super::five_point::essential_inliers;
 use super::homography::{estimate_homography, homography_minimal, homography_sampson_squared};
 use super::linear::{transfer_error, Point};
@@ -270,7 +272,7 @@ fn robust_noise(desired: &[Point], initial: &[Point], deadline: Deadline) -> Opt
                 8,
                 CHI2_1,
                 (1.0, 7.0),
-                linear_f,
+                fundamental_minimal,
                 (
                     &linear_f,
                     Some(&|d, i| fit_fundamental(d, i).and_then(determined).ok()),
@@ -654,7 +656,7 @@ fn f_inliers(
     let n = desired.len();
     let fit_f = |s: &[usize]| {
         let (d, p) = subset(desired, initial, s);
-        fundamental_linear(&d, &p).and_then(determined).ok()
+        fundamental_minimal(&d, &p)
     };
     let f_residual = |f: &Mat3, j: usize| sampson_distance(f, &desired[j], &initial[j]);
     let mask = msac(
