@@ -85,3 +85,37 @@ fn five_to_seven_exact_matches_give_the_true_calibrated_fundamental_matrix() {
         );
     }
 }
+
+/// The plane test's F from the robust loop's (`refine_calibrated`) is the one the fives
+/// give (`calibrated_fundamental`): from the true pose moved by 0.01 in E's entries, on
+/// 40 noisy non-coplanar matches (σ = 0.5 px), the refined F's Sampson cost is within
+/// 0.1 % of the fives' in each of 20 scenes.
+#[test]
+fn the_robust_loops_calibrated_f_refined_is_the_fives() {
+    use crate::noise::noisy;
+    use servopath::geometry::estimation::five_point::refine_calibrated;
+    use servopath::geometry::estimation::sampson_distance;
+    let mut rng = Rng::new(7);
+    for scene_no in 0..20 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 0, 40);
+        let (initial, desired) = noisy(&scene, &xs, 0.5, &mut rng);
+        let (k, k_inv) = (scene.k, scene.k_inv());
+        let cost = |f: &Mat3| -> f64 {
+            desired
+                .iter()
+                .zip(&initial)
+                .map(|(d, i)| sampson_distance(f, d, i).powi(2))
+                .sum()
+        };
+        let (fives, _) = calibrated_fundamental(&desired, &initial, &k, &k_inv, None).unwrap();
+        let moved = true_essential(&scene) + Mat3::from_fn(|r, c| 0.01 * ((r + 2 * c) % 3) as f64);
+        let start = k_inv.transpose() * moved * k_inv;
+        let refined = refine_calibrated(&start, &desired, &initial, &k, &k_inv).unwrap();
+        let (a, b) = (cost(&refined), cost(&fives));
+        assert!(
+            (a - b).abs() <= 1e-3 * b,
+            "scene {scene_no}: {a:e} against {b:e}"
+        );
+    }
+}

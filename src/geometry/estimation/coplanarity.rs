@@ -28,7 +28,7 @@ use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor};
 use crate::geometry::estimation::epipolar::{
     fit_fundamental, fundamental_linear, sampson_distance,
 };
-use crate::geometry::estimation::five_point::calibrated_fundamental;
+use crate::geometry::estimation::five_point::{calibrated_fundamental, refine_calibrated};
 use crate::geometry::estimation::homography::homography_sampson_squared;
 use crate::geometry::estimation::linear::{Point, DEGENERATE};
 use crate::geometry::linalg::Mat3;
@@ -119,18 +119,24 @@ pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<
 /// The test with K (≥ [`MIN_POINTS`] matches): H against the calibrated F of
 /// [`calibrated_fundamental`] (5 degrees of freedom, determined by planar points too), so
 /// T = [(RSS_H − RSS_E)/(n − 3)] / [RSS_E/(n − 5)] against F(n − 3, n − 5): three more
-/// degrees of freedom for the noise than F's test, where 10–15 matches have few. `None`
-/// where no essential matrix fits.
+/// degrees of freedom for the noise than F's test, where 10–15 matches have few. `robust`:
+/// the calibrated F the robust loop narrowed these matches to, if it did
+/// ([`refine_calibrated`]: refined, without new fives). `None` where no essential matrix
+/// fits.
 pub fn plane_evidence_calibrated(
     h: &Mat3,
     desired: &[Point],
     initial: &[Point],
-    k: &Mat3,
-    k_inv: &Mat3,
+    (k, k_inv): (&Mat3, &Mat3),
+    robust: Option<&Mat3>,
 ) -> Option<PlaneEvidence> {
     let fit = || {
-        // The 8-point F as one start (none where planar points leave it undetermined):
-        // linear, as the refinement of E from it does what refining it first would.
+        // The robust loop's calibrated F, refined here; else the 8-point F as one start
+        // (none where planar points leave it undetermined): linear, as the refinement of
+        // E from it does what refining it first would.
+        if let Some(f) = robust {
+            return Some((refine_calibrated(f, desired, initial, k, k_inv).ok()?, 1.0));
+        }
         let start = fundamental_linear(desired, initial)
             .ok()
             .filter(|(_, c)| *c >= DEGENERATE)

@@ -267,12 +267,7 @@ pub fn calibrated_fundamental(
             format!("the five-point essential matrix takes at least 5 matches, got {n}"),
         ));
     }
-    let ray = |p: &Point| {
-        let r = k_inv * Vec3::new(p.x, p.y, 1.0);
-        r / r.norm()
-    };
-    let a: Vec<Vec3> = desired.iter().map(ray).collect();
-    let b: Vec<Vec3> = initial.iter().map(ray).collect();
+    let (a, b) = (rays(desired, k_inv), rays(initial, k_inv));
     // (points in front, Sampson cost) of a pixel F over the matches `on`, the larger the
     // better.
     let score_on = |f: &Mat3, on: &[usize]| {
@@ -280,13 +275,7 @@ pub fn calibrated_fundamental(
             .iter()
             .map(|&j| sampson_residual(f, &desired[j], &initial[j]).powi(2))
             .sum();
-        let e = k.transpose() * f * k;
-        let front = essential_poses(&e).map_or(0, |p| {
-            p.iter()
-                .map(|pose| in_front(pose, on, &a, &b))
-                .max()
-                .unwrap_or(0)
-        });
+        let front = most_in_front(&(k.transpose() * f * k), on, &a, &b);
         (front, if cost.is_finite() { cost } else { f64::MAX })
     };
     // The solver's candidates differ grossly: a spread pool ranks them as all would.
@@ -336,8 +325,51 @@ pub fn calibrated_fundamental(
             found = Some(other);
         }
     }
+    in_front_of_most(found.map(|((front, _), f)| (front, f)), n).map(|f| (f, valid.len().max(1)))
+}
+
+/// A calibrated pixel F that already fits these matches (the robust loop's, of
+/// [`essential_inliers`]) refined on all of them ([`refine_essential`]), without the
+/// fives of [`calibrated_fundamental`]: the robust loop chose it among 30. An error, as
+/// there, where it puts half of the matches or fewer in front of both cameras.
+pub fn refine_calibrated(
+    f: &Mat3,
+    desired: &[Point],
+    initial: &[Point],
+    k: &Mat3,
+    k_inv: &Mat3,
+) -> Result<Mat3> {
+    let r = refine_essential(f, k, k_inv, desired, initial, F_ITERATIONS).unwrap_or(*f);
+    let on: Vec<usize> = (0..desired.len()).collect();
+    let (a, b) = (rays(desired, k_inv), rays(initial, k_inv));
+    let front = most_in_front(&(k.transpose() * r * k), &on, &a, &b);
+    in_front_of_most(Some((front, r)), desired.len())
+}
+
+/// The unit rays K⁻¹(u, v, 1) of pixels.
+fn rays(points: &[Point], k_inv: &Mat3) -> Vec<Vec3> {
+    let ray = |p: &Point| {
+        let r = k_inv * Vec3::new(p.x, p.y, 1.0);
+        r / r.norm()
+    };
+    points.iter().map(ray).collect()
+}
+
+/// The most of the matches `on` (rays `desired`, `initial`) one of E's four poses puts
+/// in front of both cameras.
+fn most_in_front(e: &Mat3, on: &[usize], desired: &[Vec3], initial: &[Vec3]) -> usize {
+    essential_poses(e).map_or(0, |p| {
+        p.iter()
+            .map(|pose| in_front(pose, on, desired, initial))
+            .max()
+            .unwrap_or(0)
+    })
+}
+
+/// The F found when it puts more than half of the `n` matches in front of both cameras.
+fn in_front_of_most(found: Option<(usize, Mat3)>, n: usize) -> Result<Mat3> {
     match found {
-        Some(((front, _), f)) if 2 * front > n => Ok((f, valid.len().max(1))),
+        Some((front, f)) if 2 * front > n => Ok(f),
         _ => Err(GeometryError::degenerate(
             "points",
             "no essential matrix of the matches puts them in front of both cameras: check K \
@@ -374,8 +406,9 @@ const ESSENTIAL_PASSES: usize = 3;
 /// essential matrix, of fives drawn from the mask, with the least truncated cost
 /// Σ min(r², τ²) over it (over [`SCORE_POOL`] of its matches at most; as MSAC scores: the mask's mismatches cannot pull it, where a
 /// least-squares fit to them gave 3 px); then refined on its matches
-/// ([`refine_essential`]) and masked again, until the mask no longer changes. `None`
-/// where no essential matrix comes of the mask, or once `deadline` has passed.
+/// ([`refine_essential`]) and masked again, until the mask no longer changes; with the
+/// pixel F of that pose. `None` where no essential matrix comes of the mask, or once
+/// `deadline` has passed.
 pub fn essential_inliers(
     desired: &[Point],
     initial: &[Point],
@@ -383,7 +416,7 @@ pub fn essential_inliers(
     tau: f64,
     (k, k_inv): (&Mat3, &Mat3),
     deadline: Deadline,
-) -> Option<Vec<bool>> {
+) -> Option<(Vec<bool>, Mat3)> {
     // The fits and scores run on a spread pool of the mask's matches: a pose has 5
     // parameters, and a detector's 20,000 would outlive a deadline in one refinement.
     let pool = |mask: &[bool]| -> Vec<usize> {
@@ -445,7 +478,7 @@ pub fn essential_inliers(
         }
         mask = next;
     }
-    Some(mask)
+    Some((mask, f))
 }
 
 /// Fives tried at most: every five of 8 matches.

@@ -47,6 +47,15 @@ pub struct RobustReport {
     pub model: RobustModel,
 }
 
+/// What robust estimation found: the inlier mask, what it used, and with K the calibrated
+/// F its mask was narrowed to (the start of the plane test's, which then draws no fives).
+#[derive(Debug, Clone)]
+pub struct RobustFit {
+    pub mask: Vec<bool>,
+    pub report: RobustReport,
+    pub calibrated: Option<Mat3>,
+}
+
 /// The model robust estimation took the inliers of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RobustModel {
@@ -304,8 +313,8 @@ pub fn robust_inliers(
     plane_points: Option<[usize; 3]>,
     k: Option<(&Mat3, &Mat3)>,
     deadline: Deadline,
-) -> Result<(Vec<bool>, RobustReport)> {
-    let (mask, report) = robust_mask(
+) -> Result<RobustFit> {
+    let fit = robust_mask(
         desired,
         initial,
         threshold,
@@ -315,10 +324,10 @@ pub fn robust_inliers(
         deadline,
     )?;
     let mask = match plane_points {
-        Some(p) => vouched(mask, p, &report, desired, initial),
-        None => mask,
+        Some(p) => vouched(fit.mask, p, &fit.report, desired, initial),
+        None => fit.mask,
     };
-    Ok((mask, report))
+    Ok(RobustFit { mask, ..fit })
 }
 
 /// A match's distance to a homography as the robust loop measures it: the Sampson error
@@ -376,13 +385,17 @@ fn robust_mask(
     plane_points: Option<[usize; 3]>,
     k: Option<(&Mat3, &Mat3)>,
     deadline: Deadline,
-) -> Result<(Vec<bool>, RobustReport)> {
+) -> Result<RobustFit> {
     let n = desired.len();
     // With K, an F's mask is the calibrated F's (five_point::essential_inliers).
     let calibrated = |found: Refit| {
         let (mask, tau) = (&found.mask, found.threshold);
         match k.and_then(|k| essential_inliers(desired, initial, mask, tau, k, deadline)) {
-            Some(mask) => Refit { mask, ..found },
+            Some((mask, f)) => Refit {
+                mask,
+                calibrated: Some(f),
+                ..found
+            },
             None => found,
         }
     };
@@ -494,13 +507,22 @@ fn robust_mask(
                 }
                 report.threshold_px = found.threshold;
                 report.model = RobustModel::PlaneAndParallax;
-                return Ok((found.mask, report));
+                return Ok(RobustFit {
+                    mask: found.mask,
+                    report,
+                    calibrated: found.calibrated,
+                });
             }
         }
         deadline.check()?;
     }
+    let homography = |report| RobustFit {
+        mask: h_refit.mask.clone(),
+        report,
+        calibrated: None,
+    };
     if h_count * 2 >= n || n < 8 {
-        return Ok((h_refit.mask, report));
+        return Ok(homography(report));
     }
     let f_mask = f_inliers(desired, initial, (tau_f, derived), deadline).map(calibrated);
     deadline.check()?;
@@ -508,9 +530,13 @@ fn robust_mask(
         Some(f) => {
             report.threshold_px = f.threshold;
             report.model = RobustModel::Fundamental;
-            Ok((f.mask, report))
+            Ok(RobustFit {
+                mask: f.mask,
+                report,
+                calibrated: f.calibrated,
+            })
         }
-        None => Ok((h_refit.mask, report)),
+        None => Ok(homography(report)),
     }
 }
 
@@ -671,10 +697,12 @@ fn f_inliers(
     Some(refit_f_mask(mask, desired, initial, (tau, tails)))
 }
 
-/// A refitted mask: the matches within `threshold` of the refitted model.
+/// A refitted mask: the matches within `threshold` of the refitted model, and with K the
+/// calibrated F it was narrowed to ([`essential_inliers`]).
 struct Refit {
     mask: Vec<bool>,
     threshold: f64,
+    calibrated: Option<Mat3>,
 }
 
 /// MSAC's mask is that of its best minimal sample, whose model carries the noise of 4
@@ -706,7 +734,11 @@ fn refit_mask<M>(
         }
         mask = next;
     }
-    Refit { mask, threshold }
+    Refit {
+        mask,
+        threshold,
+        calibrated: None,
+    }
 }
 
 /// A threshold derived from σ̂ widened to the tail of the errors (docs/MATH.md,

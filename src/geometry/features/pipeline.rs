@@ -7,13 +7,13 @@ use super::lines::PlannedLine;
 use super::matches::{check_points, duplicates};
 use super::plan::FeaturePlan;
 use super::reference::reference_plane;
-use super::reference::{reference_with_lines, WithLines};
+use super::reference::{reference_with_lines, PointMasks, WithLines};
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::estimation::lines::{line_errors, LineMatch};
 use crate::geometry::estimation::robust;
-use crate::geometry::estimation::{InlierThreshold, RobustReport};
+use crate::geometry::estimation::InlierThreshold;
 use crate::geometry::linalg::{Mat3, PointArray, Vec3};
-use robust::{robust_inliers, subset};
+use robust::{robust_inliers, subset, RobustFit};
 
 /// Plan the features, stage by stage: check the input, find the inliers, estimate G0
 /// and the plane, plan the collineation path (decomposition), choose the epipole, fit βᵢ.
@@ -28,14 +28,14 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         line_inliers,
         robust,
     } = if input.lines.is_empty() {
-        let (estimated, inliers, robust) = inlier_mask(input)?;
+        let masks = inlier_mask(input)?;
         input.deadline.check()?;
         WithLines {
-            reference: reference_plane(input, &estimated)?,
-            estimated,
-            inliers,
+            reference: reference_plane(input, &masks.estimated, masks.calibrated.as_ref())?,
+            estimated: masks.estimated,
+            inliers: masks.inliers,
             line_inliers: Vec::new(),
-            robust,
+            robust: masks.robust,
         }
     } else {
         // Fewer than 4 points: the points and lines decide together.
@@ -185,17 +185,16 @@ fn check_input(input: &FeatureInput<'_>) -> Result<()> {
     Ok(())
 }
 
-/// The estimation's mask, the inliers reported, and what robust estimation used.
-type Masks = (Vec<bool>, Vec<bool>, Option<RobustReport>);
-
 /// Stage 2: the matches the estimation uses (the inliers, all of them without `robust`,
 /// less the exact duplicates of earlier ones, which robust estimation merges), the
-/// inliers reported (a duplicate is what its original is), and what robust estimation
-/// used.
-fn inlier_mask(input: &FeatureInput<'_>) -> Result<Masks> {
+/// inliers reported (a duplicate is what its original is), what robust estimation
+/// used, and the calibrated F it found.
+fn inlier_mask(input: &FeatureInput<'_>) -> Result<PointMasks> {
     let n = input.initial.len();
-    let (estimated, inliers, report) = match (input.held_inliers, input.robust) {
-        (Some((mask, report)), _) if mask.len() == n => (mask.to_vec(), mask.to_vec(), report),
+    let (estimated, inliers, report, calibrated) = match (input.held_inliers, input.robust) {
+        (Some((mask, report)), _) if mask.len() == n => {
+            (mask.to_vec(), mask.to_vec(), report, None)
+        }
         (_, Some(InlierThreshold::Pixels(t))) if !(t.is_finite() && t > 0.0) => {
             return Err(GeometryError::invalid(
                 "robust.threshold_px",
@@ -211,7 +210,11 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<Masks> {
                 let at = |j: usize| unique.binary_search(&copy_of[j].unwrap_or(j)).ok();
                 Some([at(p[0])?, at(p[1])?, at(p[2])?])
             });
-            let (mask, mut report) = robust_inliers(
+            let RobustFit {
+                mask,
+                mut report,
+                calibrated,
+            } = robust_inliers(
                 &d,
                 &i,
                 threshold,
@@ -226,9 +229,9 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<Masks> {
                 estimated[j] = m;
             }
             let inliers = (0..n).map(|j| estimated[copy_of[j].unwrap_or(j)]).collect();
-            (estimated, inliers, Some(report))
+            (estimated, inliers, Some(report), calibrated)
         }
-        (_, None) => (vec![true; n], vec![true; n], None),
+        (_, None) => (vec![true; n], vec![true; n], None, None),
     };
     let count = estimated.iter().filter(|&&m| m).count();
     if count < 4 {
@@ -237,5 +240,10 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<Masks> {
             format!("only {count} inliers: at least 4 are needed"),
         ));
     }
-    Ok((estimated, inliers, report))
+    Ok(PointMasks {
+        estimated,
+        inliers,
+        robust: report,
+        calibrated,
+    })
 }

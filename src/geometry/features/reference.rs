@@ -121,7 +121,11 @@ pub(super) struct Reference {
 
 /// Stage 3: G0 and its plane, given or estimated (the coplanar homography, or a virtual
 /// plane through three points with the epipole of F: docs/MATH.md, "Features").
-pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Result<Reference> {
+pub(super) fn reference_plane(
+    input: &FeatureInput<'_>,
+    inliers: &[bool],
+    calibrated: Option<&Mat3>,
+) -> Result<Reference> {
     let (initial, desired) = (input.initial, input.desired);
     let (d_in, i_in) = (kept(desired, inliers), kept(initial, inliers));
     // Plane or not: the caller's tolerance when given, else the data's test (with ≥ 10
@@ -147,8 +151,8 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, inliers: &[bool]) -> Res
                             g,
                             &d_in,
                             &i_in,
-                            k.matrix(),
-                            k.inverse(),
+                            (k.matrix(), k.inverse()),
+                            calibrated,
                         ),
                         None => coplanarity::plane_evidence(g, &d_in, &i_in),
                     }
@@ -385,8 +389,14 @@ pub(super) struct WithLines {
 /// Points from which their homography starts the refinement with lines.
 const POINTS_TO_START: usize = 8;
 
-/// The points' masks of stage 2, with what robust estimation used.
-pub(super) type PointMasks = (Vec<bool>, Vec<bool>, Option<RobustReport>);
+/// Stage 2's masks: the matches the estimation uses, the inliers reported, what robust
+/// estimation used, and with K the calibrated F it narrowed its mask to.
+pub(super) struct PointMasks {
+    pub(super) estimated: Vec<bool>,
+    pub(super) inliers: Vec<bool>,
+    pub(super) robust: Option<RobustReport>,
+    pub(super) calibrated: Option<Mat3>,
+}
 
 /// Stages 2–3 with lines: G0 and its plane as [`reference_plane`] gives them from the
 /// points (`masks`: at least 4 of them), refit to the points and lines together when
@@ -399,8 +409,14 @@ pub(super) fn reference_with_lines(
     masks: Option<PointMasks>,
 ) -> Result<WithLines> {
     let lines = input.lines;
-    if let Some((estimated, inliers, robust)) = masks {
-        let mut reference = reference_plane(input, &estimated)?;
+    if let Some(PointMasks {
+        estimated,
+        inliers,
+        robust,
+        calibrated,
+    }) = masks
+    {
+        let mut reference = reference_plane(input, &estimated, calibrated.as_ref())?;
         let judged = reference.plane == Plane::Coplanar
             || (reference.plane == Plane::Given && reference.epipole.is_none());
         let line_inliers: Vec<bool> = match robust.as_ref().map(|r| r.threshold_px) {
