@@ -2,6 +2,7 @@
 
 use crate::support::scene::{matches, Class, Rng, Scene, V3};
 use servopath::geometry::estimation::five_point::{calibrated_fundamental, essentials};
+use servopath::geometry::estimation::{sampson_distance, Point};
 use servopath::geometry::linalg::{Mat3, Vec3};
 
 /// [t]× of a vector.
@@ -13,6 +14,15 @@ fn cross_matrix(t: &V3) -> Mat3 {
 fn true_essential(scene: &Scene) -> Mat3 {
     let e = cross_matrix(&scene.b0) * scene.rotation_at(0.0);
     e / e.norm()
+}
+
+/// Σ of the squared Sampson distances of the matches to a pixel F.
+fn sampson_cost(f: &Mat3, desired: &[Point], initial: &[Point]) -> f64 {
+    desired
+        .iter()
+        .zip(initial)
+        .map(|(d, i)| sampson_distance(f, d, i).powi(2))
+        .sum()
 }
 
 /// The distance between two essential matrices, up to sign.
@@ -94,20 +104,13 @@ fn five_to_seven_exact_matches_give_the_true_calibrated_fundamental_matrix() {
 fn the_robust_loops_calibrated_f_refined_is_the_fives() {
     use crate::noise::noisy;
     use servopath::geometry::estimation::five_point::refine_calibrated;
-    use servopath::geometry::estimation::sampson_distance;
     let mut rng = Rng::new(7);
     for scene_no in 0..20 {
         let scene = Scene::visible(&mut rng, Class::General);
         let xs = scene.points(&mut rng, 0, 40);
         let (initial, desired) = noisy(&scene, &xs, 0.5, &mut rng);
         let (k, k_inv) = (scene.k, scene.k_inv());
-        let cost = |f: &Mat3| -> f64 {
-            desired
-                .iter()
-                .zip(&initial)
-                .map(|(d, i)| sampson_distance(f, d, i).powi(2))
-                .sum()
-        };
+        let cost = |f: &Mat3| sampson_cost(f, &desired, &initial);
         let (fives, _) = calibrated_fundamental(&desired, &initial, &k, &k_inv, None).unwrap();
         let moved = true_essential(&scene) + Mat3::from_fn(|r, c| 0.01 * ((r + 2 * c) % 3) as f64);
         let start = k_inv.transpose() * moved * k_inv;
@@ -118,4 +121,34 @@ fn the_robust_loops_calibrated_f_refined_is_the_fives() {
             "scene {scene_no}: {a:e} against {b:e}"
         );
     }
+}
+
+/// With few matches the 8-point F fits their noise, and the fives beside it must be all
+/// of them: on 8 matches (3 on a plane, 5 off it) at σ = 1 px, the calibrated F started
+/// from the 8-point F (as the pipeline calls it) has the Sampson cost of the fives alone
+/// (every five of the 8) within 0.01 % in at least 299 of 300 scenes (all 300 seen; with 6
+/// fives beside the start, 7 were 3–93 % above).
+#[test]
+fn few_matches_reach_the_pose_of_least_error() {
+    use crate::noise::noisy;
+    use servopath::geometry::estimation::fit_fundamental;
+    let mut rng = Rng::new(8);
+    let mut above = Vec::new();
+    for scene_no in 0..300 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 3, 5);
+        let (initial, desired) = noisy(&scene, &xs, 1.0, &mut rng);
+        let (k, k_inv) = (scene.k, scene.k_inv());
+        let cost = |f: &Mat3| sampson_cost(f, &desired, &initial);
+        let start = fit_fundamental(&desired, &initial).ok().map(|(f, _)| f);
+        let fit = |start: Option<&Mat3>| {
+            calibrated_fundamental(&desired, &initial, &k, &k_inv, start)
+                .map_or(f64::INFINITY, |(f, _)| cost(&f))
+        };
+        let (started, fives) = (fit(start.as_ref()), fit(None));
+        if started > 1.0001 * fives {
+            above.push((scene_no, started / fives));
+        }
+    }
+    assert!(above.len() <= 1, "above the fives' cost: {above:?}");
 }

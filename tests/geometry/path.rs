@@ -633,3 +633,49 @@ fn swept_displacements_for_every_motion_request() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// A virtual plane's three points are reconstructions: noise may put one of little
+/// parallax behind the camera, so the true decomposition has 2 of the 3 in front while
+/// the other rotation has all 3. With the data's epipole, that epipole decides among the
+/// candidates with most points in front: the true pose in 20 of 20 scenes (before, only
+/// the other rotation was left: bench/noise.py's 3 + 5 off the plane, 391 px off).
+#[test]
+fn the_epipole_decides_where_noise_put_a_plane_point_behind() {
+    use servopath::geometry::path::decomposition::{decompose, Evidence};
+    let mut rng = Rng::new(4);
+    let mut checked = 0;
+    while checked < 20 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let n = scene.normal;
+        let spread = n.x * n.x + n.y * n.y;
+        if spread < 0.01 {
+            continue;
+        }
+        let h = scene.r0_matrix() + scene.b0 * n.transpose() / scene.distance;
+        // Two rays of the plane in front of the camera, and one that meets it behind.
+        let c = (n.z + 0.5) / spread;
+        let mut rays: Vec<V3> = scene
+            .points(&mut rng, 2, 0)
+            .iter()
+            .map(|x| x / x.z)
+            .collect();
+        rays.push(V3::new(-c * n.x, -c * n.y, 1.0));
+        assert!(rays[2].dot(&n) < 0.0 && rays[..2].iter().all(|r| r.dot(&n) > 0.0));
+        let evidence = Evidence {
+            rays: &rays,
+            normal_hint: None,
+            epipole_direction: Some(scene.b0),
+        };
+        let Ok(d) = decompose(&h, &evidence) else {
+            panic!("scene {checked}: not decomposed");
+        };
+        let chosen = d.chosen();
+        assert!(
+            (chosen.rotation - scene.r0_matrix()).norm() < 1e-8,
+            "scene {checked}: {:?} chosen ({})",
+            chosen.rotation_vector,
+            d.reason.as_str()
+        );
+        checked += 1;
+    }
+}

@@ -244,8 +244,8 @@ fn in_front((r, t): &(Mat3, Vec3), on: &[usize], desired: &[Vec3], initial: &[Ve
 }
 
 /// The calibrated F (K⁻ᵀ E K⁻¹, unit norm) of ≥ 5 matches: fives of them solved by
-/// [`essentials`] (every five up to 8 matches, else [`MAX_FIVES`] drawn; with `start`,
-/// [`FIVES_WITH_START`]), each scored as the pose it is refined from (the nearest
+/// [`essentials`] (every five up to 8 matches, else [`MAX_FIVES`] drawn; with `start`
+/// and [`MATCHES_FOR_START`] matches, [`FIVES_WITH_START`]), each scored as the pose it is refined from (the nearest
 /// essential matrix), the candidate that puts the most matches in front (counts within
 /// n/20 as equal: noise turns a few of hundreds), then has the least Sampson error over
 /// them (a spread pool of [`SCORE_POOL`] of them at most), refined by
@@ -287,12 +287,17 @@ pub fn calibrated_fundamental(
             x.0 > y.0 + slack || (x.0 + slack >= y.0 && x.1 < y.1)
         }
     };
-    let (better, better_in_pool) = (better_by(n / 20), better_by(pool.len() / 20));
+    // One point of 8 or more may fall behind a camera by noise alone (a point of little
+    // parallax: the maximum-likelihood pose has one so in bench/noise.py's 3 + 5 off);
+    // fewer fit every candidate nearly exactly, and then only cheirality tells.
+    let slack = |m: usize| if m >= 8 { (m / 20).max(1) } else { m / 20 };
+    let (better, better_in_pool) = (better_by(slack(n)), better_by(slack(pool.len())));
     let mut best: Option<((usize, f64), Mat3)> = None;
     // With 5 matches: the distinct candidates that put them all in front (up to sign).
     let mut valid: SmallVec<[Mat3; 10]> = SmallVec::new();
-    // With the 8-point start a few fives are a second opinion; without it, they are all.
-    let budget = if start.is_some() {
+    // With the 8-point start and many matches a few fives are a second opinion; with few,
+    // the 8-point F is noise's, and the fives are all there is.
+    let budget = if start.is_some() && n >= MATCHES_FOR_START {
         FIVES_WITH_START
     } else {
         MAX_FIVES
@@ -488,8 +493,14 @@ pub const MAX_FIVES: usize = 56;
 /// [`essential_inliers`] are ranked on.
 pub const SCORE_POOL: usize = 200;
 
-/// Fives tried beside the 8-point start (≥ 8 matches).
+/// Fives tried beside the 8-point start, from [`MATCHES_FOR_START`] matches on.
 pub const FIVES_WITH_START: usize = 6;
+
+/// The matches from which the 8-point F is a start worth more than [`MAX_FIVES`] fives:
+/// with 8 at σ = 1 px it fits their noise (an RMS of 0.01 px), and its E and the 6 fives
+/// beside it missed the pose of least error in 2 of 100 scenes of bench/noise.py's
+/// 3 + 5 (cost 29 and 16 against 8.5 and 4.2; 80 and 66 px off at s*(0.5)).
+pub const MATCHES_FOR_START: usize = 20;
 
 /// The fives of 0..n tried: every one in lexicographic order while there are at most
 /// `budget`, else that many drawn (seeded by n, so a request's answer repeats).

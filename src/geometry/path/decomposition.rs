@@ -179,7 +179,8 @@ const EPIPOLE_GAP: f64 = 0.01;
 /// camera (n*ᵀ K̂⁻¹ x*ᵢ > 0, docs/MATH.md item 4; where none puts all in front, those
 /// that put the most, when that is most of them, counted in `behind`) and select: the
 /// epipole when it tells the candidates apart, then the normal hint, then the normal
-/// closest to the optical axis.
+/// closest to the optical axis. An epipole that tells apart the candidates putting most
+/// of the points in front (not only the most) chooses among those.
 pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
     let all = all_solutions(h)?;
     let axis = [Vec3::new(0.0, 0.0, 1.0)];
@@ -204,6 +205,31 @@ pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
         rays.len()
     };
     let behind = rays.len() - needed;
+    let epipole = evidence
+        .epipole_direction
+        .filter(|e| e.norm() > 0.0)
+        .map(|e| e.normalize());
+    // With an epipole, the translation it shows decides among the candidates that put
+    // most points in front: a virtual plane's three are reconstructions, and noise puts
+    // one of little parallax behind the camera, which left only the other rotation
+    // (bench/noise.py, 3 + 5 off the plane at σ = 1 px: 391 px off where the pose was right).
+    if let Some(e) = epipole {
+        let majority: Candidates = all
+            .iter()
+            .filter(|c| c.translation != Vec3::zeros() && 2 * in_front(c) > rays.len())
+            .cloned()
+            .collect();
+        let (selected, gap) = best_of(&majority, &|c| epipole_score(c, &e));
+        if majority.len() > 1 && gap > EPIPOLE_GAP {
+            return Ok(Decomposition {
+                candidates: majority,
+                selected,
+                reason: SelectionReason::Epipole,
+                ambiguous: false,
+                behind: 0,
+            });
+        }
+    }
     let candidates: Candidates = all
         .into_iter()
         .filter(|c| c.translation == Vec3::zeros() || in_front(c) == needed)
@@ -228,37 +254,10 @@ pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
         .normal_hint
         .filter(|h| h.norm() > 0.0)
         .map(|h| h.normalize());
-    let epipole = evidence
-        .epipole_direction
-        .filter(|e| e.norm() > 0.0)
-        .map(|e| e.normalize());
-    // The best of the candidates by a score (larger is better), the first of equals, and
-    // the best score of the others (`candidates` holds two to four).
-    let rank = |score: &dyn Fn(&Candidate) -> f64| {
-        let scores = candidates.iter().map(score).enumerate();
-        let first_best = |best: Option<(usize, f64)>, (j, s): (usize, f64)| match best {
-            Some((_, b)) if s.total_cmp(&b).is_le() => best,
-            _ => Some((j, s)),
-        };
-        let (selected, best) = scores.clone().fold(None, first_best).unwrap_or((0, 0.0));
-        let (_, runner_up) = scores
-            .filter(|&(j, _)| j != selected)
-            .fold(None, first_best)
-            .unwrap_or((0, f64::NEG_INFINITY));
-        (selected, best - runner_up)
-    };
+    let rank = |score: &dyn Fn(&Candidate) -> f64| best_of(&candidates, score);
     // An epipole is a measurement of the direction of b0: it decides when it tells the
     // candidates apart; the caller's rough normal next, then the optical axis.
-    let by_epipole = epipole.map(|e| {
-        rank(&|c: &Candidate| {
-            let t = c.translation.norm();
-            if t == 0.0 {
-                0.0
-            } else {
-                c.translation.dot(&e).abs() / t
-            }
-        })
-    });
+    let by_epipole = epipole.map(|e| rank(&|c: &Candidate| epipole_score(c, &e)));
     let (reason, (selected, gap)) = match (by_epipole, hint) {
         (Some(r), _) if r.1 > EPIPOLE_GAP => (SelectionReason::Epipole, r),
         (_, Some(hint)) => (
@@ -280,4 +279,31 @@ pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
         ambiguous,
         behind,
     })
+}
+
+/// The best of `candidates` by `score` (larger is better), the first of equals, and its
+/// lead over the best of the others (−∞ with a single candidate).
+fn best_of(candidates: &[Candidate], score: &dyn Fn(&Candidate) -> f64) -> (usize, f64) {
+    let scores = candidates.iter().map(score).enumerate();
+    let first_best = |best: Option<(usize, f64)>, (j, s): (usize, f64)| match best {
+        Some((_, b)) if s.total_cmp(&b).is_le() => best,
+        _ => Some((j, s)),
+    };
+    let (selected, best) = scores.clone().fold(None, first_best).unwrap_or((0, 0.0));
+    let (_, runner_up) = scores
+        .filter(|&(j, _)| j != selected)
+        .fold(None, first_best)
+        .unwrap_or((0, f64::NEG_INFINITY));
+    (selected, best - runner_up)
+}
+
+/// |cos| of the angle between a candidate's translation and the epipole's direction `e`
+/// (unit): the epipole is a measurement of b0's direction, up to sign.
+fn epipole_score(c: &Candidate, e: &Vec3) -> f64 {
+    let t = c.translation.norm();
+    if t == 0.0 {
+        0.0
+    } else {
+        c.translation.dot(e).abs() / t
+    }
 }
