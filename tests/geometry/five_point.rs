@@ -152,3 +152,74 @@ fn few_matches_reach_the_pose_of_least_error() {
     }
     assert!(above.len() <= 1, "above the fives' cost: {above:?}");
 }
+
+/// Noise may leave the pose of least error in a basin the best-scored five does not start
+/// in, with most points behind a camera at the end of its refinement: then every
+/// candidate is refined. bench/noise.py's 3 + 5 off the plane at σ = 1 px, seed 12, scene
+/// 51 (the one refusal of 800; the maximum-likelihood fit has 6 of 8 in front): a
+/// calibrated F, a Sampson cost below 1 px² (0.87 seen; 8 matches at σ = 1 px leave 3
+/// degrees of freedom, a cost of 3 px² in the mean). Refused before.
+#[test]
+fn few_noisy_matches_are_not_refused() {
+    use servopath::geometry::estimation::fit_fundamental;
+    let f = 612.6415423991692;
+    let k = Mat3::new(f, 0.0, 320.0, 0.0, f, 240.0, 0.0, 0.0, 1.0);
+    let k_inv = k.try_inverse().unwrap();
+    let matches = [
+        (
+            314.37959628041847,
+            217.24772776633426,
+            149.45557882336388,
+            210.31362383811492,
+        ),
+        (
+            502.6572012507174,
+            152.00513455562137,
+            348.181345009068,
+            153.30682378265817,
+        ),
+        (
+            570.0831235042172,
+            143.03941144656335,
+            414.3381583820387,
+            148.05480293576375,
+        ),
+        (
+            510.15628676285337,
+            407.17231507800443,
+            266.2713920720846,
+            406.25358157505286,
+        ),
+        (
+            219.38551934158806,
+            275.90217764560816,
+            61.433551920484646,
+            265.88213172033,
+        ),
+        (
+            377.0716373057126,
+            150.47047475556627,
+            210.3283180020038,
+            146.12097058994942,
+        ),
+        (
+            491.32248029379014,
+            167.78992160060608,
+            302.73699254690604,
+            173.5726737540835,
+        ),
+        (
+            486.2769033767071,
+            80.68790350927715,
+            345.7484397130845,
+            81.16129794548391,
+        ),
+    ];
+    let desired: Vec<Point> = matches.iter().map(|m| Point::new(m.0, m.1)).collect();
+    let initial: Vec<Point> = matches.iter().map(|m| Point::new(m.2, m.3)).collect();
+    let start = fit_fundamental(&desired, &initial).ok().map(|(f, _)| f);
+    let found = calibrated_fundamental(&desired, &initial, &k, &k_inv, start.as_ref());
+    let (f, _) = found.expect("a calibrated F of 8 noisy matches");
+    let cost = sampson_cost(&f, &desired, &initial);
+    assert!(cost < 1.0, "cost {cost}");
+}

@@ -295,6 +295,8 @@ pub fn calibrated_fundamental(
     let mut best: Option<((usize, f64), Mat3)> = None;
     // With 5 matches: the distinct candidates that put them all in front (up to sign).
     let mut valid: SmallVec<[Mat3; 10]> = SmallVec::new();
+    // Below MATCHES_FOR_START matches, every candidate (the fallback's starts).
+    let mut every: Vec<Mat3> = Vec::new();
     // With the 8-point start and many matches a few fives are a second opinion; with few,
     // the 8-point F is noise's, and the fives are all there is.
     let budget = if start.is_some() && n >= MATCHES_FOR_START {
@@ -317,17 +319,32 @@ pub fn calibrated_fundamental(
             if best.as_ref().is_none_or(|(b, _)| better_in_pool(s, *b)) {
                 best = Some((s, f));
             }
+            if n < MATCHES_FOR_START {
+                every.push(f);
+            }
         }
     }
     let refine = |f: &Mat3| {
         let r = refine_essential(f, k, k_inv, desired, initial, F_ITERATIONS).unwrap_or(*f);
         (score(&r), r)
     };
-    let mut found = best.map(|(_, f)| refine(&f));
-    if let Some(start) = start {
-        let other = refine(start);
+    let keep_better = |found: &mut Option<((usize, f64), Mat3)>, f: &Mat3| {
+        let other = refine(f);
         if found.as_ref().is_none_or(|(s, _)| better(other.0, *s)) {
-            found = Some(other);
+            *found = Some(other);
+        }
+    };
+    let mut found = None;
+    for f in best.iter().map(|(_, f)| f).chain(start) {
+        keep_better(&mut found, f);
+    }
+    // With few matches, where those refinements end with most points behind a camera,
+    // every candidate is refined (56 fives × 10 at most): noise may leave the pose of
+    // least error a basin the best-scored five does not start in (2 points of 8 behind,
+    // bench/noise.py's 3 + 5 off at σ = 1 px, refused before).
+    if found.as_ref().is_none_or(|((front, _), _)| 2 * front <= n) {
+        for f in &every {
+            keep_better(&mut found, f);
         }
     }
     in_front_of_most(found.map(|((front, _), f)| (front, f)), n).map(|f| (f, valid.len().max(1)))
