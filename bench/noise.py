@@ -232,37 +232,49 @@ FEW = [(f"coplanar {n}", n, 0, False, False) for n in range(5, 10)] + [
 ]
 
 
-def run_few(url, scenes, seed):
+def run_few(url, scenes, seeds):
     """The few-point rows: K and `normal_hint` given, default settings; the peer is
     OpenCV's findHomography + the same path for coplanar targets and rotations, the
-    maximum-likelihood estimate off the plane."""
+    maximum-likelihood estimate off the plane. `scenes` of each seed in `seeds`, pooled:
+    the worst of 100 scenes of 5 points is one draw, which the seed decides."""
     rows = []
     for name, on_plane, off_plane, rotation, plane_points in FEW:
         for sigma in (0.5, 1.0):
-            rng = np.random.default_rng(seed)
             ours, theirs = [], []
             refused = {"servopath": 0, "peer": 0}
-            for _ in range(scenes):
-                k, n, d, r0, b0, x = scene_of(rng, on_plane, off_plane, rotation)
-                initial, desired, truth, points = views(rng, k, r0, b0, x, sigma)
-                body = {"points": points, "k": k.tolist(), "normal_hint": n.tolist(), "samples": 3}
-                if plane_points:
-                    body["plane_points"] = [0, 1, 2]
-                a = post(url, "/feature-trajectories", body)
-                if "refused" in a:
-                    refused["servopath"] += 1
-                else:
-                    ours.extend(np.linalg.norm(np.array(a["samples"][1]["points"]) - truth, axis=1))
-                if off_plane == 0 or rotation:
-                    got = homography_peer(url, k, n, desired, initial)
-                else:
-                    got = maximum_likelihood(k, desired, initial)
-                if got is None:
-                    refused["peer"] += 1
-                    continue
-                theirs.extend(np.linalg.norm(got - truth, axis=1))
+            for seed in seeds:
+                rng = np.random.default_rng(seed)
+                for _ in range(scenes):
+                    got = few_scene(url, rng, (on_plane, off_plane, rotation, plane_points),
+                                    sigma)
+                    if got[0] is None:
+                        refused["servopath"] += 1
+                    else:
+                        ours.extend(got[0])
+                    if got[1] is None:
+                        refused["peer"] += 1
+                    else:
+                        theirs.extend(got[1])
             rows.append((name, sigma, stats(ours), stats(theirs), refused))
     return rows
+
+
+def few_scene(url, rng, target, sigma):
+    """One few-point scene: servopath's and the peer's s*(0.5) errors (None if refused)."""
+    on_plane, off_plane, rotation, plane_points = target
+    k, n, d, r0, b0, x = scene_of(rng, on_plane, off_plane, rotation)
+    initial, desired, truth, points = views(rng, k, r0, b0, x, sigma)
+    body = {"points": points, "k": k.tolist(), "normal_hint": n.tolist(), "samples": 3}
+    if plane_points:
+        body["plane_points"] = [0, 1, 2]
+    a = post(url, "/feature-trajectories", body)
+    ours = None if "refused" in a else np.linalg.norm(
+        np.array(a["samples"][1]["points"]) - truth, axis=1)
+    if off_plane == 0 or rotation:
+        got = homography_peer(url, k, n, desired, initial)
+    else:
+        got = maximum_likelihood(k, desired, initial)
+    return ours, None if got is None else np.linalg.norm(got - truth, axis=1)
 
 
 def plane_point(k_inv, n, d, u):
@@ -328,6 +340,9 @@ def main():
     ap.add_argument("--url", default="http://127.0.0.1:8080")
     ap.add_argument("--scenes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=2001)
+    ap.add_argument("--few-seeds", default=None,
+                    help="seeds of the few-point rows, comma-separated, pooled "
+                         "(default: --seed alone)")
     args = ap.parse_args()
     rows = run(args.url, args.scenes, args.seed)
     print(f"s*(0.5) error against the noise-free truth, px, {args.scenes} scenes per row "
@@ -357,9 +372,11 @@ def main():
               f"{refused}")
 
     print("few points (K and normal_hint given); peer: OpenCV findHomography + the same "
-          "path (coplanar, rotation), maximum likelihood (off the plane):")
+          "path (coplanar, rotation), maximum likelihood (off the plane); seeds "
+          f"{args.few_seeds or args.seed}:")
     print(f"{'target':<13}{'σ px':>6}  {'servopath':>26}  {'peer':>26}  ratios      refused")
-    for name, sigma, ours, theirs, refused in run_few(args.url, args.scenes, args.seed):
+    seeds = [int(v) for v in args.few_seeds.split(",")] if args.few_seeds else [args.seed]
+    for name, sigma, ours, theirs, refused in run_few(args.url, args.scenes, seeds):
         ratio = " ".join(f"{a / b:.2f}" for a, b in zip(ours, theirs))
         print(f"{name:<13}{sigma:>6}  {fmt(ours):>26}  {fmt(theirs):>26}  {ratio:<11} {refused}")
     print("targets: no refusals; coplanar, rotation ≤ 1.05 / 1.1 / 1.5 × the peer; off the "

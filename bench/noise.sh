@@ -5,6 +5,7 @@
 #
 #   bench/noise.sh                 # 100 scenes per row
 #   SCENES=20 bench/noise.sh
+#   bench/noise.sh --few-seeds 2001,7,8   # the few-point rows pooled over seeds
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . bench/lib.sh
@@ -16,4 +17,4 @@ SERVO=$!
 trap 'kill $SERVO 2>/dev/null || true' EXIT
 wait_up "$PORT"
 still_running $SERVO
-python3 bench/noise.py --url "http://127.0.0.1:$PORT" --scenes "${SCENES:-100}"
+python3 bench/noise.py --url "http://127.0.0.1:$PORT" --scenes "${SCENES:-100}" "$@"
