@@ -418,7 +418,8 @@ pub enum DecompositionReason {
     Unique,
     /// The candidate whose normal is closest to `normal_hint`.
     NormalHint,
-    /// The candidate whose K̂ b0 points at the epipole.
+    /// The candidate whose K̂ b0 points at the epipole; where two do, for a virtual plane
+    /// built on the data's F, the one whose pose is F's.
     Epipole,
     /// Nothing outside G0 settles it: the normal closest to the optical axis.
     ClosestToOpticalAxis,

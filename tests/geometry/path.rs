@@ -665,6 +665,7 @@ fn the_epipole_decides_where_noise_put_a_plane_point_behind() {
             rays: &rays,
             normal_hint: None,
             epipole_direction: Some(scene.b0),
+            ..Default::default()
         };
         let Ok(d) = decompose(&h, &evidence) else {
             panic!("scene {checked}: not decomposed");
@@ -678,4 +679,51 @@ fn the_epipole_decides_where_noise_put_a_plane_point_behind() {
         );
         checked += 1;
     }
+}
+
+/// Where the epipole fits both candidates' translations alike, it cannot choose; the
+/// essential matrix of the F a virtual plane was built on can. The two candidates of
+/// H = R + b nᵀ/d with the bisector of their translations as the epipole: the true pose
+/// in 20 of 20 scenes once E is given, against 11 without (bench/noise.py's 3 + 6 off
+/// the plane, seed 8, scene 95: the translations within 0.0002 of the epipole, 954 px off
+/// with the rotation 2.9 rad from the pose of F).
+#[test]
+fn the_data_essential_matrix_decides_where_the_epipole_cannot() {
+    use servopath::geometry::path::decomposition::{all_solutions, decompose, Evidence};
+    use servopath::geometry::path::rotation::skew;
+    let mut rng = Rng::new(5);
+    let (mut checked, mut blind_right) = (0, 0);
+    while checked < 20 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let h = scene.r0_matrix() + scene.b0 * scene.normal.transpose() / scene.distance;
+        let rays: Vec<V3> = scene
+            .points(&mut rng, 3, 0)
+            .iter()
+            .map(|x| x / x.z)
+            .collect();
+        let truth =
+            |c: &servopath::geometry::Candidate| (c.rotation - scene.r0_matrix()).norm() < 1e-8;
+        let all = all_solutions(&h).unwrap();
+        let in_front =
+            |c: &&servopath::geometry::Candidate| rays.iter().all(|r| c.normal.dot(r) > 0.0);
+        let valid: Vec<_> = all.iter().filter(in_front).collect();
+        let [a, b] = valid[..] else { continue };
+        let bisector = a.translation.normalize() + b.translation.normalize();
+        let essential = skew(&scene.b0) * scene.r0_matrix();
+        let evidence = |essential| Evidence {
+            rays: &rays,
+            epipole_direction: Some(bisector),
+            essential,
+            ..Default::default()
+        };
+        let d = decompose(&h, &evidence(Some(essential))).unwrap();
+        assert!(truth(d.chosen()), "scene {checked}: {:?}", d.reason);
+        let blind = decompose(&h, &evidence(None)).unwrap();
+        blind_right += usize::from(truth(blind.chosen()));
+        checked += 1;
+    }
+    assert!(
+        blind_right < 20,
+        "the test does not need E: {blind_right} of 20 without"
+    );
 }

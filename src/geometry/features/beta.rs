@@ -62,6 +62,7 @@ pub(super) fn plan_path(
         epipole: reference.epipole.map(|(e, _)| e),
         desired_points: &on_plane,
         matched: (&matched.0, &matched.1),
+        fundamental: reference.fundamental,
     };
     CollineationPath::plan(
         &reference.g0,

@@ -109,12 +109,14 @@ pub fn largest_triangle(points: &[Point], candidates: &[usize]) -> Option<[usize
     (best.0 > 0.0).then_some(best.1)
 }
 
-/// What stage 3 found: G0, the plane it belongs to, and an epipole from the data.
+/// What stage 3 found: G0, the plane it belongs to, and an epipole from the data (with
+/// the pixel F it came from, where a virtual plane was built on that F).
 pub(super) struct Reference {
     pub(super) g0: InitialCollineation,
     pub(super) g0_source: Source,
     pub(super) plane: Plane,
     pub(super) epipole: Option<(Vec3, Source)>,
+    pub(super) fundamental: Option<Mat3>,
     pub(super) evidence: Option<PlaneEvidence>,
     pub(super) warnings: Vec<Warning>,
 }
@@ -209,6 +211,7 @@ pub(super) fn reference_plane(
         Ok::<_, GeometryError>((f, e, poses))
     };
     let calibrated = input.k.is_some();
+    let mut virtual_fundamental = None;
     let (g0, g0_source, plane) = match input.g0 {
         Some(g) => {
             if !fits_all(&g) && data_epipole.is_none() && d_in.len() >= 8 {
@@ -305,6 +308,7 @@ pub(super) fn reference_plane(
                 // caller's epipole alone, the least-squares plane through it.
                 let g = match fundamental {
                     Some(f) => {
+                        virtual_fundamental = Some(f);
                         estimation::plane_homography_of_fundamental(&f, &d_in, &i_in, local)?
                     }
                     None => plane_homography(&d_in, &i_in, &e0, local)?,
@@ -318,6 +322,7 @@ pub(super) fn reference_plane(
         g0_source,
         plane,
         epipole: data_epipole,
+        fundamental: virtual_fundamental,
         evidence,
         warnings,
     })
@@ -495,6 +500,7 @@ pub(super) fn reference_with_lines(
         g0_source,
         plane,
         epipole: input.epipole.map(|e| (e, Source::Given)),
+        fundamental: None,
         evidence: None,
         warnings: Vec::new(),
     };

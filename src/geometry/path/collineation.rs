@@ -132,6 +132,9 @@ pub struct SelectionHints<'a> {
     /// Matches (desired, initial; homogeneous pixels) on the plane or off it, when known:
     /// with the epipole they give the sign of G0's scale.
     pub matched: (&'a [Vec3], &'a [Vec3]),
+    /// The pixel F (x0ᵀ F x* = 0) G0 was built on, for a virtual plane of the data: its
+    /// relative pose is the camera's.
+    pub fundamental: Option<Mat3>,
 }
 
 /// G(t) and Ġ(t) at one time.
@@ -639,6 +642,9 @@ impl CollineationPath {
             rays: &rays,
             normal_hint: hints.normal,
             epipole_direction: e,
+            essential: hints
+                .fundamental
+                .map(|f| k.matrix().transpose() * f * k.matrix()),
         };
         let decomposition = decompose(&hn, &evidence)?;
         let c = decomposition.chosen().clone();

@@ -7,7 +7,7 @@ use smallvec::{smallvec, SmallVec};
 
 use crate::geometry::error::{GeometryError, Result};
 use crate::geometry::linalg::{Mat3, Vec3};
-use crate::geometry::path::rotation::{log_so3, nearest_rotation};
+use crate::geometry::path::rotation::{log_so3, nearest_rotation, skew};
 
 /// √(σ₁² − σ₃²) of the normalized homography below which it is a rotation alone.
 const ROTATION_ONLY: f64 = 1e-6;
@@ -35,7 +35,8 @@ pub enum SelectionReason {
     Unique,
     /// The candidate whose normal is closest to the caller's hint.
     NormalHint,
-    /// The candidate whose K̂ b0 is parallel to the epipole.
+    /// The candidate whose K̂ b0 is parallel to the epipole; where two are, for a virtual
+    /// plane built on the data's F, the one whose pose is F's.
     Epipole,
     /// No outside information: the normal closest to the optical axis.
     ClosestToOpticalAxis,
@@ -166,6 +167,8 @@ pub struct Evidence<'a> {
     pub normal_hint: Option<Vec3>,
     /// The epipole mapped by K̂⁻¹ (the direction of b0 in F).
     pub epipole_direction: Option<Vec3>,
+    /// K̂ᵀ F K̂ of the F the homography was built on (any scale): the relative pose.
+    pub essential: Option<Mat3>,
 }
 
 /// Relative score gap under which two candidates count as equally supported.
@@ -219,7 +222,13 @@ pub fn decompose(h: &Mat3, evidence: &Evidence<'_>) -> Result<Decomposition> {
             .filter(|c| c.translation != Vec3::zeros() && 2 * in_front(c) > rays.len())
             .cloned()
             .collect();
-        let (selected, gap) = best_of(&majority, &|c| epipole_score(c, &e));
+        let (mut selected, mut gap) = best_of(&majority, &|c| epipole_score(c, &e));
+        // The F the plane was built on knows the rotation too: where both translations
+        // lie along the epipole (within 0.0002, the rotations 2.9 rad apart), the
+        // candidate whose [b0]× R0 is that essential matrix.
+        if let Some(essential) = evidence.essential.filter(|_| gap <= EPIPOLE_GAP) {
+            (selected, gap) = best_of(&majority, &|c| essential_score(c, &essential));
+        }
         if majority.len() > 1 && gap > EPIPOLE_GAP {
             return Ok(Decomposition {
                 candidates: majority,
@@ -305,5 +314,17 @@ fn epipole_score(c: &Candidate, e: &Vec3) -> f64 {
         0.0
     } else {
         c.translation.dot(e).abs() / t
+    }
+}
+
+/// |cos| of the angle between a candidate's essential matrix [b0]× R0 and `essential`,
+/// as 9-vectors: 1 where the candidate is the pose of that E.
+fn essential_score(c: &Candidate, essential: &Mat3) -> f64 {
+    let e = skew(&c.translation) * c.rotation;
+    let norms = e.norm() * essential.norm();
+    if norms > 0.0 {
+        e.dot(essential).abs() / norms
+    } else {
+        0.0
     }
 }
