@@ -245,14 +245,16 @@ fn in_front((r, t): &(Mat3, Vec3), on: &[usize], desired: &[Vec3], initial: &[Ve
 
 /// The calibrated F (K⁻ᵀ E K⁻¹, unit norm) of ≥ 5 matches: fives of them solved by
 /// [`essentials`] (every five up to 8 matches, else [`MAX_FIVES`] drawn; with `start`
-/// and [`MATCHES_FOR_START`] matches, [`FIVES_WITH_START`]), each scored as the pose it is refined from (the nearest
-/// essential matrix), the candidate that puts the most matches in front (counts within
-/// n/20 as equal: noise turns a few of hundreds), then has the least Sampson error over
+/// and [`MATCHES_FOR_START`] matches, [`FIVES_WITH_START`]), each scored as the pose it
+/// is refined from (the nearest essential matrix): the candidate that puts the most
+/// matches in front (counts within n/20 as equal, and within 1 from 8 matches on: noise
+/// turns a few of hundreds, and one of a few), then has the least Sampson error over
 /// them (a spread pool of [`SCORE_POOL`] of them at most), refined by
-/// [`refine_essential`]; `start` (the 8-point F, with ≥ 8
-/// matches) is refined too, and the better of the two kept. With exactly 5 matches every
-/// candidate fits them exactly, and more than one may put them all in front: the second
-/// value says how many did (1 when the pose is determined).
+/// [`refine_essential`]; `start` (the 8-point F, with ≥ 8 matches) is refined too, and
+/// the better of the two kept. Below [`MATCHES_FOR_START`] matches, where both end with
+/// half of the matches or more behind a camera, every candidate is refined. With exactly
+/// 5 matches every candidate fits them exactly, and more than one may put them all in
+/// front: the second value says how many did (1 when the pose is determined).
 pub fn calibrated_fundamental(
     desired: &[Point],
     initial: &[Point],

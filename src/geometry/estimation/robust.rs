@@ -516,8 +516,9 @@ fn robust_mask(
         }
         deadline.check()?;
     }
-    let homography = |report| RobustFit {
-        mask: h_refit.mask.clone(),
+    // The plane's mask is the answer at most once: taken, not copied.
+    let homography = move |report| RobustFit {
+        mask: h_refit.mask,
         report,
         calibrated: None,
     };
