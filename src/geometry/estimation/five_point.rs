@@ -3,10 +3,11 @@
 //! (Stewénius, Engels & Nistér 2006), the one of all the matches chosen by cheirality
 //! and Sampson error, then refined as [`refine_essential`] refines F.
 
-use nalgebra::{SMatrix, Schur};
+use nalgebra::SMatrix;
 use smallvec::SmallVec;
 
 use super::consensus::spread;
+use super::eigen::eigenvalues;
 use super::epipolar::{essential_poses, refine_essential, sampson_residual, F_ITERATIONS};
 use super::linear::Point;
 use crate::geometry::deadline::Deadline;
@@ -69,26 +70,38 @@ const PRODUCT: [[usize; 20]; 20] = {
 /// A polynomial of degree 1, by its coefficients of (x, y, z, 1).
 type Linear = [f64; 4];
 
-/// a l for a of degree ≤ 2 (its coefficients from slot 10 on) and l linear: every
-/// product in the constraints is of this form.
-fn times_linear(a: &Poly, l: &Linear) -> Poly {
-    let mut out = [0.0; 21];
-    for (i, &ca) in a.iter().enumerate().skip(10) {
+/// A polynomial of degree ≤ 2, by its coefficients in the basis [x², xy, xz, y², yz,
+/// z², x, y, z, 1] (slots 10–19 of [`MONOMIALS`]).
+type Quadratic = [f64; 10];
+
+/// The product of two linear polynomials.
+fn quadratic(a: &Linear, b: &Linear) -> Quadratic {
+    [
+        a[0] * b[0],
+        a[0] * b[1] + a[1] * b[0],
+        a[0] * b[2] + a[2] * b[0],
+        a[1] * b[1],
+        a[1] * b[2] + a[2] * b[1],
+        a[2] * b[2],
+        a[0] * b[3] + a[3] * b[0],
+        a[1] * b[3] + a[3] * b[1],
+        a[2] * b[3] + a[3] * b[2],
+        a[3] * b[3],
+    ]
+}
+
+/// out += q l, q of degree ≤ 2 and l linear: every cubic in the constraints is a sum
+/// of these.
+fn add_cubic(out: &mut Poly, q: &Quadratic, l: &Linear) {
+    for (i, &cq) in q.iter().enumerate() {
         for (j, &cl) in l.iter().enumerate() {
-            out[PRODUCT[i][16 + j]] += ca * cl;
+            out[PRODUCT[10 + i][16 + j]] += cq * cl;
         }
     }
-    debug_assert!(out[20] == 0.0, "a product of degree > 3");
-    std::array::from_fn(|k| out[k])
 }
 
-/// A linear polynomial as a [`Poly`].
-fn widened(l: &Linear) -> Poly {
-    std::array::from_fn(|k| if k >= 16 { l[k - 16] } else { 0.0 })
-}
-
-fn add(a: &Poly, b: &Poly, s: f64) -> Poly {
-    std::array::from_fn(|k| a[k] + s * b[k])
+fn sub(a: &Quadratic, b: &Quadratic) -> Quadratic {
+    std::array::from_fn(|k| a[k] - b[k])
 }
 
 /// Matches with fewer than this many have too few equations for E.
@@ -100,55 +113,48 @@ pub const MIN_MATCHES: usize = 5;
 /// eigenvectors are the solutions. Up to 10, unit norm.
 pub fn essentials(desired: &[Vec3; 5], initial: &[Vec3; 5]) -> SmallVec<[Mat3; 10]> {
     let mut found = SmallVec::new();
-    // The five rows x0ᵢ ⊗ x*ᵢ of E (row-major), padded to a square for a full V.
-    let mut q = SMatrix::<f64, 9, 9>::zeros();
-    for (r, (a, b)) in desired.iter().zip(initial).enumerate() {
-        for k in 0..9 {
-            q[(r, k)] = b[k / 3] * a[k % 3];
-        }
-    }
-    let svd = q.svd(false, true);
-    let Some(v_t) = svd.v_t else { return found };
-    let mut order: [usize; 9] = std::array::from_fn(|i| i);
-    order.sort_by(|&a, &b| svd.singular_values[a].total_cmp(&svd.singular_values[b]));
-    let basis: [Mat3; 4] =
-        std::array::from_fn(|k| Mat3::from_fn(|r, c| v_t[(order[k], 3 * r + c)]));
+    // The five rows x0ᵢ ⊗ x*ᵢ of E (row-major), as the columns of a 9 × 5 matrix.
+    let rows: [[f64; 9]; 5] =
+        std::array::from_fn(|r| std::array::from_fn(|k| initial[r][k / 3] * desired[r][k % 3]));
+    let Some(basis) = null_space(rows) else {
+        return found;
+    };
     // E's entries as polynomials of degree 1: x X + y Y + z Z + W.
     let e: [[Linear; 3]; 3] =
         std::array::from_fn(|r| std::array::from_fn(|c| basis.map(|b| b[(r, c)])));
-    let product = |a: &Linear, b: &Linear| times_linear(&widened(a), b);
-    let mut rows: Vec<Poly> = Vec::with_capacity(10);
-    let minor = |a: (usize, usize), b: (usize, usize), c: (usize, usize), d: (usize, usize)| {
-        add(
-            &product(&e[a.0][a.1], &e[b.0][b.1]),
-            &product(&e[c.0][c.1], &e[d.0][d.1]),
-            -1.0,
-        )
-    };
-    let det = add(
-        &add(
-            &times_linear(&minor((1, 1), (2, 2), (1, 2), (2, 1)), &e[0][0]),
-            &times_linear(&minor((1, 0), (2, 2), (1, 2), (2, 0)), &e[0][1]),
-            -1.0,
-        ),
-        &times_linear(&minor((1, 0), (2, 1), (1, 1), (2, 0)), &e[0][2]),
-        1.0,
-    );
-    rows.push(det);
-    let eet: [[Poly; 3]; 3] = std::array::from_fn(|i| {
-        std::array::from_fn(|j| {
-            (0..3).fold([0.0; 20], |s, k| add(&s, &product(&e[i][k], &e[j][k]), 1.0))
-        })
-    });
-    let trace = add(&add(&eet[0][0], &eet[1][1], 1.0), &eet[2][2], 1.0);
-    // (EEᵀ) E − ½ tr(EEᵀ) E, entry (i, j), row-major.
-    rows.extend((0..9).map(|ij| {
+    let mut rows = [[0.0; 20]; 10];
+    // det E by its first row's cofactors.
+    let q = |(a, b): (usize, usize), (c, d): (usize, usize)| quadratic(&e[a][b], &e[c][d]);
+    let minors = [
+        sub(&q((1, 1), (2, 2)), &q((1, 2), (2, 1))),
+        sub(&q((1, 2), (2, 0)), &q((1, 0), (2, 2))),
+        sub(&q((1, 0), (2, 1)), &q((1, 1), (2, 0))),
+    ];
+    for (minor, l) in minors.iter().zip(&e[0]) {
+        add_cubic(&mut rows[0], minor, l);
+    }
+    // M = EEᵀ − ½ tr(EEᵀ) I (symmetric), then the nine entries of M E, row-major.
+    let mut m = [[[0.0; 10]; 3]; 3];
+    for i in 0..3 {
+        for j in 0..=i {
+            let s = (0..3).fold([0.0; 10], |s: Quadratic, k| {
+                let p = quadratic(&e[i][k], &e[j][k]);
+                std::array::from_fn(|c| s[c] + p[c])
+            });
+            (m[i][j], m[j][i]) = (s, s);
+        }
+    }
+    let half_trace: Quadratic =
+        std::array::from_fn(|c| 0.5 * (m[0][0][c] + m[1][1][c] + m[2][2][c]));
+    for (i, row) in m.iter_mut().enumerate() {
+        row[i] = sub(&row[i], &half_trace);
+    }
+    for (ij, out) in rows.iter_mut().skip(1).enumerate() {
         let (i, j) = (ij / 3, ij % 3);
-        let sum = (0..3).fold([0.0; 20], |s, k| {
-            add(&s, &times_linear(&eet[i][k], &e[k][j]), 1.0)
-        });
-        add(&sum, &times_linear(&trace, &e[i][j]), -0.5)
-    }));
+        for k in 0..3 {
+            add_cubic(out, &m[i][k], &e[k][j]);
+        }
+    }
     let mut a = SMatrix::<f64, 10, 20>::from_fn(|r, c| rows[r][c]);
     if !gauss_jordan(&mut a) {
         return found;
@@ -164,27 +170,29 @@ pub fn essentials(desired: &[Vec3; 5], initial: &[Vec3; 5]) -> SmallVec<[Mat3; 1
     for (r, j) in [(6, 0), (7, 1), (8, 2), (9, 6)] {
         action[(r, j)] = 1.0;
     }
-    let Some(schur) = Schur::try_new(action, 1e-14, 1000) else {
+    let Some(lambdas) = eigenvalues(action) else {
         return found;
     };
-    for lambda in schur.complex_eigenvalues().iter() {
-        if lambda.im.abs() > 1e-8 * (1.0 + lambda.re.abs()) {
+    for (lambda, im) in lambdas {
+        if im.abs() > 1e-8 * (1.0 + lambda.abs()) {
             continue;
         }
-        // The eigenvector with b₉ = 1: (M − λI) v = 0 in least squares over b₀…b₈.
-        let shifted = action - SMatrix::<f64, 10, 10>::identity() * lambda.re;
-        let lhs = shifted.fixed_columns::<9>(0);
-        let rhs = -shifted.column(9);
-        // Rows 0–8 are independent where the solution is simple; LU of them.
-        let square: SMatrix<f64, 9, 9> = lhs.fixed_rows::<9>(0).into_owned();
-        let Some(v) = square.lu().solve(&rhs.fixed_rows::<9>(0).into_owned()) else {
+        // The eigenvector with b₉ = 1: (M − λI) v = 0. Rows 6–8 say b₀ = λ b₆, b₁ = λ b₇,
+        // b₂ = λ b₈; put in rows 0–5, they leave six equations in u = b₃…b₈.
+        let shifted = |r: usize, j: usize| action[(r, j)] - if r == j { lambda } else { 0.0 };
+        let lhs = SMatrix::<f64, 6, 6>::from_fn(|r, c| match c {
+            0..=2 => shifted(r, c + 3),
+            _ => shifted(r, c + 3) + lambda * shifted(r, c - 3),
+        });
+        let rhs = SMatrix::<f64, 6, 1>::from_fn(|r, _| -action[(r, 9)]);
+        let Some(u) = lhs.lu().solve(&rhs) else {
             continue;
         };
-        // The tenth row, v₆ = λ (x b₉ = x), checks it.
-        if (v[6] - lambda.re).abs() > 1e-6 * (1.0 + lambda.re.abs()) {
+        // The tenth row, b₆ = λ (x b₉ = x), checks it.
+        if (u[3] - lambda).abs() > 1e-6 * (1.0 + lambda.abs()) {
             continue;
         }
-        let (x, y, z) = (v[6], v[7], v[8]);
+        let (x, y, z) = (u[3], u[4], u[5]);
         let m = basis[0] * x + basis[1] * y + basis[2] * z + basis[3];
         let n = m.norm();
         if n > 0.0 && all_finite(&m) && found.len() < 10 {
@@ -192,6 +200,44 @@ pub fn essentials(desired: &[Vec3; 5], initial: &[Vec3; 5]) -> SmallVec<[Mat3; 1
         }
     }
     found
+}
+
+/// An orthonormal basis of the null space of five rows in 9 unknowns, as 3 × 3
+/// matrices (row-major): the last four columns of Q in the Householder QR of their
+/// transpose. `None` where the rows are dependent (a degenerate five).
+fn null_space(mut rows: [[f64; 9]; 5]) -> Option<[Mat3; 4]> {
+    let scale = rows.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    let mut reflectors = [[0.0; 9]; 5];
+    for c in 0..5 {
+        // The reflector v (|v|² = 2) that zeroes row c's entries past c, applied to the rest.
+        let norm = rows[c][c..].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if norm.is_nan() || norm <= 1e-12 * scale {
+            return None;
+        }
+        let alpha = if rows[c][c] > 0.0 { -norm } else { norm };
+        let mut v = [0.0; 9];
+        v[c..].copy_from_slice(&rows[c][c..]);
+        v[c] -= alpha;
+        let vn = v[c..].iter().map(|x| x * x).sum::<f64>().sqrt();
+        v.iter_mut()
+            .for_each(|x| *x *= std::f64::consts::SQRT_2 / vn);
+        for row in rows.iter_mut().skip(c + 1) {
+            let d: f64 = (c..9).map(|k| row[k] * v[k]).sum();
+            (c..9).for_each(|k| row[k] -= d * v[k]);
+        }
+        reflectors[c] = v;
+    }
+    // Q eₖ for k = 6, 7, 8, 5 (the reflections applied last to first): E's constant
+    // term last, where the solver drops fewer true roots (14 against 55 of 200,000 fives).
+    Some(std::array::from_fn(|b| {
+        let mut q = [0.0; 9];
+        q[5 + (b + 1) % 4] = 1.0;
+        for (c, v) in reflectors.iter().enumerate().rev() {
+            let d: f64 = (c..9).map(|k| q[k] * v[k]).sum();
+            (c..9).for_each(|k| q[k] -= d * v[k]);
+        }
+        Mat3::from_fn(|r, col| q[3 * r + col])
+    }))
 }
 
 /// Gauss–Jordan elimination of the first 10 columns with partial pivoting, to [I | B];

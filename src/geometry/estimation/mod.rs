@@ -10,6 +10,7 @@
 
 pub mod consensus;
 pub mod coplanarity;
+pub mod eigen;
 pub mod epipolar;
 pub mod five_point;
 pub mod homography;
