@@ -47,13 +47,16 @@ pub struct RobustReport {
     pub model: RobustModel,
 }
 
-/// What robust estimation found: the inlier mask, what it used, and with K the calibrated
-/// F its mask was narrowed to (the start of the plane test's, which then draws no fives).
+/// What robust estimation found: the inlier mask, what it used, with K the calibrated
+/// F its mask was narrowed to (the start of the plane test's, which then draws no fives),
+/// and where it kept a plane and parallax, that plane's matches (the dominant plane a
+/// virtual plane's three points come from, which then needs no MSAC again).
 #[derive(Debug, Clone)]
 pub struct RobustFit {
     pub mask: Vec<bool>,
     pub report: RobustReport,
     pub calibrated: Option<Mat3>,
+    pub plane: Option<Vec<bool>>,
 }
 
 /// The model robust estimation took the inliers of.
@@ -494,7 +497,8 @@ fn robust_mask(
             let count = mask.iter().filter(|m| **m).count();
             let (extra, others) = (count.saturating_sub(h_count + 2), n - h_count - 2);
             let beyond_chance = || {
-                let chance = chance_in_band(desired, initial, h_mask, mask, found.threshold);
+                let fit = (&mask[..], found.calibrated.as_ref());
+                let chance = chance_in_band(desired, initial, h_mask, fit, found.threshold);
                 (4 * extra >= others || k.is_some())
                     && extra as f64 > 2.0 * chance + 3.0
                     && second_plane(desired, initial, h_mask, mask, found.threshold, deadline)
@@ -511,6 +515,7 @@ fn robust_mask(
                     mask: found.mask,
                     report,
                     calibrated: found.calibrated,
+                    plane: Some(h_mask.clone()),
                 });
             }
         }
@@ -521,6 +526,7 @@ fn robust_mask(
         mask: h_refit.mask,
         report,
         calibrated: None,
+        plane: None,
     };
     if h_count * 2 >= n || n < 8 {
         return Ok(homography(report));
@@ -535,6 +541,7 @@ fn robust_mask(
                 mask: f.mask,
                 report,
                 calibrated: f.calibrated,
+                plane: None,
             })
         }
         None => Ok(homography(report)),
@@ -629,21 +636,26 @@ fn second_plane(
 }
 
 /// How many of the matches off the plane (`h_mask`) the band of half-width `tau` of the F
-/// of `mask` would hold by chance: mismatches spread their epipolar distances evenly
-/// over tens of pixels, so the count of those in (2τ, 10τ] over 8.
+/// of `mask` (the calibrated F that made it, where there is one, else fitted to it)
+/// would hold by chance: mismatches spread their epipolar distances evenly over tens of
+/// pixels, so the count of those in (2τ, 10τ] over 8.
 fn chance_in_band(
     desired: &[Point],
     initial: &[Point],
     h_mask: &[bool],
-    mask: &[bool],
+    (mask, calibrated): (&[bool], Option<&Mat3>),
     tau: f64,
 ) -> f64 {
-    let Ok(f) = fit_fundamental(&kept(desired, mask), &kept(initial, mask)) else {
-        return f64::INFINITY;
+    let f = match calibrated {
+        Some(f) => *f,
+        None => match fit_fundamental(&kept(desired, mask), &kept(initial, mask)) {
+            Ok((f, _)) => f,
+            Err(_) => return f64::INFINITY,
+        },
     };
     let far = (0..desired.len())
         .filter(|&j| !h_mask[j] && !mask[j])
-        .map(|j| sampson_distance(&f.0, &desired[j], &initial[j]))
+        .map(|j| sampson_distance(&f, &desired[j], &initial[j]))
         .filter(|r| *r > 2.0 * tau && *r <= 10.0 * tau)
         .count();
     far as f64 / 8.0

@@ -31,7 +31,7 @@ pub fn plan(input: &FeatureInput<'_>) -> Result<FeaturePlan> {
         let masks = inlier_mask(input)?;
         input.deadline.check()?;
         WithLines {
-            reference: reference_plane(input, &masks.estimated, masks.calibrated.as_ref())?,
+            reference: reference_plane(input, &masks)?,
             estimated: masks.estimated,
             inliers: masks.inliers,
             line_inliers: Vec::new(),
@@ -191,9 +191,9 @@ fn check_input(input: &FeatureInput<'_>) -> Result<()> {
 /// used, and the calibrated F it found.
 fn inlier_mask(input: &FeatureInput<'_>) -> Result<PointMasks> {
     let n = input.initial.len();
-    let (estimated, inliers, report, calibrated) = match (input.held_inliers, input.robust) {
+    let (estimated, inliers, report, calibrated, plane) = match (input.held_inliers, input.robust) {
         (Some((mask, report)), _) if mask.len() == n => {
-            (mask.to_vec(), mask.to_vec(), report, None)
+            (mask.to_vec(), mask.to_vec(), report, None, None)
         }
         (_, Some(InlierThreshold::Pixels(t))) if !(t.is_finite() && t > 0.0) => {
             return Err(GeometryError::invalid(
@@ -214,6 +214,7 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<PointMasks> {
                 mask,
                 mut report,
                 calibrated,
+                plane,
             } = robust_inliers(
                 &d,
                 &i,
@@ -224,14 +225,20 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<PointMasks> {
                 input.deadline,
             )?;
             report.merged = n - unique.len();
-            let mut estimated = vec![false; n];
-            for (&j, &m) in unique.iter().zip(&mask) {
-                estimated[j] = m;
-            }
+            // A mask over the merged matches as one over all of them, copies left out.
+            let widen = |mask: &[bool]| {
+                let mut all = vec![false; n];
+                for (&j, &m) in unique.iter().zip(mask) {
+                    all[j] = m;
+                }
+                all
+            };
+            let estimated = widen(&mask);
             let inliers = (0..n).map(|j| estimated[copy_of[j].unwrap_or(j)]).collect();
-            (estimated, inliers, Some(report), calibrated)
+            let plane = plane.map(|p| widen(&p));
+            (estimated, inliers, Some(report), calibrated, plane)
         }
-        (_, None) => (vec![true; n], vec![true; n], None, None),
+        (_, None) => (vec![true; n], vec![true; n], None, None, None),
     };
     let count = estimated.iter().filter(|&&m| m).count();
     if count < 4 {
@@ -245,5 +252,6 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<PointMasks> {
         inliers,
         robust: report,
         calibrated,
+        plane,
     })
 }

@@ -123,11 +123,8 @@ pub(super) struct Reference {
 
 /// Stage 3: G0 and its plane, given or estimated (the coplanar homography, or a virtual
 /// plane through three points with the epipole of F: docs/MATH.md, "Features").
-pub(super) fn reference_plane(
-    input: &FeatureInput<'_>,
-    inliers: &[bool],
-    calibrated: Option<&Mat3>,
-) -> Result<Reference> {
+pub(super) fn reference_plane(input: &FeatureInput<'_>, masks: &PointMasks) -> Result<Reference> {
+    let (inliers, calibrated) = (&masks.estimated[..], masks.calibrated.as_ref());
     let (initial, desired) = (input.initial, input.desired);
     let (d_in, i_in) = (kept(desired, inliers), kept(initial, inliers));
     // Plane or not: the caller's tolerance when given, else the data's test (with ≥ 10
@@ -273,6 +270,13 @@ pub(super) fn reference_plane(
                     if idx_in.len() < FACE_MIN_MATCHES {
                         return idx_in.clone();
                     }
+                    // The robust loop's plane, where it kept one beside parallax.
+                    if let Some(plane) = &masks.plane {
+                        let on: Vec<usize> = idx_in.iter().copied().filter(|&i| plane[i]).collect();
+                        if on.len() >= (idx_in.len() / 10).max(3) {
+                            return on;
+                        }
+                    }
                     // The mask is over d_in, in idx_in's order.
                     dominant_plane(&d_in, &i_in, FACE_PX, input.deadline)
                         .map(|m| {
@@ -395,12 +399,14 @@ pub(super) struct WithLines {
 const POINTS_TO_START: usize = 8;
 
 /// Stage 2's masks: the matches the estimation uses, the inliers reported, what robust
-/// estimation used, and with K the calibrated F it narrowed its mask to.
+/// estimation used, with K the calibrated F it narrowed its mask to, and the plane it
+/// kept beside parallax ([`RobustFit`](crate::geometry::estimation::robust::RobustFit)).
 pub(super) struct PointMasks {
     pub(super) estimated: Vec<bool>,
     pub(super) inliers: Vec<bool>,
     pub(super) robust: Option<RobustReport>,
     pub(super) calibrated: Option<Mat3>,
+    pub(super) plane: Option<Vec<bool>>,
 }
 
 /// Stages 2–3 with lines: G0 and its plane as [`reference_plane`] gives them from the
@@ -414,14 +420,14 @@ pub(super) fn reference_with_lines(
     masks: Option<PointMasks>,
 ) -> Result<WithLines> {
     let lines = input.lines;
-    if let Some(PointMasks {
-        estimated,
-        inliers,
-        robust,
-        calibrated,
-    }) = masks
-    {
-        let mut reference = reference_plane(input, &estimated, calibrated.as_ref())?;
+    if let Some(masks) = masks {
+        let mut reference = reference_plane(input, &masks)?;
+        let PointMasks {
+            estimated,
+            inliers,
+            robust,
+            ..
+        } = masks;
         let judged = reference.plane == Plane::Coplanar
             || (reference.plane == Plane::Given && reference.epipole.is_none());
         let line_inliers: Vec<bool> = match robust.as_ref().map(|r| r.threshold_px) {
