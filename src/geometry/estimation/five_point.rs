@@ -508,9 +508,17 @@ pub fn essential_inliers(
         .iter()
         .map(|&q| held[q])
         .collect();
-    let cost = |f: &Mat3| -> f64 {
+    // The truncated cost, `None` once it reaches `bound`: such a candidate cannot win.
+    let cost = |f: &Mat3, bound: f64| -> Option<f64> {
         let r = |j: usize| sampson_residual(f, &desired[j], &initial[j]);
-        scored.iter().map(|&j| r(j).powi(2).min(tau * tau)).sum()
+        let mut sum = 0.0;
+        for &j in &scored {
+            sum += r(j).powi(2).min(tau * tau);
+            if sum >= bound {
+                return None;
+            }
+        }
+        Some(sum)
     };
     let ray = |p: &Point| k_inv * Vec3::new(p.x, p.y, 1.0);
     let mut best: Option<(f64, Mat3)> = None;
@@ -524,8 +532,8 @@ pub fn essential_inliers(
             .iter()
             .filter_map(|e| pose_fundamental(e, k_inv))
         {
-            let c = cost(&f);
-            if best.as_ref().is_none_or(|(b, _)| c < *b) {
+            let bound = best.as_ref().map_or(f64::INFINITY, |(b, _)| *b);
+            if let Some(c) = cost(&f, bound) {
                 best = Some((c, f));
             }
         }

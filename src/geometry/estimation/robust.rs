@@ -461,7 +461,7 @@ fn robust_mask(
     })?;
     // A derived threshold follows the errors' tail (σ̂ is their core's scale).
     let derived = noise_px.is_some();
-    let h_refit = refit_mask(
+    let (h_refit, h_model) = refit_mask(
         h_mask,
         desired,
         initial,
@@ -477,7 +477,7 @@ fn robust_mask(
     // plane holds fewer than half).
     if h_count * 2 >= n && n - h_count >= 8 {
         let tau = (tau_f, derived);
-        let found = plane_and_parallax(desired, initial, h_mask, tau, deadline);
+        let found = plane_and_parallax(desired, initial, (h_mask, h_model), tau, deadline);
         // The caller's plane points off the plane found are a second face: F (or the
         // calibrated F) holding them is evidence enough, however many mismatches lie off
         // both faces; they are then kept, though E's narrower band may drop one to noise.
@@ -571,7 +571,11 @@ pub fn dominant_plane(
         deadline,
     )?;
     let refit = |d: &[Point], i: &[Point]| estimate_homography(d, i).ok();
-    Some(refit_mask(mask, desired, initial, refit, residual, (tau, None)).mask)
+    Some(
+        refit_mask(mask, desired, initial, refit, residual, (tau, None))
+            .0
+            .mask,
+    )
 }
 
 /// Matches beyond the plane's and the pair's that F must hold for the robust loop to keep
@@ -586,11 +590,15 @@ const MIN_PARALLAX_INLIERS: usize = 6;
 fn plane_and_parallax(
     desired: &[Point],
     initial: &[Point],
-    h_mask: &[bool],
+    (h_mask, h): (&[bool], Option<Mat3>),
     (tau, tails): (f64, bool),
     deadline: Deadline,
 ) -> Option<Refit> {
-    let h = estimate_homography(&kept(desired, h_mask), &kept(initial, h_mask)).ok()?;
+    // The plane's homography: the refit's, where it was fitted to this mask.
+    let h = match h {
+        Some(h) => h,
+        None => estimate_homography(&kept(desired, h_mask), &kept(initial, h_mask)).ok()?,
+    };
     let off: Vec<usize> = (0..desired.len()).filter(|&j| !h_mask[j]).collect();
     let homogeneous = |p: &Point| Vec3::new(p.x, p.y, 1.0);
     let parallax = |j: usize| (h * homogeneous(&desired[j])).cross(&homogeneous(&initial[j]));
@@ -678,6 +686,7 @@ fn refit_f_mask(
         f_residual,
         (tau, tails.then_some(1)),
     )
+    .0
 }
 
 /// Pairs tried by [`plane_and_parallax`] at most (a third of the matches off the plane
@@ -721,7 +730,7 @@ struct Refit {
 /// MSAC's mask is that of its best minimal sample, whose model carries the noise of 4
 /// or 8 matches: the model refitted to the mask's matches, and the mask of that model,
 /// up to three times (the first may widen the threshold, [`widened`]), kept while it does not
-/// shrink.
+/// shrink. With the model fitted to the mask returned, where the last pass fitted one.
 fn refit_mask<M>(
     mut mask: Vec<bool>,
     desired: &[Point],
@@ -729,8 +738,9 @@ fn refit_mask<M>(
     fit: impl Fn(&[Point], &[Point]) -> Option<M>,
     residual: impl Fn(&M, usize) -> f64,
     (start, tails): (f64, Option<i32>),
-) -> Refit {
+) -> (Refit, Option<M>) {
     let mut threshold = start;
+    let mut fitted = None;
     for pass in 0..3 {
         let (d, i) = (kept(desired, &mask), kept(initial, &mask));
         let Some(model) = fit(&d, &i) else { break };
@@ -743,15 +753,17 @@ fn refit_mask<M>(
         let count = |m: &[bool]| m.iter().filter(|&&x| x).count();
         // Shrunk, or a fixed point (its refit would be this model again).
         if count(&next) < count(&mask) || next == mask {
+            fitted = Some(model);
             break;
         }
         mask = next;
     }
-    Refit {
+    let refit = Refit {
         mask,
         threshold,
         calibrated: None,
-    }
+    };
+    (refit, fitted)
 }
 
 /// A threshold derived from σ̂ widened to the tail of the errors (docs/MATH.md,
