@@ -113,15 +113,16 @@ pub const MIN_MATCHES: usize = 5;
 /// eigenvectors are the solutions. Up to 10, unit norm.
 pub fn essentials(desired: &[Vec3; 5], initial: &[Vec3; 5]) -> SmallVec<[Mat3; 10]> {
     let mut found = SmallVec::new();
-    // The five rows x0ᵢ ⊗ x*ᵢ of E (row-major), as the columns of a 9 × 5 matrix.
-    let rows: [[f64; 9]; 5] =
+    // The five equations x0ᵢ ⊗ x*ᵢ in E's entries (row-major).
+    let equations: [[f64; 9]; 5] =
         std::array::from_fn(|r| std::array::from_fn(|k| initial[r][k / 3] * desired[r][k % 3]));
-    let Some(basis) = null_space(rows) else {
+    let Some(basis) = null_space(equations) else {
         return found;
     };
     // E's entries as polynomials of degree 1: x X + y Y + z Z + W.
     let e: [[Linear; 3]; 3] =
         std::array::from_fn(|r| std::array::from_fn(|c| basis.map(|b| b[(r, c)])));
+    // The ten cubics' coefficients, in MONOMIALS order.
     let mut rows = [[0.0; 20]; 10];
     // det E by its first row's cofactors.
     let q = |(a, b): (usize, usize), (c, d): (usize, usize)| quadratic(&e[a][b], &e[c][d]);

@@ -270,24 +270,24 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, masks: &PointMasks) -> R
                     if idx_in.len() < FACE_MIN_MATCHES {
                         return idx_in.clone();
                     }
-                    // The robust loop's plane, where it kept one beside parallax.
-                    if let Some(plane) = &masks.plane {
-                        let on: Vec<usize> = idx_in.iter().copied().filter(|&i| plane[i]).collect();
-                        if on.len() >= (idx_in.len() / 10).max(3) {
-                            return on;
-                        }
-                    }
-                    // The mask is over d_in, in idx_in's order.
-                    dominant_plane(&d_in, &i_in, FACE_PX, input.deadline)
-                        .map(|m| {
-                            idx_in
-                                .iter()
-                                .zip(&m)
-                                .filter(|(_, &k)| k)
-                                .map(|(&i, _)| i)
-                                .collect()
+                    // A plane's mask over d_in (idx_in's order) as indices, if it holds enough.
+                    let on = |m: &[bool]| -> Option<Vec<usize>> {
+                        let f: Vec<usize> = idx_in
+                            .iter()
+                            .zip(m)
+                            .filter(|(_, &k)| k)
+                            .map(|(&i, _)| i)
+                            .collect();
+                        (f.len() >= idx_in.len() / 10).then_some(f)
+                    };
+                    // The robust loop's plane where it kept one beside parallax, else MSAC's.
+                    let robust = masks.plane.as_ref().map(|p| idx_in.iter().map(|&i| p[i]));
+                    robust
+                        .and_then(|m| on(&m.collect::<Vec<bool>>()))
+                        .or_else(|| {
+                            dominant_plane(&d_in, &i_in, FACE_PX, input.deadline)
+                                .and_then(|m| on(&m))
                         })
-                        .filter(|f: &Vec<usize>| f.len() >= idx_in.len() / 10)
                         .unwrap_or_else(|| idx_in.clone())
                 };
                 let three = match input.plane_points {
