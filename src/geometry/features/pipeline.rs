@@ -188,13 +188,19 @@ fn check_input(input: &FeatureInput<'_>) -> Result<()> {
 /// Stage 2: the matches the estimation uses (the inliers, all of them without `robust`,
 /// less the exact duplicates of earlier ones, which robust estimation merges), the
 /// inliers reported (a duplicate is what its original is), what robust estimation
-/// used, and the calibrated F it found.
+/// used, the calibrated F it found and the plane it kept beside parallax.
 fn inlier_mask(input: &FeatureInput<'_>) -> Result<PointMasks> {
     let n = input.initial.len();
-    let (estimated, inliers, report, calibrated, plane) = match (input.held_inliers, input.robust) {
-        (Some((mask, report)), _) if mask.len() == n => {
-            (mask.to_vec(), mask.to_vec(), report, None, None)
-        }
+    // Masks that robust estimation did not narrow: no calibrated F, no plane.
+    let unnarrowed = |mask: Vec<bool>, robust| PointMasks {
+        estimated: mask.clone(),
+        inliers: mask,
+        robust,
+        calibrated: None,
+        plane: None,
+    };
+    let masks = match (input.held_inliers, input.robust) {
+        (Some((mask, report)), _) if mask.len() == n => unnarrowed(mask.to_vec(), report),
         (_, Some(InlierThreshold::Pixels(t))) if !(t.is_finite() && t > 0.0) => {
             return Err(GeometryError::invalid(
                 "robust.threshold_px",
@@ -234,24 +240,22 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<PointMasks> {
                 all
             };
             let estimated = widen(&mask);
-            let inliers = (0..n).map(|j| estimated[copy_of[j].unwrap_or(j)]).collect();
-            let plane = plane.map(|p| widen(&p));
-            (estimated, inliers, Some(report), calibrated, plane)
+            PointMasks {
+                inliers: (0..n).map(|j| estimated[copy_of[j].unwrap_or(j)]).collect(),
+                estimated,
+                robust: Some(report),
+                calibrated,
+                plane: plane.map(|p| widen(&p)),
+            }
         }
-        (_, None) => (vec![true; n], vec![true; n], None, None, None),
+        (_, None) => unnarrowed(vec![true; n], None),
     };
-    let count = estimated.iter().filter(|&&m| m).count();
+    let count = masks.estimated.iter().filter(|&&m| m).count();
     if count < 4 {
         return Err(GeometryError::degenerate(
             "points",
             format!("only {count} inliers: at least 4 are needed"),
         ));
     }
-    Ok(PointMasks {
-        estimated,
-        inliers,
-        robust: report,
-        calibrated,
-        plane,
-    })
+    Ok(masks)
 }
