@@ -215,3 +215,74 @@ fn the_minimal_homography_is_the_dlts() {
         );
     }
 }
+
+/// A plane with scattered mismatches, enough of them (≥ 8) that the robust loop tries
+/// them as parallax: with K it fits a calibrated F to do so, and where it then takes the
+/// plane's mask it hands that F on, so that the plane test refines it instead of drawing
+/// fives again. 20 scenes of 80 points, 12 of them mismatched, σ = 0.5 px, the noise
+/// estimated: the model is the homography, the F handed on (it was not before), and
+/// refined on the plane's inliers its Sampson cost at most 5 % above the fives' (3 scenes
+/// 0.8–4.4 % above, 6 below by 3–46 %: on a plane the fives' best is not always the
+/// least); the plan coplanar in all 20.
+#[test]
+fn the_plane_test_starts_from_the_pose_the_robust_loop_tried() {
+    use servopath::geometry::estimation::five_point::{calibrated_fundamental, refine_calibrated};
+    use servopath::geometry::estimation::robust::robust_inliers;
+    use servopath::geometry::estimation::sampson_distance;
+    use servopath::geometry::linalg::Mat3;
+    use servopath::geometry::Deadline;
+    let mut rng = Rng::new(2063);
+    let (mut scenes, mut worst) = (0, 0.0f64);
+    while scenes < 20 {
+        let scene = Scene::visible(&mut rng, Class::General);
+        let xs = scene.points(&mut rng, 80, 0);
+        if !in_view(&scene, &xs) {
+            continue;
+        }
+        scenes += 1;
+        let (mut initial, desired) = noisy(&scene, &xs, 0.5, &mut rng);
+        for x in initial.iter_mut().skip(68) {
+            *x += Vector2::new(rng.range(-80.0, 80.0), rng.range(-80.0, 80.0));
+        }
+        let (k, k_inv) = (scene.k, scene.k_inv());
+        let fit = robust_inliers(
+            &desired,
+            &initial,
+            InlierThreshold::FromNoise,
+            None,
+            None,
+            Some((&k, &k_inv)),
+            Deadline::NONE,
+        )
+        .unwrap();
+        assert_eq!(fit.report.model, RobustModel::Homography, "scene {scenes}");
+        let tried = fit.calibrated.expect("the calibrated F handed on");
+        let on: Vec<usize> = (0..80).filter(|&j| fit.mask[j]).collect();
+        let d: Vec<_> = on.iter().map(|&j| desired[j]).collect();
+        let i: Vec<_> = on.iter().map(|&j| initial[j]).collect();
+        let cost = |f: &Mat3| -> f64 {
+            d.iter()
+                .zip(&i)
+                .map(|(d, i)| sampson_distance(f, d, i).powi(2))
+                .sum()
+        };
+        let refined = refine_calibrated(&tried, &d, &i, &k, &k_inv).unwrap();
+        let (fives, _) = calibrated_fundamental(&d, &i, &k, &k_inv, None).unwrap();
+        let above = cost(&refined) / cost(&fives) - 1.0;
+        worst = worst.max(above);
+        assert!(
+            above <= 0.05,
+            "scene {scenes}: {:.1} % above",
+            100.0 * above
+        );
+        let kk = Intrinsics::new(scene.k, "k").unwrap();
+        let mut inp = input(&kk, scene.normal, &initial, &desired, None);
+        inp.robust = Some(InlierThreshold::FromNoise);
+        let p = features::plan(&inp).unwrap();
+        assert_eq!(p.plane, Plane::Coplanar, "scene {scenes}");
+    }
+    eprintln!(
+        "refined from the robust loop's F: at most {:.2} % above the fives",
+        100.0 * worst
+    );
+}

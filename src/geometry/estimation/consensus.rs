@@ -1,7 +1,11 @@
 //! Random-sample consensus (docs/MATH.md, "Outliers"): the seeded sampler, least
 //! quantile of squares, and MSAC with its adaptive stop. Generic over the model: the
-//! callers give the minimal fit and the residual.
+//! callers give the minimal fit and the residual. Also the matches a sample or a mask
+//! picks.
 
+use std::borrow::Cow;
+
+use super::linear::Point;
 use crate::geometry::deadline::Deadline;
 
 /// A small deterministic generator for sampling (SplitMix64).
@@ -166,4 +170,21 @@ pub fn msac<M>(
 pub fn spread(n: usize, most: usize) -> Vec<usize> {
     let m = n.min(most);
     (0..m).map(|k| k * n / m).collect()
+}
+
+/// The points `mask` keeps: `points` itself when it keeps all (the usual case, without
+/// `robust`), else a copy of those kept.
+pub fn kept<'a>(points: &'a [Point], mask: &[bool]) -> Cow<'a, [Point]> {
+    let count = mask.iter().filter(|&&m| m).count();
+    if count == points.len() {
+        return Cow::Borrowed(points);
+    }
+    let mut out = Vec::with_capacity(count);
+    out.extend(points.iter().zip(mask).filter(|(_, &m)| m).map(|(p, _)| *p));
+    Cow::Owned(out)
+}
+
+/// The matches of the sample `s`, desired and initial.
+pub fn subset(desired: &[Point], initial: &[Point], s: &[usize]) -> (Vec<Point>, Vec<Point>) {
+    s.iter().map(|&j| (desired[j], initial[j])).unzip()
 }

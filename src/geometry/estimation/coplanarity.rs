@@ -120,9 +120,10 @@ pub fn plane_evidence(h: &Mat3, desired: &[Point], initial: &[Point]) -> Option<
 /// [`calibrated_fundamental`] (5 degrees of freedom, determined by planar points too), so
 /// T = [(RSS_H − RSS_E)/(n − 3)] / [RSS_E/(n − 5)] against F(n − 3, n − 5): three more
 /// degrees of freedom for the noise than F's test, where 10–15 matches have few. `robust`:
-/// the calibrated F the robust loop narrowed these matches to, if it did
-/// ([`refine_calibrated`]: refined, without new fives). `None` where no essential matrix
-/// fits.
+/// the robust loop's calibrated F, if it fitted one (the one it narrowed these matches
+/// to, or where it took the plane's mask, the one it tried the matches off the plane
+/// with), refined without new fives ([`refine_calibrated`]); the fives where that fails.
+/// `None` where no essential matrix fits.
 pub fn plane_evidence_calibrated(
     h: &Mat3,
     desired: &[Point],
@@ -134,8 +135,9 @@ pub fn plane_evidence_calibrated(
         // The robust loop's calibrated F, refined here; else the 8-point F as one start
         // (none where planar points leave it undetermined): linear, as the refinement of
         // E from it does what refining it first would.
-        if let Some(f) = robust {
-            return Some((refine_calibrated(f, desired, initial, k, k_inv).ok()?, 1.0));
+        if let Some(f) = robust.and_then(|f| refine_calibrated(f, desired, initial, k, k_inv).ok())
+        {
+            return Some((f, 1.0));
         }
         let start = fundamental_linear(desired, initial)
             .ok()

@@ -1,7 +1,8 @@
 //! Estimation from matched points (docs/MATH.md, "Estimating from matched points"):
 //! the homography ([`homography`]), the epipolar geometry — F and E — ([`epipolar`]),
 //! the homography of a virtual plane ([`virtual_plane`]), the robust loops
-//! ([`robust`]) on random-sample consensus ([`consensus`]), the plane-or-not test
+//! ([`robust`]) on random-sample consensus ([`consensus`]) with the noise scale they
+//! derive thresholds from ([`noise_scale`]), the plane-or-not test
 //! ([`coplanarity`]) and the one Levenberg–Marquardt routine every refinement uses
 //! ([`least_squares`]).
 //!
@@ -17,6 +18,7 @@ pub mod homography;
 pub mod least_squares;
 pub mod linear;
 pub mod lines;
+pub mod noise_scale;
 pub mod robust;
 pub mod virtual_plane;
 

@@ -9,11 +9,12 @@ use super::plan::FeaturePlan;
 use super::reference::reference_plane;
 use super::reference::{reference_with_lines, PointMasks, WithLines};
 use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::estimation::consensus::subset;
 use crate::geometry::estimation::lines::{line_errors, LineMatch};
 use crate::geometry::estimation::robust;
 use crate::geometry::estimation::InlierThreshold;
 use crate::geometry::linalg::{Mat3, PointArray, Vec3};
-use robust::{robust_inliers, subset, RobustFit};
+use robust::{robust_inliers, RobustFit};
 
 /// Plan the features, stage by stage: check the input, find the inliers, estimate G0
 /// and the plane, plan the collineation path (decomposition), choose the epipole, fit βᵢ.

@@ -3,13 +3,15 @@
 
 use super::input::{FeatureInput, Plane, Source, DEFAULT_COPLANAR_TOLERANCE_PX};
 use crate::geometry::error::{GeometryError, Result};
+use crate::geometry::estimation::consensus::kept;
 use crate::geometry::estimation::coplanarity::{self, PlaneEvidence, PlaneTest};
 use crate::geometry::estimation::epipolar::determined;
 use crate::geometry::estimation::five_point::{calibrated_fundamental, MIN_MATCHES};
 use crate::geometry::estimation::lines::{
     estimate_homography_with_lines, line_errors, refine_with_lines, robust_features, LineMatch,
 };
-use crate::geometry::estimation::robust::{dominant_plane, kept, CHI2_2};
+use crate::geometry::estimation::noise_scale::CHI2_2;
+use crate::geometry::estimation::robust::dominant_plane;
 use crate::geometry::estimation::{
     self, estimate_homography, homography_sampson_squared, plane_homography, transfer_error, Point,
 };

@@ -207,7 +207,7 @@ mod tests {
     use super::*;
     use crate::geometry::deadline::Deadline;
     use crate::geometry::error::GeometryError;
-    use crate::geometry::estimation::robust::NOISE_FITS;
+    use crate::geometry::estimation::noise_scale::NOISE_FITS;
     use crate::geometry::estimation::InlierThreshold;
     use crate::geometry::estimation::Point;
     use crate::geometry::features::pipeline::plan;
