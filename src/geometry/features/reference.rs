@@ -23,20 +23,32 @@ use crate::geometry::warning::{Undetermined, Warning};
 /// The homography of a coplanar target: under `robust`, from 40 inliers on, refitted to
 /// those within 2 px (or 6 σ̂) of the plane that holds most of them. The robust loop may
 /// keep matches that F's band holds by chance; the plane test saw a plane, and they are
-/// not on it.
+/// not on it. Where the robust loop took a homography's mask (`model`), that plane is
+/// `h`'s own (MSAC found no other in 37 of 37 of bench/sift.py's single planes), so no
+/// MSAC is run again; and `h` itself where it holds them all.
 fn face_homography(
     input: &FeatureInput<'_>,
-    desired: &[Point],
-    initial: &[Point],
+    (desired, initial): (&[Point], &[Point]),
     h: Mat3,
     evidence: Option<PlaneEvidence>,
+    model: Option<RobustModel>,
 ) -> Mat3 {
     if input.robust.is_none() || desired.len() < FACE_MIN_MATCHES {
         return h;
     }
     let tau = FACE_PX.max(6.0 * evidence.map_or(0.0, |e| e.noise_px));
-    dominant_plane(desired, initial, tau, input.deadline)
-        .filter(|m| m.iter().filter(|&&x| x).count() * 2 >= desired.len())
+    let face = match model {
+        Some(RobustModel::Homography) => {
+            let on = |(d, i): (&Point, &Point)| transfer_error(&h, d, i) <= tau;
+            let m: Vec<bool> = desired.iter().zip(initial).map(on).collect();
+            if m.iter().all(|&x| x) {
+                return h;
+            }
+            Some(m)
+        }
+        _ => dominant_plane(desired, initial, tau, input.deadline),
+    };
+    face.filter(|m| m.iter().filter(|&&x| x).count() * 2 >= desired.len())
         .and_then(|m| estimate_homography(&kept(desired, &m), &kept(initial, &m)).ok())
         .unwrap_or(h)
 }
@@ -127,6 +139,7 @@ pub(super) struct Reference {
 /// plane through three points with the epipole of F: docs/MATH.md, "Features").
 pub(super) fn reference_plane(input: &FeatureInput<'_>, masks: &PointMasks) -> Result<Reference> {
     let (inliers, calibrated) = (&masks.estimated[..], masks.calibrated.as_ref());
+    let model = masks.robust.map(|r| r.model);
     let (initial, desired) = (input.initial, input.desired);
     let (d_in, i_in) = (kept(desired, inliers), kept(initial, inliers));
     // Plane or not: the caller's tolerance when given, else the data's test (with ≥ 10
@@ -230,7 +243,7 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, masks: &PointMasks) -> R
             let h = estimate_homography(&d_in, &i_in)?;
             let coplanar = fits_all(&h);
             let h = if coplanar {
-                face_homography(input, &d_in, &i_in, h, evidence)
+                face_homography(input, (&d_in, &i_in), h, evidence, model)
             } else {
                 h
             };
