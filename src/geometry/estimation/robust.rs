@@ -43,13 +43,15 @@ pub struct RobustReport {
 /// F its mask was narrowed to, or where the plane's mask was taken the one it tried F's
 /// against (the start of the plane test's, which then draws no fives),
 /// and where it kept a plane and parallax, that plane's matches (the dominant plane a
-/// virtual plane's three points come from, which then needs no MSAC again).
+/// virtual plane's three points come from, which then needs no MSAC again); where it
+/// took the plane's mask, the homography refitted to that very mask (not fitted again).
 #[derive(Debug, Clone)]
 pub struct RobustFit {
     pub mask: Vec<bool>,
     pub report: RobustReport,
     pub calibrated: Option<Mat3>,
     pub plane: Option<Vec<bool>>,
+    pub homography: Option<Mat3>,
 }
 
 /// The model robust estimation took the inliers of.
@@ -103,7 +105,7 @@ pub fn robust_inliers(
     k: Option<(&Mat3, &Mat3)>,
     deadline: Deadline,
 ) -> Result<RobustFit> {
-    let fit = robust_mask(
+    let mut fit = robust_mask(
         desired,
         initial,
         threshold,
@@ -112,11 +114,22 @@ pub fn robust_inliers(
         k,
         deadline,
     )?;
-    let mask = match plane_points {
-        Some(p) => vouched(fit.mask, p, &fit.report, desired, initial),
-        None => fit.mask,
-    };
-    Ok(RobustFit { mask, ..fit })
+    if let Some(p) = plane_points {
+        let count = |m: &[bool]| m.iter().filter(|&&x| x).count();
+        let before = count(&fit.mask);
+        fit.mask = vouched(
+            std::mem::take(&mut fit.mask),
+            p,
+            &fit.report,
+            desired,
+            initial,
+        );
+        // Plane points put back: the homography was fitted without them.
+        if count(&fit.mask) != before {
+            fit.homography = None;
+        }
+    }
+    Ok(fit)
 }
 
 /// A match's distance to a homography as the robust loop measures it: the Sampson error
@@ -308,6 +321,7 @@ fn robust_mask(
                     report,
                     calibrated: found.calibrated,
                     plane: Some(h_mask.clone()),
+                    homography: None,
                 });
             }
         }
@@ -319,6 +333,7 @@ fn robust_mask(
         report,
         calibrated,
         plane: None,
+        homography: h_model,
     };
     if h_count * 2 >= n || n < 8 {
         return Ok(homography(report, fitted_pose));
@@ -334,6 +349,7 @@ fn robust_mask(
                 report,
                 calibrated: f.calibrated,
                 plane: None,
+                homography: None,
             })
         }
         Some(f) => Ok(homography(report, f.calibrated)),

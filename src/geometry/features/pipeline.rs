@@ -189,7 +189,8 @@ fn check_input(input: &FeatureInput<'_>) -> Result<()> {
 /// Stage 2: the matches the estimation uses (the inliers, all of them without `robust`,
 /// less the exact duplicates of earlier ones, which robust estimation merges), the
 /// inliers reported (a duplicate is what its original is), what robust estimation
-/// used, the calibrated F it found and the plane it kept beside parallax.
+/// used, the calibrated F it found, the plane it kept beside parallax and the homography
+/// of a plane's mask.
 fn inlier_mask(input: &FeatureInput<'_>) -> Result<PointMasks> {
     let n = input.initial.len();
     // Masks that robust estimation did not narrow: no calibrated F, no plane.
@@ -199,6 +200,7 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<PointMasks> {
         robust,
         calibrated: None,
         plane: None,
+        homography: None,
     };
     let masks = match (input.held_inliers, input.robust) {
         (Some((mask, report)), _) if mask.len() == n => unnarrowed(mask.to_vec(), report),
@@ -222,6 +224,7 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<PointMasks> {
                 mut report,
                 calibrated,
                 plane,
+                homography,
             } = robust_inliers(
                 &d,
                 &i,
@@ -247,6 +250,7 @@ fn inlier_mask(input: &FeatureInput<'_>) -> Result<PointMasks> {
                 robust: Some(report),
                 calibrated,
                 plane: plane.map(|p| widen(&p)),
+                homography,
             }
         }
         (_, None) => unnarrowed(vec![true; n], None),

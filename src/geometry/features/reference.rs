@@ -240,7 +240,11 @@ pub(super) fn reference_plane(input: &FeatureInput<'_>, masks: &PointMasks) -> R
             (g, Source::Given, Plane::Given)
         }
         None => {
-            let h = estimate_homography(&d_in, &i_in)?;
+            // The robust loop's, where it fitted this one to these very matches.
+            let h = match masks.homography {
+                Some(h) => h,
+                None => estimate_homography(&d_in, &i_in)?,
+            };
             let coplanar = fits_all(&h);
             let h = if coplanar {
                 face_homography(input, (&d_in, &i_in), h, evidence, model)
@@ -414,14 +418,16 @@ pub(super) struct WithLines {
 const POINTS_TO_START: usize = 8;
 
 /// Stage 2's masks: the matches the estimation uses, the inliers reported, what robust
-/// estimation used, with K the calibrated F it narrowed its mask to, and the plane it
-/// kept beside parallax ([`RobustFit`](crate::geometry::estimation::robust::RobustFit)).
+/// estimation used, with K the calibrated F it narrowed its mask to, the plane it kept
+/// beside parallax, and the homography of the mask where that is a plane's
+/// ([`RobustFit`](crate::geometry::estimation::robust::RobustFit)).
 pub(super) struct PointMasks {
     pub(super) estimated: Vec<bool>,
     pub(super) inliers: Vec<bool>,
     pub(super) robust: Option<RobustReport>,
     pub(super) calibrated: Option<Mat3>,
     pub(super) plane: Option<Vec<bool>>,
+    pub(super) homography: Option<Mat3>,
 }
 
 /// Stages 2–3 with lines: G0 and its plane as [`reference_plane`] gives them from the
