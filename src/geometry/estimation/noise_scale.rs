@@ -26,6 +26,11 @@ pub const CHI2_1: (f64, f64, f64) = (0.148_472, 0.454_936, 10.827_566);
 /// The most F's σ falls below the noise on a plane's matches, as a factor (6.6 seen).
 const OVERFIT_RATIO: f64 = 8.0;
 
+/// The most refining F may lower σ_f by, as a factor (2.5 seen over bench/sift.py's 75
+/// scenes, 1.0–1.14 on single planes): where the linear F's σ_f is above this many times
+/// [`OVERFIT_RATIO`]'s bound, the refined one cannot bound σ̂ either, and F is not refined.
+const REFINE_MARGIN: f64 = 4.0;
+
 /// The quantile least-quantile-of-squares minimizes over the matches outside a sample:
 /// below the median, since an 8-point sample of 16 matches with 4 mismatches leaves
 /// half of the other 8 wrong.
@@ -64,7 +69,8 @@ const LQS_CONFIDENCE: f64 = 0.99;
 /// the 99.9 % radius of its median error, redone while the mask shrinks
 /// ([`CONCENTRATION_STEPS`] times at most); then σ = √(Σ r² / dof) over the matches
 /// within that radius of the last model, or of the one `refine` fits to the last mask
-/// (where `concentrate` is a linear fit), dof = `per_match` · m − `params`. That median
+/// (where `concentrate` is a linear fit, and that σ is below the bound given with it),
+/// dof = `per_match` · m − `params`. That median
 /// is of the model's own matches (of all the matches', a mismatch's or another face's
 /// error once the plane holds fewer than half: two faces made σ_h 6–11 px against
 /// 0.2–0.3), or of all when those are fewer than [`HELD_PER_SAMPLE`] per sample point.
@@ -76,7 +82,7 @@ fn lqs_sigma<M>(
     (quantile_chi2, median_chi2, inlier_chi2): (f64, f64, f64),
     (per_match, params): (f64, f64),
     fit: impl Fn(&[Point], &[Point]) -> Option<M>,
-    (concentrate, refine): (Fit<'_, M>, Option<Fit<'_, M>>),
+    (concentrate, refine): (Fit<'_, M>, Option<(Fit<'_, M>, f64)>),
     error: impl Fn(&M, usize) -> f64,
     (inliers, deadline): (f64, Deadline),
 ) -> Option<(f64, f64)> {
@@ -141,16 +147,21 @@ fn lqs_sigma<M>(
         }
         mask = next;
     }
-    // σ from the model refined on the last mask, where the concentration's is linear.
-    if let Some(refine) = refine {
+    let sigma_of = |r2: &[f64], bound: f64| {
+        let (sum, count) = r2
+            .iter()
+            .filter(|&&v| v <= bound)
+            .fold((0.0f64, 0.0f64), |(s, c), v| (s + v, c + 1.0));
+        ((sum / (per_match * count - params).max(1.0)).sqrt(), count)
+    };
+    let (mut sigma, mut count) = sigma_of(&r2, bound);
+    // σ from the model refined on the last mask, where the concentration's is linear and
+    // its σ is below the caller's `below` (above, the refined one would not be either).
+    if let Some((refine, _)) = refine.filter(|(_, below)| sigma < *below) {
         let model = refine(&kept(desired, &mask), &kept(initial, &mask)).unwrap_or(model);
         (bound, r2) = radius(&model, &mask)?;
+        (sigma, count) = sigma_of(&r2, bound);
     }
-    let (sum, count) = r2
-        .iter()
-        .filter(|&&v| v <= bound)
-        .fold((0.0f64, 0.0f64), |(s, c), v| (s + v, c + 1.0));
-    let sigma = (sum / (per_match * count - params).max(1.0)).sqrt();
     sigma.is_finite().then_some((sigma, count / n as f64))
 }
 
@@ -200,7 +211,10 @@ pub(super) fn robust_noise(
                 fundamental_minimal,
                 (
                     &linear_f,
-                    Some(&|d, i| fit_fundamental(d, i).and_then(determined).ok()),
+                    Some((
+                        &|d, i| fit_fundamental(d, i).and_then(determined).ok(),
+                        REFINE_MARGIN * sigma_h / OVERFIT_RATIO,
+                    )),
                 ),
                 |f, j| sampson_distance(f, &desired[j], &initial[j]).powi(2),
                 (share_f, deadline),
