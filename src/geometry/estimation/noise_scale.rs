@@ -26,9 +26,10 @@ pub const CHI2_1: (f64, f64, f64) = (0.148_472, 0.454_936, 10.827_566);
 /// The most F's σ falls below the noise on a plane's matches, as a factor (6.6 seen).
 const OVERFIT_RATIO: f64 = 8.0;
 
-/// The most refining F may lower σ_f by, as a factor (2.5 seen over bench/sift.py's 75
-/// scenes, 1.0–1.14 on single planes): where the linear F's σ_f is above this many times
-/// [`OVERFIT_RATIO`]'s bound, the refined one cannot bound σ̂ either, and F is not refined.
+/// The most refining F may lower σ_f by from [`LQS_POOL`] matches on, as a factor (2.5
+/// seen over bench/sift.py's 75 scenes, 1.31 over 300 synthetic ones of 150–220 matches;
+/// below 150, up to 24, and F is always refined): where the linear F's σ_f is above this
+/// many times [`OVERFIT_RATIO`]'s bound, the refined one cannot bound σ̂ either.
 const REFINE_MARGIN: f64 = 4.0;
 
 /// The quantile least-quantile-of-squares minimizes over the matches outside a sample:
@@ -199,6 +200,11 @@ pub(super) fn robust_noise(
     } else {
         LQS_INLIERS
     };
+    let refine_below = if n >= LQS_POOL {
+        REFINE_MARGIN * sigma_h / OVERFIT_RATIO
+    } else {
+        f64::INFINITY
+    };
     let linear_f = |d: &[Point], i: &[Point]| fundamental_linear(d, i).and_then(determined).ok();
     let sigma_f = (n > 8 && !deadline.passed())
         .then(|| {
@@ -213,7 +219,7 @@ pub(super) fn robust_noise(
                     &linear_f,
                     Some((
                         &|d, i| fit_fundamental(d, i).and_then(determined).ok(),
-                        REFINE_MARGIN * sigma_h / OVERFIT_RATIO,
+                        refine_below,
                     )),
                 ),
                 |f, j| sampson_distance(f, &desired[j], &initial[j]).powi(2),
@@ -224,4 +230,85 @@ pub(super) fn robust_noise(
         .map(|(sigma, _)| sigma);
     let sigma = sigma_f.map_or(sigma_h, |f| sigma_h.min(OVERFIT_RATIO * f));
     Some(sigma.max(MIN_NOISE_PX))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::linalg::Vec3;
+    use crate::geometry::path::rotation::exp_so3;
+
+    /// `n` matches at about `sigma` px (a sum of uniforms), a tenth of them 30 px off; on
+    /// one plane, or at depths 2–3 m.
+    fn matches(n: usize, sigma: f64, planar: bool, seed: u64) -> (Vec<Point>, Vec<Point>) {
+        let mut state = seed;
+        let mut unit = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let r = exp_so3(&Vec3::new(0.05, -0.1, 0.08));
+        let t = Vec3::new(0.2, 0.05, 0.04);
+        let k = Mat3::new(800.0, 0.0, 320.0, 0.0, 800.0, 240.0, 0.0, 0.0, 1.0);
+        let (mut desired, mut initial) = (Vec::new(), Vec::new());
+        for j in 0..n {
+            let (u, v) = (unit() - 0.5, unit() - 0.5);
+            let z = if planar { 2.0 + 0.5 * u } else { 2.0 + unit() };
+            let x = Vec3::new(u * z, v * z, z);
+            let (a, b) = (k * x, k * (r * x + t));
+            let mut noise = || sigma * (unit() + unit() + unit() - 1.5) * 2.0;
+            let wrong = if j % 10 == 3 { 30.0 } else { 0.0 };
+            desired.push(Point::new(a.x / a.z + noise(), a.y / a.z + noise()));
+            initial.push(Point::new(b.x / b.z + wrong + noise(), b.y / b.z + noise()));
+        }
+        (desired, initial)
+    }
+
+    /// REFINE_MARGIN's premise: from LQS_POOL matches on, σ_f of the refined F is above
+    /// 1 / REFINE_MARGIN of the linear F's. 12 scenes of 150–400 matches, planar and not,
+    /// σ = 0.3–1 px, 10 % mismatched (at 1.19 × at most; at 12–30 matches it fails).
+    #[test]
+    fn refining_f_lowers_its_sigma_by_less_than_the_margin() {
+        let fit_f = |d: &[Point], i: &[Point]| fit_fundamental(d, i).and_then(determined).ok();
+        let linear_f =
+            |d: &[Point], i: &[Point]| fundamental_linear(d, i).and_then(determined).ok();
+        let mut worst = 1.0f64;
+        for (scene, (n, sigma, planar)) in [150, 250, 400]
+            .into_iter()
+            .flat_map(|n| {
+                [
+                    (n, 0.3, true),
+                    (n, 1.0, true),
+                    (n, 0.3, false),
+                    (n, 1.0, false),
+                ]
+            })
+            .enumerate()
+        {
+            let (desired, initial) = matches(n, sigma, planar, 11 + scene as u64);
+            let sigma_f = |below: f64| {
+                lqs_sigma(
+                    &desired,
+                    &initial,
+                    8,
+                    CHI2_1,
+                    (1.0, 7.0),
+                    fundamental_minimal,
+                    (&linear_f, Some((&fit_f, below))),
+                    |f, j| sampson_distance(f, &desired[j], &initial[j]).powi(2),
+                    (MIN_LQS_F_INLIERS, Deadline::NONE),
+                )
+                .map(|(s, _)| s)
+                .unwrap()
+            };
+            let (linear, refined) = (sigma_f(0.0), sigma_f(f64::INFINITY));
+            worst = worst.max(linear / refined);
+            assert!(
+                linear < REFINE_MARGIN * refined,
+                "scene {scene}: {linear} against {refined} refined"
+            );
+        }
+        eprintln!("refining F lowered σ_f by {worst:.3} × at most");
+    }
 }
