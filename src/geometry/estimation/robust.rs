@@ -2,8 +2,7 @@
 //! or F alone) at thresholds from the caller or from the noise scale
 //! ([`noise_scale`](super::noise_scale)), the inlier mask refitted.
 
-use super::consensus::{kept, subset};
-use super::consensus::{msac, RANSAC_MAX_ITERATIONS};
+use super::consensus::{kept, msac, subset, RANSAC_MAX_ITERATIONS};
 use super::epipolar::{determined, fit_fundamental, fundamental_minimal, sampson_distance};
 use super::five_point::essential_inliers;
 use super::homography::{estimate_homography, homography_minimal, homography_sampson_squared};
@@ -39,12 +38,13 @@ pub struct RobustReport {
     pub model: RobustModel,
 }
 
-/// What robust estimation found: the inlier mask, what it used, with K the calibrated
-/// F its mask was narrowed to, or where the plane's mask was taken the one it tried F's
-/// against (the start of the plane test's, which then draws no fives),
-/// and where it kept a plane and parallax, that plane's matches (the dominant plane a
-/// virtual plane's three points come from, which then needs no MSAC again); where it
-/// took the plane's mask, the homography refitted to that very mask (not fitted again).
+/// What robust estimation found: the inlier mask and what it used; with K, the
+/// calibrated F it fitted (the one its mask was narrowed to, or, where it took the
+/// plane's mask, the one it tried the matches off the plane with: the plane test starts
+/// from it and draws no fives); where it kept a plane and parallax, that plane's matches
+/// (the dominant plane a virtual plane's three points come from, which then needs no
+/// MSAC again); and where it took the plane's mask, the homography refitted to that very
+/// mask (not fitted again).
 #[derive(Debug, Clone)]
 pub struct RobustFit {
     pub mask: Vec<bool>,
@@ -273,7 +273,7 @@ fn robust_mask(
     let h_count = h_mask.iter().filter(|m| **m).count();
     // With K, the calibrated F of the matches the plane holds with those off it that
     // were tried as parallax: where the plane's mask is taken, it starts the plane test.
-    let mut fitted_pose = None;
+    let mut tried_calibrated = None;
     // The plane holds most matches but 8 or more lie off it: those that one F holds
     // with the plane are a second face, or parallax (F-MSAC below runs only when the
     // plane holds fewer than half).
@@ -290,7 +290,7 @@ fn robust_mask(
         let found = found.map(calibrated);
         deadline.check()?;
         if let Some(found) = &found {
-            fitted_pose = found.calibrated;
+            tried_calibrated = found.calibrated;
         }
         if let Some(mut found) = found {
             let second_face = held_by_f.or_else(|| off_and_held(&found.mask));
@@ -336,7 +336,7 @@ fn robust_mask(
         homography: h_model,
     };
     if h_count * 2 >= n || n < 8 {
-        return Ok(homography(report, fitted_pose));
+        return Ok(homography(report, tried_calibrated));
     }
     let f_mask = f_inliers(desired, initial, (tau_f, derived), deadline).map(calibrated);
     deadline.check()?;
