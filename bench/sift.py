@@ -24,8 +24,12 @@ plane — cv2.findHomography(USAC_MAGSAC) as G0, planned by /collineation-path; 
 — cv2.findEssentialMat(USAC_MAGSAC) + cv2.recoverPose, that pose planned by
 /feature-trajectories (G0 = K(R + t nᵀ/d)K⁻¹ of the plane that holds most of its
 triangulated inliers, epipole K t). Recall: the share of the true inliers each marks as inliers. Time:
-servopath's whole request (HTTP and JSON included) against OpenCV's estimation alone
-(findHomography, or findEssentialMat + recoverPose), medians over the scenes of one run.
+servopath's whole request (HTTP, and the server's JSON parse and encoding) until the answer's
+bytes are read, against OpenCV's estimation alone (findHomography, or findEssentialMat +
+recoverPose), medians over the scenes of one run; beside it the server's own share (its
+latency histogram on /metrics), the client's json.loads of the answer (not counted), and
+the floor: the same body sent with `samples: 1`, refused once read and parsed, which is
+HTTP and the request's JSON without the work.
 """
 import argparse
 import json
@@ -182,7 +186,8 @@ def spread(indices, desired, count=3):
 
 def post(url, path, body):
     """The answer and the wall time of the request (HTTP, the server's work, reading the
-    body); the answer is {"refused": status} on an error status."""
+    body); the answer is {"refused": status} on an error status. The client's json.loads
+    of the answer, outside that time, is the answer's "parse_s"."""
     data = json.dumps(body).encode()
     req = urllib.request.Request(url + path, data=data, headers={"content-type": "application/json"})
     start = time.perf_counter()
@@ -190,9 +195,19 @@ def post(url, path, body):
         with urllib.request.urlopen(req) as r:
             raw = r.read()
         elapsed = time.perf_counter() - start
-        return json.loads(raw), elapsed
+        answer = json.loads(raw)
+        answer["parse_s"] = time.perf_counter() - start - elapsed
+        return answer, elapsed
     except urllib.error.HTTPError as e:
         return {"refused": e.code, "detail": json.load(e).get("detail")}, time.perf_counter() - start
+
+
+def server_seconds(url, route="/feature-trajectories"):
+    """The server's own time on `route` so far: the sum of its latency histogram (from
+    the body's first byte read to the answer encoded) over /metrics."""
+    text = urllib.request.urlopen(url + "/metrics").read().decode()
+    prefix = f'servopath_http_request_duration_seconds_sum{{route="{route}"'
+    return sum(float(line.split()[-1]) for line in text.splitlines() if line.startswith(prefix))
 
 
 def homography_peer(url, k, n, desired, initial):
@@ -264,7 +279,7 @@ def run(url, scenes, seed, two_planes, log=None, dump=None):
     textures = [photo(p) for p in PHOTOS]
     sift = cv2.SIFT_create()
     out = {"ours": [], "ours_pp": [], "peer": [], "recall": [], "recall_pp": [], "recall_peer": [],
-           "t_ours": [], "t_peer": [], "refused": 0, "refused_pp": 0, "refused_peer": 0,
+           "t_ours": [], "t_server": [], "t_parse": [], "t_floor": [], "t_peer": [], "refused": 0, "refused_pp": 0, "refused_peer": 0,
            "matches": [], "duplicates": [], "wrong": []}
     for s in range(scenes):
         k, faces, r0, b0, d = random_scene(rng, two_planes, textures)
@@ -294,6 +309,7 @@ def run(url, scenes, seed, two_planes, log=None, dump=None):
             with open(f"{dump}/{'two' if two_planes else 'one'}-{s}-pp.json", "w") as fh:
                 json.dump(with_pp, fh)
         for key, body in (("", base), ("_pp", with_pp)):
+            before = server_seconds(url) if key == "" else 0.0
             a, elapsed = post(url, "/feature-trajectories", body)
             if "refused" in a:
                 out["refused" + key] += 1
@@ -302,6 +318,10 @@ def run(url, scenes, seed, two_planes, log=None, dump=None):
                 continue
             if key == "":
                 out["t_ours"].append(elapsed)
+                out["t_server"].append(server_seconds(url) - before)
+                out["t_parse"].append(a["parse_s"])
+                # The floor: the same body, refused once read and parsed (no work).
+                out["t_floor"].append(post(url, "/feature-trajectories", dict(body, samples=1))[1])
             got = np.array(a["samples"][1]["points"])[inlier]
             out["ours" + key].extend(np.linalg.norm(got - target, axis=1))
             if log:
@@ -355,9 +375,14 @@ def main():
                   f"{np.mean(o['recall' + key]):.3f}  refused {o['refused' + key]}")
         print(f"  {peer:<15} {fmt(peer_s):>24}  {'':<22} recall {np.mean(o['recall_peer']):.3f}"
               f"  refused {o['refused_peer']}")
+        t_ours, t_peer = np.median(o["t_ours"]), np.median(o["t_peer"])
         print(f"  time: servopath's request / OpenCV's estimation, medians "
-              f"{np.median(o['t_ours']) * 1e3:.1f} ms / {np.median(o['t_peer']) * 1e3:.1f} ms = "
-              f"{np.median(o['t_ours']) / np.median(o['t_peer']):.2f}")
+              f"{t_ours * 1e3:.1f} ms / {t_peer * 1e3:.1f} ms = {t_ours / t_peer:.2f}; of the "
+              f"request, the server's own {np.median(o['t_server']) * 1e3:.1f} ms "
+              f"(= {np.median(o['t_server']) / t_peer:.2f} × OpenCV's); the client's "
+              f"json.loads of the answer, not counted, {np.median(o['t_parse']) * 1e3:.1f} ms; "
+              f"the floor (the same body refused once parsed) {np.median(o['t_floor']) * 1e3:.1f} ms "
+              f"(= {np.median(o['t_floor']) / t_peer:.2f} × OpenCV's)")
     print("targets: ratios ≤ 1.1 / 1.25 / 2; recall ≥ 0.95 × the peer's; no more refusals; "
           "time ≤ 1.5 ×")
 
