@@ -10,8 +10,11 @@
 set -euo pipefail
 PORT=${PORT:-18350}
 OUT=$(mktemp -d)
+i=0
 for bin in "$1" "$2"; do
-  name=$(basename "$bin")
+  # Numbered: two binaries of one name (two target directories) must not share a file.
+  i=$((i + 1))
+  name="$i-$(basename "$bin")"
   valgrind --tool=callgrind --callgrind-out-file="$OUT/$name.%p" "$bin" --bind "127.0.0.1:$PORT" >/dev/null 2>&1 &
   pid=$!
   for _ in $(seq 100); do curl -sf -o /dev/null "http://127.0.0.1:$PORT/healthz" && break; sleep 0.3; done
