@@ -279,7 +279,8 @@ def run(url, scenes, seed, two_planes, log=None, dump=None):
     textures = [photo(p) for p in PHOTOS]
     sift = cv2.SIFT_create()
     out = {"ours": [], "ours_pp": [], "peer": [], "recall": [], "recall_pp": [], "recall_peer": [],
-           "t_ours": [], "t_server": [], "t_parse": [], "t_floor": [], "t_peer": [], "refused": 0, "refused_pp": 0, "refused_peer": 0,
+           "t_ours": [], "t_server": [], "t_parse": [], "t_floor": [], "t_peer": [],
+           "refused": 0, "refused_pp": 0, "refused_peer": 0,
            "matches": [], "duplicates": [], "wrong": []}
     for s in range(scenes):
         k, faces, r0, b0, d = random_scene(rng, two_planes, textures)
