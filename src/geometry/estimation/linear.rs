@@ -68,33 +68,39 @@ pub(super) fn null_vector(ata: &Mat9) -> (Vec9, f64) {
 }
 
 /// AᵀA of a linear system in 9 unknowns, summed a row at a time on its lower triangle
-/// only: a row costs 45 products instead of 81 and a 9 × 9 temporary, which made much
-/// of every 8-point fit and F refinement over hundreds of matches.
-/// [`Gram9::matrix`] is the whole symmetric matrix.
+/// only, packed row by row: a row costs 45 products instead of 81 and a 9 × 9
+/// temporary, which made much of every 8-point fit and F refinement over hundreds of
+/// matches. [`Gram9::matrix`] is the whole symmetric matrix.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct Gram9(Mat9);
+pub(super) struct Gram9([f64; 45]);
 
 impl Gram9 {
     pub(super) fn new() -> Self {
-        Self(Mat9::zeros())
+        Self([0.0; 45])
     }
 
     /// Adds row rowᵀ.
     #[inline]
     pub(super) fn add(&mut self, row: &[f64; 9]) {
+        let mut at = 0;
         for a in 0..9 {
-            for b in 0..=a {
-                self.0[(a, b)] += row[a] * row[b];
+            let ra = row[a];
+            for b in &row[..=a] {
+                self.0[at] += ra * b;
+                at += 1;
             }
         }
     }
 
     /// The whole symmetric AᵀA.
     pub(super) fn matrix(&self) -> Mat9 {
-        let mut m = self.0;
+        let mut m = Mat9::zeros();
+        let mut at = 0;
         for a in 0..9 {
-            for b in 0..a {
-                m[(b, a)] = m[(a, b)];
+            for b in 0..=a {
+                m[(a, b)] = self.0[at];
+                m[(b, a)] = self.0[at];
+                at += 1;
             }
         }
         m
