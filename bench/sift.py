@@ -29,7 +29,9 @@ bytes are read, against OpenCV's estimation alone (findHomography, or findEssent
 recoverPose), medians over the scenes of one run; beside it the server's own share (its
 latency histogram on /metrics), the client's json.loads of the answer (not counted), and
 the floor: the same body sent with `samples: 1`, refused once read and parsed, which is
-HTTP and the request's JSON without the work.
+HTTP and the request's JSON without the work. One plane also prints servopath's time
+against OpenCV's findHomography + findEssentialMat on the same matches: servopath tries
+E on all of them to decide plane or parallax, which findHomography alone does not.
 """
 import argparse
 import json
@@ -280,6 +282,7 @@ def run(url, scenes, seed, two_planes, log=None, dump=None):
     sift = cv2.SIFT_create()
     out = {"ours": [], "ours_pp": [], "peer": [], "recall": [], "recall_pp": [], "recall_peer": [],
            "t_ours": [], "t_server": [], "t_parse": [], "t_floor": [], "t_peer": [],
+           "t_decide": [],
            "refused": 0, "refused_pp": 0, "refused_peer": 0,
            "matches": [], "duplicates": [], "wrong": []}
     for s in range(scenes):
@@ -335,6 +338,11 @@ def run(url, scenes, seed, two_planes, log=None, dump=None):
             got, mask, elapsed = essential_peer(url, k, desired, initial)
         else:
             got, mask, elapsed = homography_peer(url, k, n, desired, initial)
+            # Like for like: servopath also tries E on every match to tell one plane from
+            # a plane with parallax; OpenCV's findEssentialMat on them is that share.
+            start = time.perf_counter()
+            cv2.findEssentialMat(desired, initial, k, method=cv2.USAC_MAGSAC)
+            out["t_decide"].append(elapsed + time.perf_counter() - start)
         out["t_peer"].append(elapsed)
         if got is None:
             out["refused_peer"] += 1
@@ -384,6 +392,12 @@ def main():
               f"json.loads of the answer, not counted, {np.median(o['t_parse']) * 1e3:.1f} ms; "
               f"the floor (the same body refused once parsed) {np.median(o['t_floor']) * 1e3:.1f} ms "
               f"(= {np.median(o['t_floor']) / t_peer:.2f} × OpenCV's)")
+        if o["t_decide"]:
+            t_decide = np.median(o["t_decide"])
+            print(f"  like for like (not the target): OpenCV's findHomography + "
+                  f"findEssentialMat, the plane-or-parallax decision servopath also makes, "
+                  f"{t_decide * 1e3:.1f} ms; servopath's request / it {t_ours / t_decide:.2f}, "
+                  f"the server's own / it {np.median(o['t_server']) / t_decide:.2f}")
     print("targets: ratios ≤ 1.1 / 1.25 / 2; recall ≥ 0.95 × the peer's; no more refusals; "
           "time ≤ 1.5 ×")
 
