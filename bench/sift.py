@@ -26,7 +26,8 @@ plane — cv2.findHomography(USAC_MAGSAC) as G0, planned by /collineation-path; 
 triangulated inliers, epipole K t). Recall: the share of the true inliers each marks as inliers. Time:
 servopath's whole request (HTTP, and the server's JSON parse and encoding) until the answer's
 bytes are read, against OpenCV's estimation alone (findHomography, or findEssentialMat +
-recoverPose), medians over the scenes of one run; beside it the server's own share (its
+recoverPose), each scene's the median of `--rounds` (3) rounds alternating the two, and
+their medians over the scenes of one run; beside it the server's own share (its
 latency histogram on /metrics), the client's json.loads of the answer (not counted), and
 the floor: the same body sent with `samples: 1`, refused once read and parsed, which is
 HTTP and the request's JSON without the work. One plane also prints servopath's time
@@ -213,18 +214,16 @@ def server_seconds(url, route="/feature-trajectories"):
 
 
 def homography_peer(url, k, n, desired, initial):
-    start = time.perf_counter()
     g0, mask = cv2.findHomography(desired, initial, cv2.USAC_MAGSAC)
-    elapsed = time.perf_counter() - start
     if g0 is None:
-        return None, None, elapsed
+        return None, None
     c, _ = post(url, "/collineation-path", {"g0": g0.tolist(), "k": k.tolist(),
                                             "normal_hint": n.tolist(), "samples": 3})
     if "refused" in c:
-        return None, None, elapsed
+        return None, None
     g = np.array(c["samples"][1]["g"])
     h = (g @ np.c_[desired, np.ones(len(desired))].T).T
-    return h[:, :2] / h[:, 2:3], mask.ravel().astype(bool), elapsed
+    return h[:, :2] / h[:, 2:3], mask.ravel().astype(bool)
 
 
 def dominant_plane(x, iterations=200, seed=7):
@@ -252,12 +251,10 @@ def dominant_plane(x, iterations=200, seed=7):
 
 def essential_peer(url, k, desired, initial):
     """OpenCV's calibrated pose, planned by servopath through a G0 and an epipole of it."""
-    start = time.perf_counter()
     e, mask = cv2.findEssentialMat(desired, initial, k, method=cv2.USAC_MAGSAC)
     if e is None:
-        return None, None, time.perf_counter() - start
+        return None, None
     _, r, t, pose_mask = cv2.recoverPose(e[:3], desired, initial, k, mask=mask.copy())
-    elapsed = time.perf_counter() - start
     inl = mask.ravel().astype(bool)
     p_desired = k @ np.c_[np.eye(3), np.zeros(3)]
     x = cv2.triangulatePoints(p_desired, k @ np.c_[r, t], desired[inl].T, initial[inl].T)
@@ -272,11 +269,51 @@ def essential_peer(url, k, desired, initial):
         "epipole": (e0 / np.abs(e0).max()).tolist(), "normal_hint": n.tolist(),
         "samples": 3, "robust": {}})
     if "refused" in c:
-        return None, None, elapsed
-    return np.array(c["samples"][1]["points"]), inl, elapsed
+        return None, None
+    return np.array(c["samples"][1]["points"]), inl
 
 
-def run(url, scenes, seed, two_planes, log=None, dump=None):
+def timing(url, body, k, desired, initial, two_planes, rounds):
+    """One scene's times, medians of `rounds` alternating rounds: servopath's request
+    (`ours`), the server's own share of it (`server`), the client's json.loads of the
+    answer (`parse`, not counted), the floor (`floor`: the same body with `samples: 1`,
+    refused once read and parsed), OpenCV's estimation (`peer`: findHomography, or
+    findEssentialMat + recoverPose) and, for one plane, OpenCV's findHomography +
+    findEssentialMat (`decide`: like for like, the plane-or-parallax decision servopath
+    also makes by trying E on every match)."""
+    def homography():
+        cv2.findHomography(desired, initial, cv2.USAC_MAGSAC)
+
+    def essential():
+        e, mask = cv2.findEssentialMat(desired, initial, k, method=cv2.USAC_MAGSAC)
+        return e, mask
+
+    def pose():
+        e, mask = essential()
+        if e is not None:
+            cv2.recoverPose(e[:3], desired, initial, k, mask=mask.copy())
+
+    def both():
+        homography()
+        essential()
+
+    peers = {"peer": pose} if two_planes else {"peer": homography, "decide": both}
+    t = {key: [] for key in ["ours", "server", "parse", "floor", *peers]}
+    for _ in range(rounds):
+        before = server_seconds(url)
+        a, elapsed = post(url, "/feature-trajectories", body)
+        t["server"].append(server_seconds(url) - before)
+        t["ours"].append(elapsed)
+        t["parse"].append(a.get("parse_s", 0.0))
+        t["floor"].append(post(url, "/feature-trajectories", dict(body, samples=1))[1])
+        for key, peer in peers.items():
+            start = time.perf_counter()
+            peer()
+            t[key].append(time.perf_counter() - start)
+    return {key: float(np.median(v)) for key, v in t.items()}
+
+
+def run(url, scenes, seed, two_planes, log=None, dump=None, rounds=3):
     rng = np.random.default_rng(seed + (1 if two_planes else 0))
     textures = [photo(p) for p in PHOTOS]
     sift = cv2.SIFT_create()
@@ -312,20 +349,15 @@ def run(url, scenes, seed, two_planes, log=None, dump=None):
         if dump:
             with open(f"{dump}/{'two' if two_planes else 'one'}-{s}-pp.json", "w") as fh:
                 json.dump(with_pp, fh)
+        answered = True
         for key, body in (("", base), ("_pp", with_pp)):
-            before = server_seconds(url) if key == "" else 0.0
-            a, elapsed = post(url, "/feature-trajectories", body)
+            a, _ = post(url, "/feature-trajectories", body)
             if "refused" in a:
+                answered &= key != ""
                 out["refused" + key] += 1
                 if log:
                     print(f"scene {s}{key}: refused {a}", file=log)
                 continue
-            if key == "":
-                out["t_ours"].append(elapsed)
-                out["t_server"].append(server_seconds(url) - before)
-                out["t_parse"].append(a["parse_s"])
-                # The floor: the same body, refused once read and parsed (no work).
-                out["t_floor"].append(post(url, "/feature-trajectories", dict(body, samples=1))[1])
             got = np.array(a["samples"][1]["points"])[inlier]
             out["ours" + key].extend(np.linalg.norm(got - target, axis=1))
             if log:
@@ -335,15 +367,12 @@ def run(url, scenes, seed, two_planes, log=None, dump=None):
             marked = np.array(a["inliers"], dtype=bool)
             out["recall" + key].append((marked & inlier).sum() / inlier.sum())
         if two_planes:
-            got, mask, elapsed = essential_peer(url, k, desired, initial)
+            got, mask = essential_peer(url, k, desired, initial)
         else:
-            got, mask, elapsed = homography_peer(url, k, n, desired, initial)
-            # Like for like: servopath also tries E on every match to tell one plane from
-            # a plane with parallax; OpenCV's findEssentialMat on them is that share.
-            start = time.perf_counter()
-            cv2.findEssentialMat(desired, initial, k, method=cv2.USAC_MAGSAC)
-            out["t_decide"].append(elapsed + time.perf_counter() - start)
-        out["t_peer"].append(elapsed)
+            got, mask = homography_peer(url, k, n, desired, initial)
+        if answered:  # times of answers only: a refusal is the floor
+            for key, t in timing(url, base, k, desired, initial, two_planes, rounds).items():
+                out["t_" + key].append(t)
         if got is None:
             out["refused_peer"] += 1
             continue
@@ -362,6 +391,8 @@ def main():
     ap.add_argument("--seed", type=int, default=2001)
     ap.add_argument("--verbose", action="store_true")
     ap.add_argument("--dump", help="a directory to write each scene's request into")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="alternating timing rounds a scene (its times are their medians)")
     args = ap.parse_args()
     import sys
     fmt = lambda s: " / ".join(f"{v:.3g}" for v in s)
@@ -369,7 +400,7 @@ def main():
           "true inliers, px: median / 95th / worst")
     for two in (False, True):
         o = run(args.url, args.scenes, args.seed, two, sys.stderr if args.verbose else None,
-                args.dump)
+                args.dump, args.rounds)
         name = "two planes" if two else "one plane"
         peer = "findEssentialMat(USAC_MAGSAC)" if two else "findHomography(USAC_MAGSAC)"
         print(f"{name}: {len(o['matches'])} scenes, matches median {np.median(o['matches']):.0f} "
