@@ -30,7 +30,8 @@ recoverPose), each scene's the median of `--rounds` (3) rounds alternating the t
 their medians over the scenes of one run; beside it the server's own share (its
 latency histogram on /metrics), the client's json.loads of the answer (not counted), and
 the floor: the same body sent with `samples: 1`, refused once read and parsed, which is
-HTTP and the request's JSON without the work. One plane also prints servopath's time
+HTTP and the request's JSON without the work; and the same request as CBOR both ways
+(fewer bytes, binary floats: `cbor2`). One plane also prints servopath's time
 against OpenCV's findHomography + findEssentialMat on the same matches: servopath tries
 E on all of them to decide plane or parallax, which findHomography alone does not.
 """
@@ -42,6 +43,7 @@ import time
 import urllib.error
 import urllib.request
 
+import cbor2
 import cv2
 import numpy as np
 import skimage
@@ -205,6 +207,18 @@ def post(url, path, body):
         return {"refused": e.code, "detail": json.load(e).get("detail")}, time.perf_counter() - start
 
 
+def post_cbor(url, path, body):
+    """The wall time of the request as CBOR both ways (the body encoded beforehand, as
+    `post` encodes its JSON): fewer bytes, and binary floats, to parse and to write."""
+    data = cbor2.dumps(body)
+    req = urllib.request.Request(url + path, data=data, headers={
+        "content-type": "application/cbor", "accept": "application/cbor"})
+    start = time.perf_counter()
+    with urllib.request.urlopen(req) as r:
+        r.read()
+    return time.perf_counter() - start
+
+
 def server_seconds(url, route="/feature-trajectories"):
     """The server's own time on `route` so far: the sum of its latency histogram (from
     the body's first byte read to the answer encoded) over /metrics."""
@@ -277,7 +291,7 @@ def timing(url, body, k, desired, initial, two_planes, rounds):
     """One scene's times, medians of `rounds` alternating rounds: servopath's request
     (`ours`), the server's own share of it (`server`), the client's json.loads of the
     answer (`parse`, not counted), the floor (`floor`: the same body with `samples: 1`,
-    refused once read and parsed), OpenCV's estimation (`peer`: findHomography, or
+    refused once read and parsed), the request as CBOR both ways (`cbor`), OpenCV's estimation (`peer`: findHomography, or
     findEssentialMat + recoverPose) and, for one plane, OpenCV's findHomography +
     findEssentialMat (`decide`: like for like, the plane-or-parallax decision servopath
     also makes by trying E on every match)."""
@@ -298,7 +312,7 @@ def timing(url, body, k, desired, initial, two_planes, rounds):
         essential()
 
     peers = {"peer": pose} if two_planes else {"peer": homography, "decide": both}
-    t = {key: [] for key in ["ours", "server", "parse", "floor", *peers]}
+    t = {key: [] for key in ["ours", "server", "parse", "floor", "cbor", *peers]}
     for _ in range(rounds):
         before = server_seconds(url)
         a, elapsed = post(url, "/feature-trajectories", body)
@@ -306,6 +320,7 @@ def timing(url, body, k, desired, initial, two_planes, rounds):
         t["ours"].append(elapsed)
         t["parse"].append(a.get("parse_s", 0.0))
         t["floor"].append(post(url, "/feature-trajectories", dict(body, samples=1))[1])
+        t["cbor"].append(post_cbor(url, "/feature-trajectories", body))
         for key, peer in peers.items():
             start = time.perf_counter()
             peer()
@@ -319,7 +334,7 @@ def run(url, scenes, seed, two_planes, log=None, dump=None, rounds=3):
     sift = cv2.SIFT_create()
     out = {"ours": [], "ours_pp": [], "peer": [], "recall": [], "recall_pp": [], "recall_peer": [],
            "t_ours": [], "t_server": [], "t_parse": [], "t_floor": [], "t_peer": [],
-           "t_decide": [],
+           "t_decide": [], "t_cbor": [],
            "refused": 0, "refused_pp": 0, "refused_peer": 0,
            "matches": [], "duplicates": [], "wrong": []}
     for s in range(scenes):
@@ -423,6 +438,9 @@ def main():
               f"json.loads of the answer, not counted, {np.median(o['t_parse']) * 1e3:.1f} ms; "
               f"the floor (the same body refused once parsed) {np.median(o['t_floor']) * 1e3:.1f} ms "
               f"(= {np.median(o['t_floor']) / t_peer:.2f} × OpenCV's)")
+        t_cbor = np.median(o["t_cbor"])
+        print(f"  the same request as CBOR, both ways: {t_cbor * 1e3:.1f} ms = "
+              f"{t_cbor / t_peer:.2f} × OpenCV's ({t_cbor / t_ours:.2f} × the JSON request)")
         if o["t_decide"]:
             t_decide = np.median(o["t_decide"])
             print(f"  like for like (not the target): OpenCV's findHomography + "
