@@ -189,22 +189,28 @@ def spread(indices, desired, count=3):
     return [int(i) for i in chosen]
 
 
-def post(url, path, body):
-    """The answer and the wall time of the request (HTTP, the server's work, reading the
-    body); the answer is {"refused": status} on an error status. The client's json.loads
-    of the answer, outside that time, is the answer's "parse_s"."""
+def send(url, path, body):
+    """The answer's bytes (None on an error status, then with the error's JSON) and the
+    wall time of the request: HTTP, the server's work, reading the body. The body is
+    encoded beforehand."""
     data = json.dumps(body).encode()
     req = urllib.request.Request(url + path, data=data, headers={"content-type": "application/json"})
     start = time.perf_counter()
     try:
         with urllib.request.urlopen(req) as r:
             raw = r.read()
-        elapsed = time.perf_counter() - start
-        answer = json.loads(raw)
-        answer["parse_s"] = time.perf_counter() - start - elapsed
-        return answer, elapsed
+        return raw, None, time.perf_counter() - start
     except urllib.error.HTTPError as e:
-        return {"refused": e.code, "detail": json.load(e).get("detail")}, time.perf_counter() - start
+        return None, (e.code, json.load(e)), time.perf_counter() - start
+
+
+def post(url, path, body):
+    """The answer, {"refused": status} on an error status, and the request's wall time
+    (`send`)."""
+    raw, error, elapsed = send(url, path, body)
+    if raw is None:
+        return {"refused": error[0], "detail": error[1].get("detail")}, elapsed
+    return json.loads(raw), elapsed
 
 
 def post_cbor(url, path, body):
@@ -315,10 +321,12 @@ def timing(url, body, k, desired, initial, two_planes, rounds):
     t = {key: [] for key in ["ours", "server", "parse", "floor", "cbor", *peers]}
     for _ in range(rounds):
         before = server_seconds(url)
-        a, elapsed = post(url, "/feature-trajectories", body)
+        raw, _, elapsed = send(url, "/feature-trajectories", body)
         t["server"].append(server_seconds(url) - before)
         t["ours"].append(elapsed)
-        t["parse"].append(a.get("parse_s", 0.0))
+        start = time.perf_counter()
+        json.loads(raw or b"{}")
+        t["parse"].append(time.perf_counter() - start)
         t["floor"].append(post(url, "/feature-trajectories", dict(body, samples=1))[1])
         t["cbor"].append(post_cbor(url, "/feature-trajectories", body))
         for key, peer in peers.items():
