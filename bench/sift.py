@@ -189,12 +189,17 @@ def spread(indices, desired, count=3):
     return [int(i) for i in chosen]
 
 
-def send(url, path, body):
+def send(url, path, body, cbor=False):
     """The answer's bytes (None on an error status, then with the error's JSON) and the
     wall time of the request: HTTP, the server's work, reading the body. The body is
-    encoded beforehand."""
-    data = json.dumps(body).encode()
-    req = urllib.request.Request(url + path, data=data, headers={"content-type": "application/json"})
+    encoded beforehand: as JSON, or with `cbor` as CBOR both ways (fewer bytes, binary
+    floats)."""
+    if cbor:
+        data, headers = cbor2.dumps(body), {"content-type": "application/cbor",
+                                            "accept": "application/cbor"}
+    else:
+        data, headers = json.dumps(body).encode(), {"content-type": "application/json"}
+    req = urllib.request.Request(url + path, data=data, headers=headers)
     start = time.perf_counter()
     try:
         with urllib.request.urlopen(req) as r:
@@ -211,18 +216,6 @@ def post(url, path, body):
     if raw is None:
         return {"refused": error[0], "detail": error[1].get("detail")}, elapsed
     return json.loads(raw), elapsed
-
-
-def post_cbor(url, path, body):
-    """The wall time of the request as CBOR both ways (the body encoded beforehand, as
-    `post` encodes its JSON): fewer bytes, and binary floats, to parse and to write."""
-    data = cbor2.dumps(body)
-    req = urllib.request.Request(url + path, data=data, headers={
-        "content-type": "application/cbor", "accept": "application/cbor"})
-    start = time.perf_counter()
-    with urllib.request.urlopen(req) as r:
-        r.read()
-    return time.perf_counter() - start
 
 
 def server_seconds(url, route="/feature-trajectories"):
@@ -297,10 +290,10 @@ def timing(url, body, k, desired, initial, two_planes, rounds):
     """One scene's times, medians of `rounds` alternating rounds: servopath's request
     (`ours`), the server's own share of it (`server`), the client's json.loads of the
     answer (`parse`, not counted), the floor (`floor`: the same body with `samples: 1`,
-    refused once read and parsed), the request as CBOR both ways (`cbor`), OpenCV's estimation (`peer`: findHomography, or
-    findEssentialMat + recoverPose) and, for one plane, OpenCV's findHomography +
-    findEssentialMat (`decide`: like for like, the plane-or-parallax decision servopath
-    also makes by trying E on every match)."""
+    refused once read and parsed), the request as CBOR both ways (`cbor`), OpenCV's
+    estimation (`peer`: findHomography, or findEssentialMat + recoverPose) and, for one
+    plane, OpenCV's findHomography + findEssentialMat (`decide`: like for like, the
+    plane-or-parallax decision servopath also makes by trying E on every match)."""
     def homography():
         cv2.findHomography(desired, initial, cv2.USAC_MAGSAC)
 
@@ -328,7 +321,7 @@ def timing(url, body, k, desired, initial, two_planes, rounds):
         json.loads(raw or b"{}")
         t["parse"].append(time.perf_counter() - start)
         t["floor"].append(post(url, "/feature-trajectories", dict(body, samples=1))[1])
-        t["cbor"].append(post_cbor(url, "/feature-trajectories", body))
+        t["cbor"].append(send(url, "/feature-trajectories", body, cbor=True)[2])
         for key, peer in peers.items():
             start = time.perf_counter()
             peer()
@@ -376,7 +369,8 @@ def run(url, scenes, seed, two_planes, log=None, dump=None, rounds=3):
         for key, body in (("", base), ("_pp", with_pp)):
             a, _ = post(url, "/feature-trajectories", body)
             if "refused" in a:
-                answered &= key != ""
+                if key == "":
+                    answered = False
                 out["refused" + key] += 1
                 if log:
                     print(f"scene {s}{key}: refused {a}", file=log)
